@@ -1,0 +1,11 @@
+//! Host geometry (f64) shared by the label engine and the evaluator: oriented boxes, the ego
+//! footprint, and the drivable region as boundary rings with an exact inside test.
+//!
+//! The distance queries of the CPU reference are parry2d's (`feasibility::cpu`); this module
+//! holds the shapes both sides agree on.
+
+pub mod obb;
+pub mod region;
+
+pub use obb::{Obb, ego_footprint};
+pub use region::Region;

@@ -1,0 +1,106 @@
+//! The drivable region as closed boundary rings: every ring edge is a true boundary, and a
+//! point is drivable when it is inside an odd number of rings (exteriors and holes alike).
+
+use crate::scene::model::{Point, Polygon};
+
+/// Rings shorter than this (after dropping repeated points) or of smaller area are dropped.
+pub const MIN_RING_AREA: f64 = 1e-6;
+
+#[derive(Clone, Debug, Default)]
+pub struct Region {
+    /// Closed rings, each without the repeated closing point.
+    pub rings: Vec<Vec<Point>>,
+}
+
+fn clean_ring(ring: &[Point]) -> Option<Vec<Point>> {
+    let mut r: Vec<Point> = Vec::with_capacity(ring.len());
+    for &p in ring {
+        if r.last().is_none_or(|q: &Point| q[0] != p[0] || q[1] != p[1]) {
+            r.push(p);
+        }
+    }
+    while r.len() > 1 && r.first() == r.last() {
+        r.pop();
+    }
+    (r.len() >= 3 && signed_area(&r).abs() >= MIN_RING_AREA).then_some(r)
+}
+
+/// Shoelace area, positive for counter-clockwise rings.
+pub fn signed_area(ring: &[Point]) -> f64 {
+    let n = ring.len();
+    (0..n)
+        .map(|i| {
+            let (a, b) = (ring[i], ring[(i + 1) % n]);
+            a[0] * b[1] - b[0] * a[1]
+        })
+        .sum::<f64>()
+        / 2.0
+}
+
+impl Region {
+    /// Builds the rings of `polygons`, dropping empty and degenerate ones.
+    pub fn new(polygons: &[Polygon]) -> Self {
+        let rings = polygons
+            .iter()
+            .flat_map(|p| std::iter::once(&p.exterior).chain(p.holes.iter()))
+            .filter_map(|r| clean_ring(r))
+            .collect();
+        Self { rings }
+    }
+
+    /// Every boundary edge as (a, b).
+    pub fn segments(&self) -> impl Iterator<Item = (Point, Point)> + '_ {
+        self.rings.iter().flat_map(|r| (0..r.len()).map(move |i| (r[i], r[(i + 1) % r.len()])))
+    }
+
+    pub fn num_segments(&self) -> usize {
+        self.rings.iter().map(Vec::len).sum()
+    }
+
+    /// Even-odd inside test over all rings (a point on an edge may go either way).
+    pub fn contains(&self, p: Point) -> bool {
+        let mut inside = false;
+        for (a, b) in self.segments() {
+            if (a[1] > p[1]) != (b[1] > p[1]) {
+                let x = a[0] + (p[1] - a[1]) / (b[1] - a[1]) * (b[0] - a[0]);
+                if p[0] < x {
+                    inside = !inside;
+                }
+            }
+        }
+        inside
+    }
+
+    /// Axis-aligned bounds (min, max), or `None` for an empty region.
+    pub fn bounds(&self) -> Option<(Point, Point)> {
+        let mut it = self.rings.iter().flatten();
+        let first = *it.next()?;
+        Some(it.fold((first, first), |(lo, hi), p| {
+            ([lo[0].min(p[0]), lo[1].min(p[1])], [hi[0].max(p[0]), hi[1].max(p[1])])
+        }))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn square(c: f64, h: f64) -> Vec<Point> {
+        vec![[c - h, c - h], [c + h, c - h], [c + h, c + h], [c - h, c + h]]
+    }
+
+    #[test]
+    fn holes_are_outside_and_degenerate_rings_are_dropped() {
+        let mut hole = square(0.0, 1.0);
+        hole.reverse();
+        let poly = Polygon { exterior: square(0.0, 5.0), holes: vec![hole] };
+        let flat = Polygon { exterior: vec![[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]], holes: vec![] };
+        let empty = Polygon::default();
+        let r = Region::new(&[poly, flat, empty]);
+        assert_eq!(r.rings.len(), 2);
+        assert!(r.contains([3.0, 0.0]));
+        assert!(!r.contains([0.0, 0.0]));
+        assert!(!r.contains([6.0, 0.0]));
+        assert_eq!(r.num_segments(), 8);
+    }
+}

@@ -1,0 +1,246 @@
+//! The one GPU context of a process: adapter choice, device, queue and a few helpers.
+//!
+//! Adapter choice: the best hardware adapter (discrete, then integrated), else a CPU adapter
+//! (lavapipe on Vulkan first, then llvmpipe on GL). `WGPU_BACKEND` restricts the backends
+//! searched, and `WGPU_ADAPTER_NAME` or `--adapter` pick the first adapter whose name contains
+//! that text (case-insensitive). Work takes `&GpuContext`; nothing else creates a device.
+
+use std::fmt;
+
+/// Why no device could be had.
+#[derive(Debug, thiserror::Error)]
+pub enum GpuError {
+    #[error(
+        "no GPU or software adapter found (backends searched: {backends}); install Mesa's Vulkan driver (mesa-vulkan-drivers) or set WGPU_BACKEND=gl"
+    )]
+    NoAdapter { backends: String },
+    #[error("no adapter matches '{wanted}'; available: {available}")]
+    NoMatch { wanted: String, available: String },
+    #[error("could not open a device on '{adapter}': {source}")]
+    Device {
+        adapter: String,
+        #[source]
+        source: wgpu::RequestDeviceError,
+    },
+    #[error("GPU wait failed: {0}")]
+    Poll(#[from] wgpu::PollError),
+    #[error("GPU buffer map failed: {0}")]
+    Map(#[from] wgpu::BufferAsyncError),
+    #[error("GPU buffer view failed: {0}")]
+    MapRange(String),
+}
+
+/// Adapter preference, from the command line or the environment.
+#[derive(Clone, Debug, Default)]
+pub struct AdapterRequest {
+    /// Case-insensitive substring of the adapter name; `None` picks automatically.
+    pub name: Option<String>,
+}
+
+impl AdapterRequest {
+    /// `--adapter` wins over `WGPU_ADAPTER_NAME`.
+    pub fn from_cli(name: Option<&str>) -> Self {
+        let name = name
+            .map(str::to_owned)
+            .or_else(|| std::env::var("WGPU_ADAPTER_NAME").ok())
+            .filter(|s| !s.trim().is_empty());
+        Self { name }
+    }
+}
+
+/// One adapter as `feasibleflow info` shows it.
+#[derive(Clone, Debug)]
+pub struct AdapterSummary {
+    pub name: String,
+    pub backend: wgpu::Backend,
+    pub device_type: wgpu::DeviceType,
+    pub driver: String,
+}
+
+impl fmt::Display for AdapterSummary {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{} ({:?}, {:?}", self.name, self.backend, self.device_type)?;
+        if !self.driver.is_empty() {
+            write!(f, ", {}", self.driver)?;
+        }
+        write!(f, ")")
+    }
+}
+
+fn summary(a: &wgpu::Adapter) -> AdapterSummary {
+    let i = a.get_info();
+    AdapterSummary {
+        name: i.name,
+        backend: i.backend,
+        device_type: i.device_type,
+        driver: [i.driver, i.driver_info].into_iter().filter(|s| !s.is_empty()).collect::<Vec<_>>().join(" "),
+    }
+}
+
+/// Lower is better: hardware first, Vulkan before GL among equals.
+fn rank(s: &AdapterSummary) -> (u8, u8) {
+    let kind = match s.device_type {
+        wgpu::DeviceType::DiscreteGpu => 0,
+        wgpu::DeviceType::IntegratedGpu => 1,
+        wgpu::DeviceType::VirtualGpu => 2,
+        wgpu::DeviceType::Other => 3,
+        wgpu::DeviceType::Cpu => 4,
+    };
+    let backend = match s.backend {
+        wgpu::Backend::Vulkan | wgpu::Backend::Metal | wgpu::Backend::Dx12 => 0,
+        wgpu::Backend::Gl => 1,
+        _ => 2,
+    };
+    (kind, backend)
+}
+
+fn instance() -> wgpu::Instance {
+    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+    if std::env::var_os("WGPU_BACKEND").is_none() {
+        desc.backends = wgpu::Backends::VULKAN | wgpu::Backends::GL | wgpu::Backends::METAL | wgpu::Backends::DX12;
+    }
+    // Validation layers slow software adapters several-fold and are not installed on CI.
+    desc.flags = wgpu::InstanceFlags::empty();
+    wgpu::Instance::new(desc)
+}
+
+/// All adapters the instance sees, best first.
+pub fn list_adapters() -> Vec<AdapterSummary> {
+    let inst = instance();
+    let mut v: Vec<_> =
+        pollster::block_on(inst.enumerate_adapters(wgpu::Backends::all())).iter().map(summary).collect();
+    v.sort_by_key(rank);
+    v
+}
+
+/// Device, queue and the adapter they came from.
+pub struct GpuContext {
+    pub device: wgpu::Device,
+    pub queue: wgpu::Queue,
+    pub adapter: AdapterSummary,
+    pub limits: wgpu::Limits,
+}
+
+impl GpuContext {
+    /// Opens the preferred adapter (see the module docs).
+    pub fn new(req: &AdapterRequest) -> Result<Self, GpuError> {
+        let inst = instance();
+        let mut adapters = pollster::block_on(inst.enumerate_adapters(wgpu::Backends::all()));
+        if adapters.is_empty() {
+            let backends = std::env::var("WGPU_BACKEND").unwrap_or_else(|_| "vulkan, gl".into());
+            return Err(GpuError::NoAdapter { backends });
+        }
+        adapters.sort_by_key(|a| rank(&summary(a)));
+        let chosen = match &req.name {
+            None => adapters.swap_remove(0),
+            Some(want) => {
+                let w = want.to_lowercase();
+                match adapters.iter().position(|a| a.get_info().name.to_lowercase().contains(&w)) {
+                    Some(i) => adapters.swap_remove(i),
+                    None => {
+                        let available = adapters.iter().map(|a| a.get_info().name).collect::<Vec<_>>().join(", ");
+                        return Err(GpuError::NoMatch { wanted: want.clone(), available });
+                    }
+                }
+            }
+        };
+        let info = summary(&chosen);
+        // Ask for what the adapter has: scene batches want large storage buffers.
+        let limits = chosen.limits();
+        let desc = wgpu::DeviceDescriptor {
+            label: Some("feasibleflow"),
+            required_features: wgpu::Features::empty(),
+            required_limits: limits.clone(),
+            experimental_features: wgpu::ExperimentalFeatures::disabled(),
+            memory_hints: wgpu::MemoryHints::Performance,
+            trace: wgpu::Trace::Off,
+        };
+        let (device, queue) = pollster::block_on(chosen.request_device(&desc))
+            .map_err(|source| GpuError::Device { adapter: info.name.clone(), source })?;
+        Ok(Self { device, queue, adapter: info, limits })
+    }
+
+    /// Blocks until all submitted work is done.
+    pub fn wait(&self) -> Result<(), GpuError> {
+        self.device.poll(wgpu::PollType::wait_indefinitely())?;
+        Ok(())
+    }
+
+    /// A storage buffer holding `data` (read-only in shaders unless `writable`).
+    pub fn storage_buffer<T: bytemuck::Pod>(&self, label: &str, data: &[T], writable: bool) -> wgpu::Buffer {
+        use wgpu::util::DeviceExt;
+        let mut usage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST;
+        if writable {
+            usage |= wgpu::BufferUsages::COPY_SRC;
+        }
+        // Zero-sized bindings are invalid: keep at least one element's worth of bytes.
+        let bytes: &[u8] = bytemuck::cast_slice(data);
+        let padded;
+        let contents = if bytes.len() < 16 {
+            padded = {
+                let mut p = bytes.to_vec();
+                p.resize(16, 0);
+                p
+            };
+            &padded[..]
+        } else {
+            bytes
+        };
+        self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents, usage })
+    }
+
+    /// An uninitialised storage buffer of `len` elements of `T` that can be read back.
+    pub fn output_buffer<T: bytemuck::Pod>(&self, label: &str, len: usize) -> wgpu::Buffer {
+        let size = ((len * std::mem::size_of::<T>()).max(16) as u64).next_multiple_of(4);
+        self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some(label),
+            size,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        })
+    }
+
+    /// A uniform buffer holding one `T`.
+    pub fn uniform_buffer<T: bytemuck::Pod>(&self, label: &str, value: &T) -> wgpu::Buffer {
+        use wgpu::util::DeviceExt;
+        self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some(label),
+            contents: bytemuck::bytes_of(value),
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+        })
+    }
+
+    /// Copies the first `len` elements of `src` back to the host (one submit and one wait).
+    pub fn read_buffer<T: bytemuck::Pod>(&self, src: &wgpu::Buffer, len: usize) -> Result<Vec<T>, GpuError> {
+        let size = (len * std::mem::size_of::<T>()) as u64;
+        if size == 0 {
+            return Ok(Vec::new());
+        }
+        let staging = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("readback") });
+        enc.copy_buffer_to_buffer(src, 0, &staging, 0, size);
+        self.queue.submit([enc.finish()]);
+        self.map_and_read(&staging, len)
+    }
+
+    fn map_and_read<T: bytemuck::Pod>(&self, staging: &wgpu::Buffer, len: usize) -> Result<Vec<T>, GpuError> {
+        let slice = staging.slice(..);
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        self.wait()?;
+        rx.recv().expect("map callback runs during wait")?;
+        let view = slice.get_mapped_range().map_err(|e| GpuError::MapRange(e.to_string()))?;
+        let out = bytemuck::cast_slice::<u8, T>(&view[..]).to_vec();
+        drop(view);
+        staging.unmap();
+        debug_assert_eq!(out.len(), len);
+        Ok(out)
+    }
+}

@@ -1,0 +1,8 @@
+//! GPU plumbing under every other module: adapter choice, buffers, pipelines, the shader list.
+
+pub mod context;
+pub mod kernel;
+pub mod shaders;
+
+pub use context::{AdapterRequest, AdapterSummary, GpuContext, GpuError, list_adapters};
+pub use kernel::{Binding, Kernel, grid_2d};

@@ -1,0 +1,13 @@
+//! FeasibleFlow on wgpu.
+//!
+//! Data flow, one direction: `scene` (samples, MCAP sets, generator, import) → `feasibility`
+//! (queries and exact clearance labels) → `render` (field images); `geometry` and `gpu` sit
+//! under all of them.
+
+pub mod cli;
+pub mod feasibility;
+pub mod geometry;
+pub mod gpu;
+pub mod render;
+pub mod scene;
+pub mod util;

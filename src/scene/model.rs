@@ -1,0 +1,227 @@
+//! The scene model: one sample is one ego at t = 0 with everything in its ego frame.
+//!
+//! Frame: origin at the ego rear axle at t = 0, x forward, y left, heading counter-clockwise
+//! from x; metres, radians, seconds. Time: 10 Hz frames from -2.0 s to +4.0 s, so frame
+//! `T0 + k` is t = 0.1·k s. Plan step τ ∈ 0..=8 is t = 0.5·τ s, frame `T0 + 5τ`.
+//! Field names here are the MCAP message's field names (`docs/FORMAT.md`).
+
+use serde::{Deserialize, Serialize};
+
+/// Log rate.
+pub const HZ: f64 = 10.0;
+/// Frames before t = 0 (2 s of history).
+pub const HISTORY_FRAMES: usize = 20;
+/// Frames after t = 0 (4 s of future).
+pub const FUTURE_FRAMES: usize = 40;
+/// Frames per sample: -2.0 s ..= +4.0 s.
+pub const NUM_FRAMES: usize = HISTORY_FRAMES + 1 + FUTURE_FRAMES;
+/// Index of t = 0.
+pub const T0: usize = HISTORY_FRAMES;
+/// Plan poses (steps 1..=8, 2 Hz).
+pub const PLAN_STEPS: usize = 8;
+/// Label steps 0..=8 (step 0 is t = 0).
+pub const LABEL_STEPS: usize = PLAN_STEPS + 1;
+/// Frames between plan steps.
+pub const FRAMES_PER_STEP: usize = 5;
+
+/// Frame index of plan/label step `step` (0..=8).
+pub const fn frame_of_step(step: usize) -> usize {
+    T0 + FRAMES_PER_STEP * step
+}
+
+/// The ego vehicle (NAVSIM's Pacifica), rear-axle referenced.
+pub mod ego {
+    pub const WIDTH: f64 = 2.297;
+    pub const REAR_AXLE_TO_FRONT: f64 = 4.049;
+    pub const REAR_AXLE_TO_REAR: f64 = 1.127;
+    pub const LENGTH: f64 = REAR_AXLE_TO_FRONT + REAR_AXLE_TO_REAR;
+    pub const WHEELBASE: f64 = 3.089;
+    /// Distance from the rear axle forward to the footprint's centre.
+    pub const CENTER_OFFSET: f64 = (REAR_AXLE_TO_FRONT - REAR_AXLE_TO_REAR) / 2.0;
+}
+
+/// A planar pose: position and heading.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Pose {
+    pub x: f64,
+    pub y: f64,
+    pub heading: f64,
+}
+
+impl Pose {
+    pub const fn new(x: f64, y: f64, heading: f64) -> Self {
+        Self { x, y, heading }
+    }
+    pub fn is_finite(&self) -> bool {
+        self.x.is_finite() && self.y.is_finite() && self.heading.is_finite()
+    }
+}
+
+pub type Point = [f64; 2];
+
+/// The other end of a lane adjacency.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LaneLink {
+    pub id: u64,
+    /// True when the neighbour is driven in the same direction as this lane.
+    pub same_direction: bool,
+}
+
+/// One lane. Points run in the driving direction; `left`/`right` are seen in that direction.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Lane {
+    pub id: u64,
+    pub centerline: Vec<Point>,
+    pub left_boundary: Vec<Point>,
+    pub right_boundary: Vec<Point>,
+    /// m/s.
+    pub speed_limit: f64,
+    pub successors: Vec<u64>,
+    pub predecessors: Vec<u64>,
+    pub left_neighbor: Option<LaneLink>,
+    pub right_neighbor: Option<LaneLink>,
+    /// True for lanes inside an intersection (connectors).
+    #[serde(default)]
+    pub in_intersection: bool,
+}
+
+/// A simple polygon with holes. The exterior is counter-clockwise, holes clockwise.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Polygon {
+    pub exterior: Vec<Point>,
+    #[serde(default)]
+    pub holes: Vec<Vec<Point>>,
+}
+
+/// The map around the ego.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Map {
+    pub lanes: Vec<Lane>,
+    /// The drivable region as the union already taken: polygons that neither overlap nor share
+    /// edges, so every polygon edge is a true boundary of the drivable region.
+    pub drivable: Vec<Polygon>,
+    /// Lane ids of the ego's route, in order.
+    pub route: Vec<u64>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AgentClass {
+    Vehicle,
+    Pedestrian,
+    Cyclist,
+    StaticObject,
+}
+
+/// An agent's box at one frame. `pose` is the box centre; velocity is in the ego frame.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct AgentState {
+    pub present: bool,
+    pub pose: Pose,
+    pub vx: f64,
+    pub vy: f64,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Agent {
+    pub id: u64,
+    pub class: AgentClass,
+    pub length: f64,
+    pub width: f64,
+    /// `NUM_FRAMES` states, frame `T0` at t = 0.
+    pub states: Vec<AgentState>,
+}
+
+impl Agent {
+    pub fn at(&self, frame: usize) -> Option<&AgentState> {
+        self.states.get(frame).filter(|s| s.present)
+    }
+}
+
+/// The logged ego at one frame (rear axle).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct EgoState {
+    pub pose: Pose,
+    /// Signed speed along the heading, m/s.
+    pub speed: f64,
+    /// Longitudinal acceleration, m/s².
+    pub acceleration: f64,
+}
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DrivingCommand {
+    Left,
+    #[default]
+    Straight,
+    Right,
+    Unknown,
+}
+
+/// One training/evaluation sample.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Sample {
+    /// Unique within a set, e.g. `synth-000042` or `USA_US101-1_1_T-1/v123/t4.0`.
+    pub token: String,
+    pub map: Map,
+    pub agents: Vec<Agent>,
+    /// `NUM_FRAMES` ego states; `ego[T0].pose` is the origin.
+    pub ego: Vec<EgoState>,
+    pub command: DrivingCommand,
+}
+
+/// What a malformed sample breaks.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum SampleError {
+    #[error("sample '{0}': expected {NUM_FRAMES} ego states, found {1}")]
+    EgoFrames(String, usize),
+    #[error("sample '{0}': agent {1} has {2} states, expected {NUM_FRAMES}")]
+    AgentFrames(String, u64, usize),
+    #[error("sample '{0}': non-finite value in {1}")]
+    NonFinite(String, String),
+    #[error("sample '{0}': agent {1} has a non-positive size")]
+    AgentSize(String, u64),
+}
+
+impl Sample {
+    /// Checks the shape and finiteness invariants every consumer relies on.
+    pub fn validate(&self) -> Result<(), SampleError> {
+        let t = || self.token.clone();
+        if self.ego.len() != NUM_FRAMES {
+            return Err(SampleError::EgoFrames(t(), self.ego.len()));
+        }
+        for e in &self.ego {
+            if !(e.pose.is_finite() && e.speed.is_finite() && e.acceleration.is_finite()) {
+                return Err(SampleError::NonFinite(t(), "ego".into()));
+            }
+        }
+        for a in &self.agents {
+            if a.states.len() != NUM_FRAMES {
+                return Err(SampleError::AgentFrames(t(), a.id, a.states.len()));
+            }
+            if !(a.length > 0.0 && a.width > 0.0) {
+                return Err(SampleError::AgentSize(t(), a.id));
+            }
+            if a.states.iter().any(|s| s.present && !(s.pose.is_finite() && s.vx.is_finite() && s.vy.is_finite())) {
+                return Err(SampleError::NonFinite(t(), format!("agent {}", a.id)));
+            }
+        }
+        let finite_pts = |p: &[Point]| p.iter().all(|q| q[0].is_finite() && q[1].is_finite());
+        for l in &self.map.lanes {
+            if !(finite_pts(&l.centerline) && finite_pts(&l.left_boundary) && finite_pts(&l.right_boundary)) {
+                return Err(SampleError::NonFinite(t(), format!("lane {}", l.id)));
+            }
+        }
+        for p in &self.map.drivable {
+            if !(finite_pts(&p.exterior) && p.holes.iter().all(|h| finite_pts(h))) {
+                return Err(SampleError::NonFinite(t(), "drivable region".into()));
+            }
+        }
+        Ok(())
+    }
+
+    /// The expert plan: logged ego poses at steps 1..=8.
+    pub fn expert_plan(&self) -> [Pose; PLAN_STEPS] {
+        std::array::from_fn(|i| self.ego[frame_of_step(i + 1)].pose)
+    }
+}

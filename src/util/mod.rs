@@ -1,0 +1,7 @@
+//! Small shared pieces: seeded randomness, atomic file output, CSV helpers.
+
+pub mod atomic;
+pub mod rng;
+
+pub use atomic::AtomicFile;
+pub use rng::Rng;
