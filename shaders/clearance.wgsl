@@ -1,3 +1,294 @@
-// placeholder
-@compute @workgroup_size(64)
-fn main() {}
+// Footprint clearance for batched feasibility queries, many scenes in one dispatch.
+//
+// For query q = (x, y, heading) at label step s of scene k, the clearance is the distance from
+// the solid ego footprint P(q) to the nearest constraint at that step: the drivable-region
+// boundary, and every agent or static box present at step s. It is 0 when P(q) touches or
+// overlaps one, or when P(q) lies outside the drivable region, and it saturates at
+// `params.cap` (labels never need more). CPU reference: src/feasibility/cpu.rs (parry2d).
+//
+// Culling: each scene's boundary segments are binned in a uniform grid (CSR: `cells` holds
+// start, count, and whether the cell's reference point is drivable). The inside test casts a
+// segment from the footprint centre to its cell's reference point and flips that point's
+// status once per boundary crossing; only the cell's own segments can cross it. Boxes are
+// culled by bounding circles.
+//
+// Shapes: scenes[K], step_boxes[K * 9] (start, count), boxes[*], cells[*], cell_segs[*],
+// segments[*], queries[Q] -> clearance_out[Q]. Entry points: `clearance`, one thread per query;
+// `field`, one thread per pixel of a batch of field images (queries[i] names image i).
+
+const WG: u32 = 64u;
+const LABEL_STEPS: u32 = 9u;
+// Candidate reference points of a cell, in cell units; the host picks one that is well clear of
+// every boundary segment in the cell (src/feasibility/grid.rs REF_OFFSETS, same order).
+var<private> REF_OFFSETS: array<vec2<f32>, 8> = array<vec2<f32>, 8>(
+    vec2<f32>(0.5731, 0.4581), vec2<f32>(0.3129, 0.6877), vec2<f32>(0.7213, 0.2671), vec2<f32>(0.2437, 0.2293),
+    vec2<f32>(0.7789, 0.7519), vec2<f32>(0.4417, 0.8803), vec2<f32>(0.8911, 0.5233), vec2<f32>(0.1343, 0.4897),
+);
+
+struct Params {
+    num_queries: u32,
+    cap: f32,
+    half_length: f32,
+    half_width: f32,
+    // Rear axle to footprint centre, along the heading.
+    center_offset: f32,
+    radius: f32,
+    // Field images only: grid size, window lower-left corner, pixel size, heading mode.
+    resolution: u32,
+    window_x0: f32,
+    window_y0: f32,
+    pixel_size: f32,
+    lane_heading: u32,
+    _pad0: u32,
+};
+
+struct SceneHeader {
+    origin: vec2<f32>,
+    cell_size: f32,
+    nx: u32,
+    ny: u32,
+    cell_base: u32,
+    // 0 when the scene has no drivable region: everything is off-road.
+    has_region: u32,
+    _pad: u32,
+};
+
+struct Box {
+    // centre x, centre y, cos heading, sin heading
+    pose: vec4<f32>,
+    // half length, half width, bounding radius, unused
+    size: vec4<f32>,
+};
+
+struct Query {
+    x: f32,
+    y: f32,
+    heading: f32,
+    // scene index << 4 | step
+    scene_step: u32,
+};
+
+@group(0) @binding(0) var<uniform> params: Params;
+@group(0) @binding(1) var<storage, read> scenes: array<SceneHeader>;
+@group(0) @binding(2) var<storage, read> step_boxes: array<vec2<u32>>;
+@group(0) @binding(3) var<storage, read> boxes: array<Box>;
+@group(0) @binding(4) var<storage, read> cells: array<vec4<u32>>;
+@group(0) @binding(5) var<storage, read> cell_segs: array<u32>;
+@group(0) @binding(6) var<storage, read> segments: array<vec4<f32>>;
+@group(0) @binding(7) var<storage, read> queries: array<Query>;
+@group(0) @binding(8) var<storage, read_write> clearance_out: array<f32>;
+@group(0) @binding(9) var<storage, read> pixel_headings: array<f32>;
+
+// Distance from point p to the axis-aligned box [-h, h] (0 inside).
+fn distance_point_aabb(p: vec2<f32>, h: vec2<f32>) -> f32 {
+    return length(max(abs(p) - h, vec2<f32>(0.0)));
+}
+
+fn distance_point_segment(p: vec2<f32>, a: vec2<f32>, b: vec2<f32>) -> f32 {
+    let ab = b - a;
+    let l2 = dot(ab, ab);
+    var t = 0.0;
+    if (l2 > 0.0) {
+        t = clamp(dot(p - a, ab) / l2, 0.0, 1.0);
+    }
+    return length(p - (a + t * ab));
+}
+
+// True when segment a-b meets the box [-h, h] (Liang-Barsky clipping).
+fn intersect_segment_aabb(a: vec2<f32>, b: vec2<f32>, h: vec2<f32>) -> bool {
+    let d = b - a;
+    var t0 = 0.0;
+    var t1 = 1.0;
+    for (var k = 0u; k < 2u; k++) {
+        if (abs(d[k]) < 1e-12) {
+            if (abs(a[k]) > h[k]) {
+                return false;
+            }
+        } else {
+            let inv = 1.0 / d[k];
+            var ta = (-h[k] - a[k]) * inv;
+            var tb = (h[k] - a[k]) * inv;
+            if (ta > tb) {
+                let tmp = ta;
+                ta = tb;
+                tb = tmp;
+            }
+            t0 = max(t0, ta);
+            t1 = min(t1, tb);
+            if (t0 > t1) {
+                return false;
+            }
+        }
+    }
+    return true;
+}
+
+// Distance from the solid box [-h, h] to segment a-b, both in the box's frame.
+fn distance_aabb_segment(a: vec2<f32>, b: vec2<f32>, h: vec2<f32>) -> f32 {
+    if (intersect_segment_aabb(a, b, h)) {
+        return 0.0;
+    }
+    var d = min(distance_point_aabb(a, h), distance_point_aabb(b, h));
+    d = min(d, distance_point_segment(vec2<f32>(h.x, h.y), a, b));
+    d = min(d, distance_point_segment(vec2<f32>(-h.x, h.y), a, b));
+    d = min(d, distance_point_segment(vec2<f32>(-h.x, -h.y), a, b));
+    d = min(d, distance_point_segment(vec2<f32>(h.x, -h.y), a, b));
+    return d;
+}
+
+// World point into the frame of a box at `c` with heading (cs.x = cos, cs.y = sin).
+fn to_local(p: vec2<f32>, c: vec2<f32>, cs: vec2<f32>) -> vec2<f32> {
+    let d = p - c;
+    return vec2<f32>(cs.x * d.x + cs.y * d.y, -cs.y * d.x + cs.x * d.y);
+}
+
+fn corner(c: vec2<f32>, cs: vec2<f32>, u: f32, v: f32) -> vec2<f32> {
+    return c + vec2<f32>(cs.x * u - cs.y * v, cs.y * u + cs.x * v);
+}
+
+// Distance between two solid oriented boxes (0 on contact or overlap): separated convex
+// polygons are nearest at a vertex of one of them, and they overlap exactly when a vertex of
+// one is inside the other or an edge of one crosses the other.
+fn distance_obb_obb(ca: vec2<f32>, csa: vec2<f32>, ha: vec2<f32>, cb: vec2<f32>, csb: vec2<f32>, hb: vec2<f32>) -> f32 {
+    var pa: array<vec2<f32>, 4>;
+    var pb: array<vec2<f32>, 4>;
+    pa[0] = corner(ca, csa, ha.x, ha.y);
+    pa[1] = corner(ca, csa, -ha.x, ha.y);
+    pa[2] = corner(ca, csa, -ha.x, -ha.y);
+    pa[3] = corner(ca, csa, ha.x, -ha.y);
+    pb[0] = corner(cb, csb, hb.x, hb.y);
+    pb[1] = corner(cb, csb, -hb.x, hb.y);
+    pb[2] = corner(cb, csb, -hb.x, -hb.y);
+    pb[3] = corner(cb, csb, hb.x, -hb.y);
+    var d = 1e30;
+    for (var i = 0u; i < 4u; i++) {
+        // Edges of B against box A, in A's frame, and edges of A against box B.
+        let b0 = to_local(pb[i], ca, csa);
+        let b1 = to_local(pb[(i + 1u) % 4u], ca, csa);
+        d = min(d, distance_aabb_segment(b0, b1, ha));
+        let a0 = to_local(pa[i], cb, csb);
+        let a1 = to_local(pa[(i + 1u) % 4u], cb, csb);
+        d = min(d, distance_aabb_segment(a0, a1, hb));
+    }
+    return d;
+}
+
+fn orient(a: vec2<f32>, b: vec2<f32>, c: vec2<f32>) -> f32 {
+    return (b.x - a.x) * (c.y - a.y) - (b.y - a.y) * (c.x - a.x);
+}
+
+// Whether segment p-r crosses boundary segment a-b (half-open at a-b's end points so a
+// crossing through a shared vertex counts once).
+fn crosses(p: vec2<f32>, r: vec2<f32>, a: vec2<f32>, b: vec2<f32>) -> bool {
+    let sa = orient(p, r, a) > 0.0;
+    let sb = orient(p, r, b) > 0.0;
+    if (sa == sb) {
+        return false;
+    }
+    let op = orient(a, b, p);
+    let or = orient(a, b, r);
+    return (op > 0.0) != (or > 0.0);
+}
+
+// Clearance of the footprint with its rear axle at (x, y, heading), scene `k`, label step `step`.
+fn clearance_of(k: u32, step: u32, x: f32, y: f32, heading: f32) -> f32 {
+    let scene = scenes[k];
+    let cap = params.cap;
+    let cs = vec2<f32>(cos(heading), sin(heading));
+    let c = vec2<f32>(x, y) + params.center_offset * cs;
+    let h = vec2<f32>(params.half_length, params.half_width);
+
+    // Drivable region: the footprint centre must be inside, found by parity from the cell's
+    // reference point.
+    if (scene.has_region == 0u) {
+        return 0.0;
+    }
+    let g = (c - scene.origin) / scene.cell_size;
+    if (g.x < 0.0 || g.y < 0.0 || g.x >= f32(scene.nx) || g.y >= f32(scene.ny)) {
+        return 0.0;
+    }
+    let gx = u32(g.x);
+    let gy = u32(g.y);
+    let home = cells[scene.cell_base + gy * scene.nx + gx];
+    var inside = (home.z & 1u) == 1u;
+    let ref_point = scene.origin + scene.cell_size * (vec2<f32>(f32(gx), f32(gy)) + REF_OFFSETS[home.z >> 1u]);
+    for (var i = 0u; i < home.y; i++) {
+        let s = segments[cell_segs[home.x + i]];
+        if (crosses(c, ref_point, s.xy, s.zw)) {
+            inside = !inside;
+        }
+    }
+    if (!inside) {
+        return 0.0;
+    }
+
+    var d = cap;
+    // Boundary segments in the cells that the search disc (footprint radius + cap) touches.
+    let reach = params.radius + cap;
+    let lo = max(vec2<i32>(floor((c - reach - scene.origin) / scene.cell_size)), vec2<i32>(0));
+    let hi = min(vec2<i32>(floor((c + reach - scene.origin) / scene.cell_size)), vec2<i32>(i32(scene.nx) - 1, i32(scene.ny) - 1));
+    for (var cy = lo.y; cy <= hi.y; cy++) {
+        for (var cx = lo.x; cx <= hi.x; cx++) {
+            let cell = cells[scene.cell_base + u32(cy) * scene.nx + u32(cx)];
+            for (var i = 0u; i < cell.y; i++) {
+                let s = segments[cell_segs[cell.x + i]];
+                // The footprint lies within `radius` of its centre: a segment that far beyond
+                // the best distance so far cannot improve it.
+                if (distance_point_segment(c, s.xy, s.zw) - params.radius >= d) {
+                    continue;
+                }
+                d = min(d, distance_aabb_segment(to_local(s.xy, c, cs), to_local(s.zw, c, cs), h));
+            }
+        }
+    }
+
+    let range = step_boxes[k * LABEL_STEPS + step];
+    for (var i = 0u; i < range.y; i++) {
+        let b = boxes[range.x + i];
+        if (length(b.pose.xy - c) - params.radius - b.size.z >= d) {
+            continue;
+        }
+        d = min(d, distance_obb_obb(c, cs, h, b.pose.xy, b.pose.zw, b.size.xy));
+    }
+    return max(d, 0.0);
+}
+
+fn thread_index(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
+    return gid.x + gid.y * nwg.x * WG;
+}
+
+// One thread per listed query.
+@compute @workgroup_size(WG)
+fn clearance(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let qi = thread_index(gid, nwg);
+    if (qi >= params.num_queries) {
+        return;
+    }
+    let q = queries[qi];
+    clearance_out[qi] = clearance_of(q.scene_step >> 4u, q.scene_step & 15u, q.x, q.y, q.heading);
+}
+
+// One thread per pixel of a field image: image i is (scene, step) = images[i], pixel p of a
+// resolution x resolution grid over the window; heading from `pixel_headings` (one image's worth
+// per scene) or the ego heading 0.
+@compute @workgroup_size(WG)
+fn field(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let ti = thread_index(gid, nwg);
+    let per_image = params.resolution * params.resolution;
+    if (ti >= params.num_queries) {
+        return;
+    }
+    let image = ti / per_image;
+    let p = ti % per_image;
+    let row = p / params.resolution;
+    let col = p % params.resolution;
+    let info = queries[image];
+    // Row 0 is the top of the image: +y is left of the ego, drawn up.
+    let x = params.window_x0 + (f32(col) + 0.5) * params.pixel_size;
+    let y = params.window_y0 + (f32(params.resolution - 1u - row) + 0.5) * params.pixel_size;
+    var heading = 0.0;
+    if (params.lane_heading != 0u) {
+        heading = pixel_headings[(info.scene_step >> 4u) * per_image + p];
+    }
+    clearance_out[ti] = clearance_of(info.scene_step >> 4u, info.scene_step & 15u, x, y, heading);
+}

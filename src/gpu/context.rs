@@ -94,21 +94,34 @@ fn rank(s: &AdapterSummary) -> (u8, u8) {
     (kind, backend)
 }
 
-fn instance() -> wgpu::Instance {
+fn instance(backends: Option<wgpu::Backends>) -> wgpu::Instance {
     let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
     if std::env::var_os("WGPU_BACKEND").is_none() {
-        desc.backends = wgpu::Backends::VULKAN | wgpu::Backends::GL | wgpu::Backends::METAL | wgpu::Backends::DX12;
+        if let Some(b) = backends {
+            desc.backends = b;
+        }
     }
     // Validation layers slow software adapters several-fold and are not installed on CI.
     desc.flags = wgpu::InstanceFlags::empty();
     wgpu::Instance::new(desc)
 }
 
-/// All adapters the instance sees, best first.
+/// Adapters, native APIs first; GL (whose EGL probing is slow and noisy) only when they have none
+/// or `WGPU_BACKEND` asks for it.
+fn adapters() -> Vec<wgpu::Adapter> {
+    let native = wgpu::Backends::VULKAN | wgpu::Backends::METAL | wgpu::Backends::DX12;
+    let found = pollster::block_on(instance(Some(native)).enumerate_adapters(wgpu::Backends::all()));
+    if !found.is_empty() {
+        return found;
+    }
+    pollster::block_on(instance(Some(wgpu::Backends::GL)).enumerate_adapters(wgpu::Backends::all()))
+}
+
+/// All adapters every backend sees, best first.
 pub fn list_adapters() -> Vec<AdapterSummary> {
-    let inst = instance();
+    let all = wgpu::Backends::VULKAN | wgpu::Backends::METAL | wgpu::Backends::DX12 | wgpu::Backends::GL;
     let mut v: Vec<_> =
-        pollster::block_on(inst.enumerate_adapters(wgpu::Backends::all())).iter().map(summary).collect();
+        pollster::block_on(instance(Some(all)).enumerate_adapters(wgpu::Backends::all())).iter().map(summary).collect();
     v.sort_by_key(rank);
     v
 }
@@ -124,8 +137,7 @@ pub struct GpuContext {
 impl GpuContext {
     /// Opens the preferred adapter (see the module docs).
     pub fn new(req: &AdapterRequest) -> Result<Self, GpuError> {
-        let inst = instance();
-        let mut adapters = pollster::block_on(inst.enumerate_adapters(wgpu::Backends::all()));
+        let mut adapters = adapters();
         if adapters.is_empty() {
             let backends = std::env::var("WGPU_BACKEND").unwrap_or_else(|_| "vulkan, gl".into());
             return Err(GpuError::NoAdapter { backends });
@@ -173,13 +185,13 @@ impl GpuContext {
         if writable {
             usage |= wgpu::BufferUsages::COPY_SRC;
         }
-        // Zero-sized bindings are invalid: keep at least one element's worth of bytes.
+        // Zero-sized bindings are invalid: keep at least one element of the largest struct.
         let bytes: &[u8] = bytemuck::cast_slice(data);
         let padded;
-        let contents = if bytes.len() < 16 {
+        let contents = if bytes.len() < 64 {
             padded = {
                 let mut p = bytes.to_vec();
-                p.resize(16, 0);
+                p.resize(64, 0);
                 p
             };
             &padded[..]
