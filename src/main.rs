@@ -16,12 +16,18 @@ struct Cli {
 enum Command {
     /// List the GPU adapters and show the chosen one with its limits.
     Info(cli::info::Args),
+    /// Exact clearance and feasibility class (0..4) for query poses of a scene set.
+    Label(cli::label::Args),
+    /// PNG images of the exact feasibility field of every scene and step.
+    Render(cli::render::Args),
 }
 
 fn main() {
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Info(a) => cli::info::run(a),
+        Command::Label(a) => cli::label::run(a),
+        Command::Render(a) => cli::render::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e}");

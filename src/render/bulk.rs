@@ -1,0 +1,163 @@
+//! Renders a stream of scenes: the GPU evaluates the field of a batch of (scene, step) images
+//! while a second thread draws and encodes the previous batch. Memory holds two batches.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::mpsc;
+
+use super::View;
+use super::canvas::Canvas;
+use super::field::{draw, lane_headings};
+use crate::feasibility::gpu::ClearanceKernel;
+use crate::feasibility::grid::PackedScenes;
+use crate::feasibility::{INFLATION_RADII, SceneGeometry};
+use crate::gpu::GpuContext;
+use crate::scene::Sample;
+use crate::util::AtomicFile;
+
+/// Pixels (threads) per GPU batch: bounds memory at ~16 MB of clearances per batch.
+pub const PIXELS_PER_BATCH: usize = 1 << 22;
+/// Classes need clearance only up to the largest radius; a hair above keeps class 4 exact.
+pub const RENDER_CAP: f32 = INFLATION_RADII[3] + 0.25;
+
+#[derive(Clone, Debug)]
+pub struct RenderOptions {
+    pub steps: Vec<u8>,
+    pub view: View,
+    pub lane_heading: bool,
+    /// One image per scene with the steps side by side, instead of one per step.
+    pub strip: bool,
+    pub out_dir: PathBuf,
+}
+
+struct Batch {
+    first_index: usize,
+    samples: Vec<Sample>,
+    clearance: Vec<f32>,
+}
+
+fn file_name(dir: &Path, index: usize, token: &str, what: &str) -> PathBuf {
+    let safe: String =
+        token.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' }).collect();
+    dir.join(format!("{index:06}_{safe}_{what}.png"))
+}
+
+fn write_batch(b: &Batch, opts: &RenderOptions) -> std::io::Result<usize> {
+    let per_image = (opts.view.window.resolution as usize).pow(2);
+    let mut written = 0;
+    for (k, sample) in b.samples.iter().enumerate() {
+        let index = b.first_index + k;
+        let images: Vec<Canvas> = opts
+            .steps
+            .iter()
+            .enumerate()
+            .map(|(j, &step)| {
+                let at = (k * opts.steps.len() + j) * per_image;
+                draw(sample, step as usize, &b.clearance[at..at + per_image], &opts.view)
+            })
+            .collect();
+        if opts.strip {
+            let res = opts.view.window.resolution as usize;
+            let mut strip = Canvas::new(res * images.len(), res, [0, 0, 0]);
+            for (j, img) in images.iter().enumerate() {
+                strip.blit(img, j * res, 0);
+            }
+            strip.save_png(&file_name(&opts.out_dir, index, &sample.token, "strip"))?;
+            written += 1;
+        } else {
+            for (img, step) in images.iter().zip(&opts.steps) {
+                img.save_png(&file_name(&opts.out_dir, index, &sample.token, &format!("s{step}")))?;
+                written += 1;
+            }
+        }
+    }
+    Ok(written)
+}
+
+/// What a run produced.
+#[derive(Clone, Debug, Default)]
+pub struct RenderStats {
+    pub scenes: usize,
+    pub images: usize,
+}
+
+/// Renders every sample of `samples` into `opts.out_dir`; `on_scene` is called after each
+/// batch's scenes are queued (for progress).
+pub fn render_set<E>(
+    ctx: &GpuContext,
+    kernel: &ClearanceKernel,
+    samples: impl Iterator<Item = Result<Sample, E>>,
+    opts: &RenderOptions,
+    mut on_batch: impl FnMut(usize),
+) -> Result<RenderStats, String>
+where
+    E: std::fmt::Display,
+{
+    let res = opts.view.window.resolution as usize;
+    let per_scene = res * res * opts.steps.len();
+    let scenes_per_batch = (PIXELS_PER_BATCH / per_scene.max(1)).max(1);
+    let mut stats = RenderStats::default();
+    let mut tokens: Vec<String> = Vec::new();
+    std::thread::scope(|scope| -> Result<(), String> {
+        let (tx, rx) = mpsc::sync_channel::<Batch>(1);
+        let writer = scope.spawn(move || -> std::io::Result<usize> {
+            let mut n = 0;
+            for b in rx {
+                n += write_batch(&b, opts)?;
+            }
+            Ok(n)
+        });
+        let mut pending: Vec<Sample> = Vec::new();
+        let mut first_index = 0;
+        let mut send = |pending: &mut Vec<Sample>, first_index: &mut usize| -> Result<(), String> {
+            if pending.is_empty() {
+                return Ok(());
+            }
+            let mut packed = PackedScenes::default();
+            let mut images = Vec::new();
+            let mut headings = Vec::new();
+            for s in pending.iter() {
+                let k = packed.push(&SceneGeometry::new(s));
+                images.extend(opts.steps.iter().map(|&st| (k, st)));
+                if opts.lane_heading {
+                    headings.extend(lane_headings(s, &opts.view));
+                }
+            }
+            let clearance = kernel
+                .fields(ctx, &packed, &images, opts.view.window, opts.lane_heading.then_some(&headings[..]), RENDER_CAP)
+                .map_err(|e| e.to_string())?;
+            let samples = std::mem::take(pending);
+            let n = samples.len();
+            tx.send(Batch { first_index: *first_index, samples, clearance })
+                .map_err(|_| "image writer stopped".to_string())?;
+            *first_index += n;
+            on_batch(n);
+            Ok(())
+        };
+        for s in samples {
+            let s = s.map_err(|e| e.to_string())?;
+            tokens.push(s.token.clone());
+            pending.push(s);
+            if pending.len() >= scenes_per_batch {
+                send(&mut pending, &mut first_index)?;
+            }
+        }
+        send(&mut pending, &mut first_index)?;
+        drop(send);
+        drop(tx);
+        stats.images = writer.join().map_err(|_| "image writer panicked".to_string())?.map_err(|e| e.to_string())?;
+        Ok(())
+    })?;
+    stats.scenes = tokens.len();
+    let mut index = AtomicFile::create(opts.out_dir.join("index.csv")).map_err(|e| e.to_string())?;
+    let mut write_index = || -> std::io::Result<()> {
+        writeln!(index, "index,token")?;
+        for (i, t) in tokens.iter().enumerate() {
+            writeln!(index, "{i},{t}")?;
+        }
+        Ok(())
+    };
+    write_index().map_err(|e| e.to_string())?;
+    index.commit().map_err(|e| e.to_string())?;
+    Ok(stats)
+}
