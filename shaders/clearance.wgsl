@@ -7,13 +7,13 @@
 // `params.cap` (labels never need more). CPU reference: src/feasibility/cpu.rs (parry2d).
 //
 // Culling: each scene's boundary segments are binned in a uniform grid (CSR: `cells` holds
-// start, count, and whether the cell's reference point is drivable). The inside test casts a
+// start, count, and which reference point the cell uses and whether it is drivable). The inside test casts a
 // segment from the footprint centre to its cell's reference point and flips that point's
 // status once per boundary crossing; only the cell's own segments can cross it. Boxes are
 // culled by bounding circles.
 //
-// Shapes: scenes[K], step_boxes[K * 9] (start, count), boxes[*], cells[*], cell_segs[*],
-// segments[*], queries[Q] -> clearance_out[Q]. Entry points: `clearance`, one thread per query;
+// Shapes: scenes[K], step_boxes[K * 9] (start, count), boxes[*], cells[*], cell_segments[*],
+// queries[Q] -> clearance_out[Q]. Entry points: `clearance`, one thread per query;
 // `field`, one thread per pixel of a batch of field images (queries[i] names image i).
 
 const WG: u32 = 64u;
@@ -73,11 +73,12 @@ struct Query {
 @group(0) @binding(2) var<storage, read> step_boxes: array<vec2<u32>>;
 @group(0) @binding(3) var<storage, read> boxes: array<Box>;
 @group(0) @binding(4) var<storage, read> cells: array<vec4<u32>>;
-@group(0) @binding(5) var<storage, read> cell_segs: array<u32>;
-@group(0) @binding(6) var<storage, read> segments: array<vec4<f32>>;
-@group(0) @binding(7) var<storage, read> queries: array<Query>;
-@group(0) @binding(8) var<storage, read_write> clearance_out: array<f32>;
-@group(0) @binding(9) var<storage, read> pixel_headings: array<f32>;
+// Boundary segments (ax, ay, bx, by) of every cell, cell by cell: a segment spanning several
+// cells is stored in each, which saves an indirection per segment visited.
+@group(0) @binding(5) var<storage, read> cell_segments: array<vec4<f32>>;
+@group(0) @binding(6) var<storage, read> queries: array<Query>;
+@group(0) @binding(7) var<storage, read_write> clearance_out: array<f32>;
+@group(0) @binding(8) var<storage, read> pixel_headings: array<f32>;
 
 // Distance from point p to the axis-aligned box [-h, h] (0 inside).
 fn distance_point_aabb(p: vec2<f32>, h: vec2<f32>) -> f32 {
@@ -94,46 +95,23 @@ fn distance_point_segment(p: vec2<f32>, a: vec2<f32>, b: vec2<f32>) -> f32 {
     return length(p - (a + t * ab));
 }
 
-// True when segment a-b meets the box [-h, h] (Liang-Barsky clipping).
-fn intersect_segment_aabb(a: vec2<f32>, b: vec2<f32>, h: vec2<f32>) -> bool {
-    let d = b - a;
-    var t0 = 0.0;
-    var t1 = 1.0;
-    for (var k = 0u; k < 2u; k++) {
-        if (abs(d[k]) < 1e-12) {
-            if (abs(a[k]) > h[k]) {
-                return false;
-            }
-        } else {
-            let inv = 1.0 / d[k];
-            var ta = (-h[k] - a[k]) * inv;
-            var tb = (h[k] - a[k]) * inv;
-            if (ta > tb) {
-                let tmp = ta;
-                ta = tb;
-                tb = tmp;
-            }
-            t0 = max(t0, ta);
-            t1 = min(t1, tb);
-            if (t0 > t1) {
-                return false;
-            }
-        }
-    }
-    return true;
-}
-
-// Distance from the solid box [-h, h] to segment a-b, both in the box's frame.
+// Distance from the solid box [-h, h] to segment a-b, both in the box's frame. They meet
+// unless one of three axes separates them (x, y, the segment's normal). Apart, they are
+// nearest at an end point against the box or at the box corner that lies farthest toward the
+// segment's line against the segment.
 fn distance_aabb_segment(a: vec2<f32>, b: vec2<f32>, h: vec2<f32>) -> f32 {
-    if (intersect_segment_aabb(a, b, h)) {
+    let m = 0.5 * (a + b);
+    let e = 0.5 * (b - a);
+    let ae = abs(e);
+    if (abs(m.x) <= h.x + ae.x && abs(m.y) <= h.y + ae.y && abs(m.x * e.y - m.y * e.x) <= h.x * ae.y + h.y * ae.x) {
         return 0.0;
     }
-    var d = min(distance_point_aabb(a, h), distance_point_aabb(b, h));
-    d = min(d, distance_point_segment(vec2<f32>(h.x, h.y), a, b));
-    d = min(d, distance_point_segment(vec2<f32>(-h.x, h.y), a, b));
-    d = min(d, distance_point_segment(vec2<f32>(-h.x, -h.y), a, b));
-    d = min(d, distance_point_segment(vec2<f32>(h.x, -h.y), a, b));
-    return d;
+    let n = vec2<f32>(-e.y, e.x);
+    // The line lies on the side of the centre that n·m says; the corner extreme that way.
+    let toward = select(-1.0, 1.0, dot(n, m) > 0.0);
+    let p = toward * select(vec2<f32>(-1.0), vec2<f32>(1.0), n > vec2<f32>(0.0)) * h;
+    let d = min(distance_point_aabb(a, h), distance_point_aabb(b, h));
+    return min(d, distance_point_segment(p, a, b));
 }
 
 // World point into the frame of a box at `c` with heading (cs.x = cos, cs.y = sin).
@@ -146,29 +124,36 @@ fn corner(c: vec2<f32>, cs: vec2<f32>, u: f32, v: f32) -> vec2<f32> {
     return c + vec2<f32>(cs.x * u - cs.y * v, cs.y * u + cs.x * v);
 }
 
-// Distance between two solid oriented boxes (0 on contact or overlap): separated convex
-// polygons are nearest at a vertex of one of them, and they overlap exactly when a vertex of
-// one is inside the other or an edge of one crosses the other.
+// True when the boxes (centre, cos/sin, half extents) overlap or touch: no separating axis
+// among the four edge normals.
+fn overlap_obb_obb(ca: vec2<f32>, csa: vec2<f32>, ha: vec2<f32>, cb: vec2<f32>, csb: vec2<f32>, hb: vec2<f32>) -> bool {
+    let d = cb - ca;
+    let ua = vec2<f32>(csa.x, csa.y);
+    let va = vec2<f32>(-csa.y, csa.x);
+    let ub = vec2<f32>(csb.x, csb.y);
+    let vb = vec2<f32>(-csb.y, csb.x);
+    let c = abs(dot(ua, ub));
+    let s = abs(dot(ua, vb));
+    // |dot| of the axes of A with those of B: (ua·ub, ua·vb) and (va·ub, va·vb) = (s, c).
+    if (abs(dot(d, ua)) > ha.x + hb.x * c + hb.y * s) { return false; }
+    if (abs(dot(d, va)) > ha.y + hb.x * s + hb.y * c) { return false; }
+    if (abs(dot(d, ub)) > hb.x + ha.x * c + ha.y * s) { return false; }
+    if (abs(dot(d, vb)) > hb.y + ha.x * s + ha.y * c) { return false; }
+    return true;
+}
+
+// Distance between two solid oriented boxes (0 on contact or overlap). Separated convex
+// polygons are nearest at a vertex of one of them, so eight point-box distances suffice.
 fn distance_obb_obb(ca: vec2<f32>, csa: vec2<f32>, ha: vec2<f32>, cb: vec2<f32>, csb: vec2<f32>, hb: vec2<f32>) -> f32 {
-    var pa: array<vec2<f32>, 4>;
-    var pb: array<vec2<f32>, 4>;
-    pa[0] = corner(ca, csa, ha.x, ha.y);
-    pa[1] = corner(ca, csa, -ha.x, ha.y);
-    pa[2] = corner(ca, csa, -ha.x, -ha.y);
-    pa[3] = corner(ca, csa, ha.x, -ha.y);
-    pb[0] = corner(cb, csb, hb.x, hb.y);
-    pb[1] = corner(cb, csb, -hb.x, hb.y);
-    pb[2] = corner(cb, csb, -hb.x, -hb.y);
-    pb[3] = corner(cb, csb, hb.x, -hb.y);
+    if (overlap_obb_obb(ca, csa, ha, cb, csb, hb)) {
+        return 0.0;
+    }
     var d = 1e30;
     for (var i = 0u; i < 4u; i++) {
-        // Edges of B against box A, in A's frame, and edges of A against box B.
-        let b0 = to_local(pb[i], ca, csa);
-        let b1 = to_local(pb[(i + 1u) % 4u], ca, csa);
-        d = min(d, distance_aabb_segment(b0, b1, ha));
-        let a0 = to_local(pa[i], cb, csb);
-        let a1 = to_local(pa[(i + 1u) % 4u], cb, csb);
-        d = min(d, distance_aabb_segment(a0, a1, hb));
+        let sx = select(-1.0, 1.0, i == 0u || i == 3u);
+        let sy = select(-1.0, 1.0, i < 2u);
+        d = min(d, distance_point_aabb(to_local(corner(cb, csb, sx * hb.x, sy * hb.y), ca, csa), ha));
+        d = min(d, distance_point_aabb(to_local(corner(ca, csa, sx * ha.x, sy * ha.y), cb, csb), hb));
     }
     return d;
 }
@@ -213,7 +198,7 @@ fn clearance_of(k: u32, step: u32, x: f32, y: f32, heading: f32) -> f32 {
     var inside = (home.z & 1u) == 1u;
     let ref_point = scene.origin + scene.cell_size * (vec2<f32>(f32(gx), f32(gy)) + REF_OFFSETS[home.z >> 1u]);
     for (var i = 0u; i < home.y; i++) {
-        let s = segments[cell_segs[home.x + i]];
+        let s = cell_segments[home.x + i];
         if (crosses(c, ref_point, s.xy, s.zw)) {
             inside = !inside;
         }
@@ -231,15 +216,19 @@ fn clearance_of(k: u32, step: u32, x: f32, y: f32, heading: f32) -> f32 {
         for (var cx = lo.x; cx <= hi.x; cx++) {
             let cell = cells[scene.cell_base + u32(cy) * scene.nx + u32(cx)];
             for (var i = 0u; i < cell.y; i++) {
-                let s = segments[cell_segs[cell.x + i]];
-                // The footprint lies within `radius` of its centre: a segment that far beyond
-                // the best distance so far cannot improve it.
-                if (distance_point_segment(c, s.xy, s.zw) - params.radius >= d) {
+                let s = cell_segments[cell.x + i];
+                // The footprint lies within `radius` of its centre: a segment whose bounding
+                // box is farther than radius + d along an axis cannot improve on d.
+                let r = params.radius + d;
+                if (min(s.x, s.z) > c.x + r || max(s.x, s.z) < c.x - r || min(s.y, s.w) > c.y + r || max(s.y, s.w) < c.y - r) {
                     continue;
                 }
                 d = min(d, distance_aabb_segment(to_local(s.xy, c, cs), to_local(s.zw, c, cs), h));
             }
         }
+    }
+    if (d == 0.0) {
+        return 0.0;
     }
 
     let range = step_boxes[k * LABEL_STEPS + step];

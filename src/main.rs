@@ -20,6 +20,8 @@ enum Command {
     Label(cli::label::Args),
     /// PNG images of the exact feasibility field of every scene and step.
     Render(cli::render::Args),
+    /// Speed benchmarks, one JSON line each (docs/BENCHMARKS.md).
+    Bench(cli::bench::Args),
 }
 
 fn main() {
@@ -28,6 +30,7 @@ fn main() {
         Command::Info(a) => cli::info::run(a),
         Command::Label(a) => cli::label::run(a),
         Command::Render(a) => cli::render::run(a),
+        Command::Bench(a) => cli::bench::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e}");

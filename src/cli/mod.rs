@@ -1,5 +1,8 @@
 //! The command-line front end: one module per subcommand, each with its own `Args` and `run`.
 
+pub mod bench;
+pub mod bench_clearance;
+pub mod bench_render;
 pub mod info;
 pub mod label;
 pub mod render;

@@ -1,15 +1,17 @@
 //! CPU reference of the clearance kernel, built on parry2d: the boundary polyline's BVH picks
-//! candidate segments, parry's intersection test and exact point projections give each
-//! footprint-segment and footprint-box distance (separated convex shapes are nearest at a
-//! vertex of one of them), and `geometry::Region` answers the inside test. It shares no code
-//! with the WGSL kernel, so agreement between the two means something.
+//! candidate segments; parry's closed-form segment-segment distance and point containment give
+//! exact footprint-segment and box-box distances (two solid convex polygons are apart by the
+//! least distance between their edges unless one holds a point of the other); and
+//! `geometry::Region` answers the inside test. It shares no code with the WGSL kernel, so
+//! agreement between the two means something.
 //!
-//! parry's GJK-based `query::distance` is not used for distances: on polylines it was seen
-//! 2 mm off, twice the acceptance bound.
+//! parry's GJK-based `query::distance` and `intersection_test` are not used: on polylines the
+//! distance was seen 2 mm off and the test reported contact 0.6 mm apart.
 
 use parry2d::bounding_volume::Aabb;
 use parry2d::math::{Pose as PPose, Vector};
-use parry2d::query::{PointQuery, intersection_test};
+use parry2d::query::PointQuery;
+use parry2d::query::details::distance_segment_segment;
 use parry2d::shape::{Cuboid, Polyline, Segment, Shape};
 
 use super::{CLEARANCE_CAP, Query, SceneGeometry};
@@ -25,47 +27,54 @@ pub struct CpuScene {
 struct Solid {
     pose: PPose,
     shape: Cuboid,
-    corners: [Vector; 4],
+    center: Vector,
+    radius: f32,
+    edges: [Segment; 4],
 }
 
 impl Solid {
     fn new(o: &Obb) -> Self {
-        let corners = o.corners().map(|c| Vector::new(c[0] as f32, c[1] as f32));
+        let c = o.corners().map(|c| Vector::new(c[0] as f32, c[1] as f32));
         Self {
             pose: PPose::new(Vector::new(o.cx as f32, o.cy as f32), o.heading as f32),
             shape: Cuboid::new(Vector::new(o.half_length as f32, o.half_width as f32)),
-            corners,
+            center: Vector::new(o.cx as f32, o.cy as f32),
+            radius: o.radius() as f32,
+            edges: std::array::from_fn(|i| Segment::new(c[i], c[(i + 1) % 4])),
         }
     }
 
+    /// Exact distance from this solid box to a segment: 0 when the box holds an end point,
+    /// else the least edge-segment distance (parry's closed form, 0 when they cross).
     fn distance_to_segment(&self, seg: &Segment) -> f32 {
-        if intersection_test(&self.pose, &self.shape, &PPose::IDENTITY, seg)
-            .expect("cuboid-segment is supported")
-            .intersecting
-        {
+        if self.shape.contains_point(&self.pose, seg.a) || self.edges.iter().any(|e| crosses(e, seg)) {
             return 0.0;
         }
-        let mut d = f32::INFINITY;
-        for p in [seg.a, seg.b] {
-            d = d.min(self.shape.distance_to_point(&self.pose, p, true));
-        }
-        for c in self.corners {
-            d = d.min(seg.distance_to_point(&PPose::IDENTITY, c, true));
-        }
-        d
+        self.edges.iter().map(|e| distance_segment_segment(&PPose::IDENTITY, e, seg)).fold(f32::INFINITY, f32::min)
     }
 
-    fn distance_to_solid(&self, other: &Solid) -> f32 {
-        if intersection_test(&self.pose, &self.shape, &other.pose, &other.shape)
-            .expect("cuboid-cuboid is supported")
-            .intersecting
+    /// Exact distance between two solid boxes, `d_max` when the bounding circles are farther.
+    fn distance_to_solid(&self, other: &Solid, d_max: f32) -> f32 {
+        if (self.center - other.center).length() - self.radius - other.radius >= d_max {
+            return d_max;
+        }
+        if self.shape.contains_point(&self.pose, other.edges[0].a)
+            || other.shape.contains_point(&other.pose, self.edges[0].a)
         {
             return 0.0;
         }
-        let a = self.corners.iter().map(|&c| other.shape.distance_to_point(&other.pose, c, true));
-        let b = other.corners.iter().map(|&c| self.shape.distance_to_point(&self.pose, c, true));
-        a.chain(b).fold(f32::INFINITY, f32::min)
+        other.edges.iter().map(|e| self.distance_to_segment(e)).fold(f32::INFINITY, f32::min)
     }
+}
+
+/// Whether two segments properly cross, by f64 orientation signs: parry's f32 closed form
+/// leaves a few micrometres between crossing segments a hundred metres long.
+fn crosses(p: &Segment, q: &Segment) -> bool {
+    let o = |a: Vector, b: Vector, c: Vector| {
+        let (a, b, c) = ([a.x as f64, a.y as f64], [b.x as f64, b.y as f64], [c.x as f64, c.y as f64]);
+        ((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])).signum()
+    };
+    o(p.a, p.b, q.a) * o(p.a, p.b, q.b) < 0.0 && o(q.a, q.b, p.a) * o(q.a, q.b, p.b) < 0.0
 }
 
 impl CpuScene {
@@ -101,7 +110,7 @@ impl CpuScene {
             if d == 0.0 {
                 break;
             }
-            d = d.min(me.distance_to_solid(&Solid::new(b)));
+            d = d.min(me.distance_to_solid(&Solid::new(b), d));
         }
         d.max(0.0)
     }

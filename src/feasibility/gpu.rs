@@ -76,9 +76,8 @@ pub struct ClearanceKernel {
     field: Kernel,
 }
 
-const BINDINGS: [Binding; 10] = [
+const BINDINGS: [Binding; 9] = [
     Binding::Uniform,
-    Binding::Read,
     Binding::Read,
     Binding::Read,
     Binding::Read,
@@ -88,6 +87,9 @@ const BINDINGS: [Binding; 10] = [
     Binding::ReadWrite,
     Binding::Read,
 ];
+
+/// Binding index of the clearance output.
+const OUTPUT: usize = 7;
 
 struct Uploaded {
     buffers: Vec<wgpu::Buffer>,
@@ -108,8 +110,7 @@ impl Uploaded {
             ctx.storage_buffer("step_boxes", &packed.step_boxes, false),
             ctx.storage_buffer("boxes", &packed.boxes, false),
             ctx.storage_buffer("cells", &packed.cells, false),
-            ctx.storage_buffer("cell_segs", &packed.cell_segs, false),
-            ctx.storage_buffer("segments", &packed.segments, false),
+            ctx.storage_buffer("cell_segments", &packed.cell_segments, false),
             ctx.storage_buffer("queries", queries, false),
             ctx.output_buffer::<f32>("clearance", out_len),
             ctx.storage_buffer("pixel_headings", headings, false),
@@ -135,7 +136,7 @@ impl ClearanceKernel {
         let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(kernel.label) });
         kernel.dispatch(&mut enc, &bind, grid_2d((threads as u32).div_ceil(WG)));
         ctx.queue.submit([enc.finish()]);
-        ctx.read_buffer::<f32>(&up.buffers[8], threads)
+        ctx.read_buffer::<f32>(&up.buffers[OUTPUT], threads)
     }
 
     /// Clearance of every query (scene indices into `packed`), saturating at `cap`.

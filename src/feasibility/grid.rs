@@ -9,8 +9,9 @@ use crate::scene::LABEL_STEPS;
 use crate::scene::model::Point;
 
 /// Grid cell edge, metres: with a 4 m cap and the 2.8 m footprint radius a query touches at
-/// most 2 × 2 cells of this size and a cell holds a few dozen segments on real maps.
-pub const CELL_SIZE: f64 = 8.0;
+/// most 2 × 2 cells of this size. Measured on lavapipe, 12-16 m cells beat 4-8 m ones: the
+/// per-segment bounding-box reject is cheaper than visiting more cells.
+pub const CELL_SIZE: f64 = 12.0;
 /// Cells per axis at most; larger scenes get larger cells.
 pub const MAX_CELLS_PER_AXIS: f64 = 256.0;
 /// A reference point closer than this to a boundary segment is not used (f32 parity safety).
@@ -54,10 +55,10 @@ pub struct PackedScenes {
     pub scenes: Vec<SceneHeader>,
     pub step_boxes: Vec<[u32; 2]>,
     pub boxes: Vec<GpuBox>,
-    /// start, count, (ref offset index << 1 | drivable), 0
+    /// start, count (into `cell_segments`), (ref offset index << 1 | drivable), 0
     pub cells: Vec<[u32; 4]>,
-    pub cell_segs: Vec<u32>,
-    pub segments: Vec<[f32; 4]>,
+    /// The segments of every cell, cell by cell.
+    pub cell_segments: Vec<[f32; 4]>,
 }
 
 fn distance_point_segment(p: Point, a: Point, b: Point) -> f64 {
@@ -108,9 +109,7 @@ impl PackedScenes {
         let origin = [lo[0] - 0.01, lo[1] - 0.01];
         let nx = ((hi[0] - origin[0]) / cell).floor() as usize + 1;
         let ny = ((hi[1] - origin[1]) / cell).floor() as usize + 1;
-        let seg_base = self.segments.len() as u32;
         let segs: Vec<(Point, Point)> = geom.region.segments().collect();
-        self.segments.extend(segs.iter().map(|(a, b)| [a[0] as f32, a[1] as f32, b[0] as f32, b[1] as f32]));
         // Bin each segment into every cell its (slightly grown) bounding box overlaps.
         let mut bins: Vec<Vec<u32>> = vec![Vec::new(); nx * ny];
         let grow = 1e-3 * cell;
@@ -122,7 +121,7 @@ impl PackedScenes {
                 (to_cell(a[1].min(b[1]) - grow, origin[1], ny), to_cell(a[1].max(b[1]) + grow, origin[1], ny));
             for cy in y0..=y1 {
                 for cx in x0..=x1 {
-                    bins[cy * nx + cx].push(seg_base + i as u32);
+                    bins[cy * nx + cx].push(i as u32);
                 }
             }
         }
@@ -135,7 +134,7 @@ impl PackedScenes {
                     let d = bin
                         .iter()
                         .map(|&s| {
-                            let (a, b) = segs[(s - seg_base) as usize];
+                            let (a, b) = segs[s as usize];
                             distance_point_segment(p, a, b)
                         })
                         .fold(f64::INFINITY, f64::min);
@@ -157,8 +156,11 @@ impl PackedScenes {
                     .map(|(i, (p, _))| (i as u32, p))
                     .expect("eight candidates");
                 let inside = geom.region.contains(p) as u32;
-                self.cells.push([self.cell_segs.len() as u32, bin.len() as u32, choice << 1 | inside, 0]);
-                self.cell_segs.extend_from_slice(bin);
+                self.cells.push([self.cell_segments.len() as u32, bin.len() as u32, choice << 1 | inside, 0]);
+                self.cell_segments.extend(bin.iter().map(|&s| {
+                    let (a, b) = segs[s as usize];
+                    [a[0] as f32, a[1] as f32, b[0] as f32, b[1] as f32]
+                }));
             }
         }
         SceneHeader {

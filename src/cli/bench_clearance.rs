@@ -1,0 +1,151 @@
+//! `bench clearance`: GPU and single-thread CPU reference on one batch of scenes and queries,
+//! measured in the same run, with their agreement.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use super::{CliResult, GpuArgs};
+use crate::feasibility::cpu::{self, CpuScene};
+use crate::feasibility::gpu::ClearanceKernel;
+use crate::feasibility::grid::PackedScenes;
+use crate::feasibility::{CLEARANCE_CAP, Query, SceneGeometry, class_of, threshold_margin};
+use crate::scene::{LABEL_STEPS, Sample, SceneReader};
+use crate::util::Rng;
+
+/// Classes are compared only where the CPU clearance is farther than this from a threshold.
+pub const CLASS_MARGIN: f32 = 1e-3;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Scene set to measure on.
+    #[arg(long, value_name = "SET.mcap")]
+    pub scenes: PathBuf,
+    /// Use at most this many scenes of the set.
+    #[arg(long, default_value_t = 200)]
+    pub num_scenes: usize,
+    /// Queries in all, spread evenly over scenes and steps.
+    #[arg(long, default_value_t = 1_000_000)]
+    pub queries: usize,
+    /// Also time the CPU reference on at most this many of the queries (it is slow).
+    #[arg(long, default_value_t = 1_000_000)]
+    pub cpu_queries: usize,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    #[command(flatten)]
+    pub gpu: GpuArgs,
+}
+
+/// Queries where a planner's would be: around the expert pose of each step, within a few metres
+/// laterally, several metres along, and a few tenths of a radian in heading; grouped by scene
+/// as `label` groups them.
+pub fn queries_around_expert(samples: &[Sample], total: usize, seed: u64) -> Vec<Query> {
+    let mut rng = Rng::new(seed);
+    (0..total)
+        .map(|i| {
+            let scene = i * samples.len() / total;
+            let step = 1 + rng.below(LABEL_STEPS - 1);
+            let p = samples[scene].expert_plan()[step - 1];
+            let (lon, lat) = (rng.range(-6.0, 6.0), rng.range(-4.0, 4.0));
+            let (s, c) = p.heading.sin_cos();
+            Query {
+                scene: scene as u32,
+                step: step as u8,
+                x: (p.x + c * lon - s * lat) as f32,
+                y: (p.y + s * lon + c * lat) as f32,
+                heading: (p.heading + rng.range(-0.3, 0.3)) as f32,
+            }
+        })
+        .collect()
+}
+
+pub fn run(args: &Args) -> CliResult {
+    let samples: Vec<Sample> = SceneReader::open(&args.scenes)?.take(args.num_scenes).collect::<Result<_, _>>()?;
+    if samples.is_empty() {
+        return Err(crate::fail!("{}: the set has no scenes", args.scenes.display()));
+    }
+    let queries = queries_around_expert(&samples, args.queries, args.seed);
+    let ctx = args.gpu.context()?;
+    let kernel = ClearanceKernel::new(&ctx);
+
+    let geoms: Vec<SceneGeometry> = samples.iter().map(SceneGeometry::new).collect();
+    // Warm-up: pipeline compilation and first-use allocation are not what is measured.
+    let mut packed = PackedScenes::default();
+    for g in &geoms {
+        packed.push(g);
+    }
+    kernel.clearances(&ctx, &packed, &queries[..queries.len().min(4096)], CLEARANCE_CAP)?;
+
+    let cpu0 = super::bench::process_cpu_seconds();
+    let t = Instant::now();
+    let mut packed = PackedScenes::default();
+    for g in &geoms {
+        packed.push(g);
+    }
+    let pack_s = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let gpu = kernel.clearances(&ctx, &packed, &queries, CLEARANCE_CAP)?;
+    let kernel_s = t.elapsed().as_secs_f64();
+    let gpu_s = pack_s + kernel_s;
+    let cpu1 = super::bench::process_cpu_seconds();
+
+    let n_cpu = args.cpu_queries.min(queries.len());
+    let t = Instant::now();
+    let scenes: Vec<CpuScene> = geoms.iter().cloned().map(CpuScene::new).collect();
+    let cpu = cpu::clearances(&scenes, &queries[..n_cpu]);
+    let cpu_s = t.elapsed().as_secs_f64();
+    let cpu2 = super::bench::process_cpu_seconds();
+    let busy = |a: Option<f64>, b: Option<f64>| a.zip(b).map(|(a, b)| b - a);
+
+    let mut max_diff = 0.0f32;
+    let mut mismatches = 0usize;
+    let mut compared = 0usize;
+    let mut worst = 0;
+    for (i, (c, g)) in cpu.iter().zip(&gpu).enumerate() {
+        if (c - g).abs() > max_diff {
+            worst = i;
+        }
+        max_diff = max_diff.max((c - g).abs());
+        if threshold_margin(*c) > CLASS_MARGIN {
+            compared += 1;
+            mismatches += (class_of(*c) != class_of(*g)) as usize;
+        }
+    }
+    let pairs: f64 = queries
+        .iter()
+        .map(|q| {
+            (geoms[q.scene as usize].region.num_segments() + geoms[q.scene as usize].boxes[q.step as usize].len())
+                as f64
+        })
+        .sum();
+    let gpu_qps = queries.len() as f64 / gpu_s;
+    let cpu_qps = n_cpu as f64 / cpu_s;
+    let line = serde_json::json!({
+        "bench": "clearance",
+        "adapter": ctx.adapter.name,
+        "backend": format!("{:?}", ctx.adapter.backend),
+        "scenes": samples.len(),
+        "queries": queries.len(),
+        "gpu_seconds": gpu_s,
+        "gpu_pack_seconds": pack_s,
+        "gpu_queries_per_s": gpu_qps,
+        "gpu_kernel_queries_per_s": queries.len() as f64 / kernel_s,
+        "cpu_queries": n_cpu,
+        "cpu_seconds": cpu_s,
+        "cpu_queries_per_s": cpu_qps,
+        "speedup": gpu_qps / cpu_qps,
+        "pair_tests_per_s": pairs / gpu_s,
+        "gpu_path_cpu_seconds": busy(cpu0, cpu1),
+        "cpu_path_cpu_seconds": busy(cpu1, cpu2),
+        "max_abs_diff_m": max_diff,
+        "class_compared": compared,
+        "class_mismatches": mismatches,
+    });
+    println!("{line}");
+    if n_cpu > 0 {
+        eprintln!("largest difference at query {worst}: {:?}: cpu {} gpu {}", queries[worst], cpu[worst], gpu[worst]);
+    }
+    if mismatches > 0 || max_diff > CLASS_MARGIN {
+        return Err(crate::fail!("GPU and CPU disagree: {mismatches} class mismatches, max |diff| {max_diff} m"));
+    }
+    Ok(())
+}

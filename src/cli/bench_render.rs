@@ -1,0 +1,63 @@
+//! `bench render`: bulk field rendering throughput and peak memory.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use super::{CliResult, GpuArgs};
+use crate::feasibility::gpu::ClearanceKernel;
+use crate::render::View;
+use crate::render::bulk::{RenderOptions, render_set};
+use crate::scene::SceneReader;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Scene set to render.
+    #[arg(long, value_name = "SET.mcap")]
+    pub scenes: PathBuf,
+    /// Render at most this many scenes.
+    #[arg(long, default_value_t = 1000)]
+    pub num_scenes: usize,
+    #[arg(long, default_value_t = 256)]
+    pub resolution: u32,
+    #[arg(long, default_value_t = 64.0)]
+    pub extent: f64,
+    /// Where the images go (removed afterwards unless --keep).
+    #[arg(long, default_value = "target/bench-render")]
+    pub out: PathBuf,
+    #[arg(long)]
+    pub keep: bool,
+    #[command(flatten)]
+    pub gpu: GpuArgs,
+}
+
+pub fn run(args: &Args) -> CliResult {
+    std::fs::create_dir_all(&args.out)?;
+    let ctx = args.gpu.context()?;
+    let kernel = ClearanceKernel::new(&ctx);
+    let opts = RenderOptions {
+        steps: (1..=8).collect(),
+        view: View::new(args.resolution, args.extent),
+        lane_heading: false,
+        strip: false,
+        out_dir: args.out.clone(),
+    };
+    let reader = SceneReader::open(&args.scenes)?;
+    let t = Instant::now();
+    let stats = render_set(&ctx, &kernel, reader.take(args.num_scenes), &opts, |_| {}).map_err(super::Fail)?;
+    let secs = t.elapsed().as_secs_f64();
+    if !args.keep {
+        std::fs::remove_dir_all(&args.out)?;
+    }
+    let line = serde_json::json!({
+        "bench": "render",
+        "adapter": ctx.adapter.name,
+        "scenes": stats.scenes,
+        "images": stats.images,
+        "resolution": args.resolution,
+        "seconds": secs,
+        "images_per_s": stats.images as f64 / secs,
+        "peak_rss_mib": super::bench::peak_rss_mib(),
+    });
+    println!("{line}");
+    Ok(())
+}
