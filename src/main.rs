@@ -16,12 +16,15 @@ struct Cli {
 enum Command {
     /// List the GPU adapters and show the chosen one with its limits.
     Info(cli::info::Args),
+    /// Generate a synthetic scene set (MCAP).
+    Gen(cli::r#gen::Args),
 }
 
 fn main() {
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Info(a) => cli::info::run(a),
+        Command::Gen(a) => cli::r#gen::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e}");

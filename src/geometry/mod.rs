@@ -6,6 +6,8 @@
 
 pub mod obb;
 pub mod region;
+pub mod sat;
 
 pub use obb::{Obb, ego_footprint};
 pub use region::Region;
+pub use sat::obb_overlap;

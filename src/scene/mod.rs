@@ -3,6 +3,7 @@
 pub mod foxglove;
 pub mod io;
 pub mod model;
+pub mod synth;
 
 pub use io::{SceneIoError, SceneReader, SceneWriter};
 pub use model::*;

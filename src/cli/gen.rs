@@ -1,0 +1,108 @@
+//! `feasibleflow gen`: writes a synthetic scene set (the embedded default data).
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc;
+use std::time::Instant;
+
+use super::CliResult;
+use crate::fail;
+use crate::scene::SceneWriter;
+use crate::scene::synth::{self, Generated, Kind};
+
+/// Generate a synthetic scene set as an MCAP file.
+///
+/// Each scene is one ego at t = 0 with 2 s of history and 4 s of future at 10 Hz, in its ego
+/// frame: a road map (lanes, drivable region, route), 5 to 30 agents and the expert's log. The
+/// mix: straight and curved multi-lane roads, two-way roads with oncoming traffic, parked cars
+/// narrowing the lane, slow leaders, cut-ins, lane changes and junction turns. Agents follow
+/// lanes with IDM; the expert is a privileged rule-based driver. Every scene is checked to be
+/// collision-free and on the road, and re-drawn (deterministically) when it is not.
+///
+/// Scene i depends only on (--seed, i): the same seed gives the same file, whatever --threads.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Number of scenes to write (at least 1).
+    #[arg(long, default_value_t = 1000)]
+    pub scenes: u64,
+    /// Seed of the set.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Output MCAP file; written whole or not at all.
+    #[arg(long, value_name = "FILE")]
+    pub out: PathBuf,
+    /// Worker threads (default: the available cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+/// Scenes a worker may run ahead of the writer.
+const QUEUE: usize = 64;
+
+pub fn run(args: &Args) -> CliResult {
+    if args.scenes == 0 {
+        return Err(fail!("--scenes must be at least 1"));
+    }
+    if args.threads == Some(0) {
+        return Err(fail!("--threads must be at least 1"));
+    }
+    let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let meta = BTreeMap::from([
+        ("generator".to_owned(), synth::GENERATOR.to_owned()),
+        ("version".to_owned(), synth::VERSION.to_string()),
+        ("seed".to_owned(), args.seed.to_string()),
+        ("scenes".to_owned(), args.scenes.to_string()),
+    ]);
+    let mut writer = SceneWriter::create(&args.out, &meta)?;
+    let start = Instant::now();
+    let bar = super::progress(args.scenes, "scenes");
+    let next = AtomicU64::new(0);
+    let mut kinds: HashMap<Kind, u64> = HashMap::new();
+    let (mut rejected, mut fallbacks) = (0u64, 0u64);
+    let seed = args.seed;
+    let n = args.scenes;
+    std::thread::scope(|scope| -> CliResult {
+        let (tx, rx) = mpsc::sync_channel::<(u64, Generated)>(QUEUE);
+        for _ in 0..threads {
+            let tx = tx.clone();
+            let next = &next;
+            scope.spawn(move || {
+                loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    if i >= n || tx.send((i, synth::generate_with_info(seed, i))).is_err() {
+                        break;
+                    }
+                }
+            });
+        }
+        drop(tx);
+        // Scenes arrive out of order; write them in index order.
+        let mut pending = BTreeMap::new();
+        let mut want = 0u64;
+        for (i, g) in rx {
+            pending.insert(i, g);
+            while let Some(g) = pending.remove(&want) {
+                writer.write(&g.sample)?;
+                *kinds.entry(g.kind).or_default() += 1;
+                rejected += g.rejected;
+                fallbacks += g.fallback as u64;
+                want += 1;
+                bar.inc(1);
+            }
+        }
+        Ok(())
+    })?;
+    bar.finish_and_clear();
+    let written = writer.finish()?;
+    let mix: Vec<String> =
+        Kind::MIX.iter().map(|(k, _)| format!("{}={}", k.name(), kinds.get(k).copied().unwrap_or(0))).collect();
+    eprintln!(
+        "wrote {written} scenes to {} in {:.1} s ({} rejected attempts, {fallbacks} fallbacks); mix: {}",
+        args.out.display(),
+        start.elapsed().as_secs_f64(),
+        rejected,
+        mix.join(" ")
+    );
+    Ok(())
+}

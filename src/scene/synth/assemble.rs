@@ -1,0 +1,145 @@
+//! From a simulated scene to a `Sample`: presence flags, the map, the route, and everything moved
+//! into the ego frame at t = 0. Also the physical-consistency check every emitted sample passes.
+
+use super::scenario::{Layout, Scene};
+use super::traffic::Logged;
+use crate::geometry::{Obb, Region, ego_footprint, obb_overlap};
+use crate::scene::model::*;
+
+/// Positions are stored to the micrometre: exact JSON round trips, shorter files.
+fn q(x: f64) -> f64 {
+    (x * 1e6).round() / 1e6
+}
+
+fn wrap(h: f64) -> f64 {
+    let h = h.rem_euclid(std::f64::consts::TAU);
+    if h > std::f64::consts::PI { h - std::f64::consts::TAU } else { h }
+}
+
+/// The rigid motion taking world coordinates into the ego frame at t = 0.
+struct ToEgo {
+    x: f64,
+    y: f64,
+    c: f64,
+    s: f64,
+    h: f64,
+}
+
+impl ToEgo {
+    fn point(&self, p: Point) -> Point {
+        let (dx, dy) = (p[0] - self.x, p[1] - self.y);
+        [q(self.c * dx + self.s * dy), q(-self.s * dx + self.c * dy)]
+    }
+    fn pose(&self, x: f64, y: f64, heading: f64) -> Pose {
+        let p = self.point([x, y]);
+        Pose::new(p[0], p[1], q(wrap(heading - self.h)))
+    }
+    fn line(&self, l: &[Point]) -> Vec<Point> {
+        l.iter().map(|&p| self.point(p)).collect()
+    }
+    fn polygon(&self, p: &Polygon) -> Polygon {
+        Polygon { exterior: self.line(&p.exterior), holes: p.holes.iter().map(|h| self.line(h)).collect() }
+    }
+}
+
+pub fn assemble(token: String, scene: &Scene, log: &[Vec<Logged>]) -> Sample {
+    let o = log[0][T0];
+    let tf = ToEgo { x: o.x, y: o.y, c: o.heading.cos(), s: o.heading.sin(), h: o.heading };
+    let (mut lanes, drivable, route) = match &scene.layout {
+        Layout::Road(road) => {
+            let ego = &scene.vehicles[0];
+            let route = road.route(|j| {
+                let mid = 0.5 * (road.cuts[j] + road.cuts[j + 1]);
+                road.lane_at(ego.lat.at(mid).0, 1.0).unwrap_or(0)
+            });
+            (road.map_lanes(), vec![road.drivable()], route)
+        }
+        Layout::Junction { junction, route } => (junction.map_lanes(), vec![junction.drivable()], route.clone()),
+    };
+    for l in &mut lanes {
+        l.centerline = tf.line(&l.centerline);
+        l.left_boundary = tf.line(&l.left_boundary);
+        l.right_boundary = tf.line(&l.right_boundary);
+    }
+    let map = Map { lanes, drivable: drivable.iter().map(|p| tf.polygon(p)).collect(), route };
+    let present = |i: usize, lg: &Logged| {
+        let v = &scene.vehicles[i];
+        let (lo, hi) = match &scene.layout {
+            Layout::Road(road) => (1.0, road.length() - 1.0),
+            Layout::Junction { .. } => (1.0, scene.world.paths[v.path].length() - 1.0),
+        };
+        let reach = v.front.max(v.rear);
+        let s = if v.path == 1 { scene.world.paths[1].length() - lg.s } else { lg.s };
+        s - reach >= lo && s + reach <= hi
+    };
+    let agents = scene.vehicles[1..]
+        .iter()
+        .zip(&log[1..])
+        .enumerate()
+        .map(|(i, (v, l))| Agent {
+            id: v.id,
+            class: v.class,
+            length: v.length,
+            width: v.width,
+            states: l
+                .iter()
+                .map(|lg| {
+                    let (vx, vy) = (lg.v * lg.heading.cos(), lg.v * lg.heading.sin());
+                    AgentState {
+                        present: present(i + 1, lg),
+                        pose: tf.pose(lg.x, lg.y, lg.heading),
+                        vx: q(tf.c * vx + tf.s * vy),
+                        vy: q(-tf.s * vx + tf.c * vy),
+                    }
+                })
+                .collect(),
+        })
+        .filter(|a| a.states.iter().any(|s| s.present))
+        .collect();
+    let speeds: Vec<f64> = log[0].iter().map(|l| q(l.v)).collect();
+    let n = speeds.len();
+    let ego = (0..n)
+        .map(|k| {
+            let (a, b) = (k.saturating_sub(1), (k + 1).min(n - 1));
+            let lg = &log[0][k];
+            EgoState {
+                pose: tf.pose(lg.x, lg.y, lg.heading),
+                speed: speeds[k],
+                acceleration: q((speeds[b] - speeds[a]) * HZ / (b - a) as f64),
+            }
+        })
+        .collect();
+    Sample { token, map, agents, ego, command: scene.command }
+}
+
+/// Why a sample is not physically consistent, or `Ok`.
+pub fn check(sample: &Sample) -> Result<(), String> {
+    sample.validate().map_err(|e| e.to_string())?;
+    let region = Region::new(&sample.map.drivable);
+    let boxes = |f: usize| -> Vec<(u64, AgentClass, Obb)> {
+        sample
+            .agents
+            .iter()
+            .filter_map(|a| a.at(f).map(|s| (a.id, a.class, Obb::centered(s.pose, a.length, a.width))))
+            .collect()
+    };
+    for f in 0..NUM_FRAMES {
+        let fp = ego_footprint(sample.ego[f].pose);
+        if let Some(c) = fp.corners().iter().find(|&&c| !region.contains(c)) {
+            return Err(format!("frame {f}: ego corner ({:.2}, {:.2}) leaves the drivable region", c[0], c[1]));
+        }
+        let bs = boxes(f);
+        for (i, (id, class, b)) in bs.iter().enumerate() {
+            if obb_overlap(&fp, b) {
+                return Err(format!("frame {f}: ego overlaps agent {id}"));
+            }
+            if *class != AgentClass::Pedestrian && b.corners().iter().any(|&c| !region.contains(c)) {
+                return Err(format!("frame {f}: agent {id} leaves the drivable region"));
+            }
+            if let Some((jd, _, _)) = bs[i + 1..].iter().find(|(_, _, o)| obb_overlap(b, o)) {
+                return Err(format!("frame {f}: agents {id} and {jd} overlap"));
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,460 @@
+//! The scenario mix: what each kind of scene puts on which road, and where the ego starts.
+//! Every position and speed here is at the window's start (t = -2 s), in the world frame.
+
+use super::expert::{Expert, RoadPlan, Style};
+use super::junction::{Junction, Turn};
+use super::path::Path;
+use super::road::Road;
+use super::traffic::{Lat, Role, Topology, Vehicle, World};
+use crate::scene::model::{AgentClass, DrivingCommand, Pose, ego};
+use crate::util::Rng;
+
+/// The kinds of scene, each a situation in which feasibility matters.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Kind {
+    Straight,
+    Curved,
+    TwoWay,
+    Parked,
+    SlowLeader,
+    CutIn,
+    LaneChange,
+    JunctionLeft,
+    JunctionStraight,
+    JunctionRight,
+}
+
+impl Kind {
+    /// Kinds with their weights in the mix.
+    pub const MIX: [(Kind, u32); 10] = [
+        (Kind::Straight, 8),
+        (Kind::Curved, 10),
+        (Kind::TwoWay, 10),
+        (Kind::Parked, 14),
+        (Kind::SlowLeader, 10),
+        (Kind::CutIn, 10),
+        (Kind::LaneChange, 10),
+        (Kind::JunctionLeft, 10),
+        (Kind::JunctionStraight, 8),
+        (Kind::JunctionRight, 10),
+    ];
+
+    pub fn draw(rng: &mut Rng) -> Self {
+        let total: u32 = Self::MIX.iter().map(|m| m.1).sum();
+        let mut r = rng.below(total as usize) as u32;
+        for (k, w) in Self::MIX {
+            if r < w {
+                return k;
+            }
+            r -= w;
+        }
+        unreachable!("weights sum to total")
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Kind::Straight => "straight",
+            Kind::Curved => "curved",
+            Kind::TwoWay => "two_way",
+            Kind::Parked => "parked",
+            Kind::SlowLeader => "slow_leader",
+            Kind::CutIn => "cut_in",
+            Kind::LaneChange => "lane_change",
+            Kind::JunctionLeft => "junction_left",
+            Kind::JunctionStraight => "junction_straight",
+            Kind::JunctionRight => "junction_right",
+        }
+    }
+}
+
+/// The map a scene was built on.
+pub enum Layout {
+    Road(Road),
+    Junction { junction: Junction, route: Vec<u64> },
+}
+
+/// A scene ready to simulate: vehicle 0 is the ego.
+pub struct Scene {
+    pub layout: Layout,
+    pub world: World,
+    pub vehicles: Vec<Vehicle>,
+    pub expert: Expert,
+    pub command: DrivingCommand,
+}
+
+/// Most agents a scene holds.
+pub const MAX_AGENTS: usize = 30;
+/// Seconds simulated (the sample window).
+const WINDOW: f64 = 6.0;
+
+pub fn build(kind: Kind, rng: &mut Rng) -> Scene {
+    match kind {
+        Kind::JunctionLeft => junction(Turn::Left, rng),
+        Kind::JunctionStraight => junction(Turn::Straight, rng),
+        Kind::JunctionRight => junction(Turn::Right, rng),
+        _ => road(kind, rng),
+    }
+}
+
+fn pick<T: Copy>(rng: &mut Rng, xs: &[T]) -> T {
+    xs[rng.below(xs.len())]
+}
+
+fn car(rng: &mut Rng) -> (AgentClass, f64, f64) {
+    if rng.chance(0.12) {
+        (AgentClass::Vehicle, rng.range(7.0, 12.0), rng.range(2.3, 2.6))
+    } else {
+        (AgentClass::Vehicle, rng.range(4.0, 5.2), rng.range(1.75, 2.0))
+    }
+}
+
+fn ego_vehicle(path: usize, s: f64, v: f64, style: &Style, limit: f64) -> Vehicle {
+    let mut e = Vehicle::new(0, AgentClass::Vehicle, Role::Expert, ego::LENGTH, ego::WIDTH, path, s, v);
+    e.front = ego::REAR_AXLE_TO_FRONT;
+    e.rear = ego::REAR_AXLE_TO_REAR;
+    e.v0 = limit * style.factor;
+    e.idm = style.idm;
+    e
+}
+
+/// A reference path of about `length` metres: straight, or lines and arcs.
+fn reference(curved: bool, length: f64, limit: f64, rng: &mut Rng) -> Path {
+    if !curved {
+        return Path::chain(Pose::default(), &[(0.0, length)]);
+    }
+    let mut segs = Vec::new();
+    let mut total = 0.0;
+    while total < length {
+        let l = if segs.len() % 2 == 0 {
+            let l = rng.range(0.0, 40.0);
+            segs.push((0.0, l));
+            l
+        } else {
+            // Radii a driver takes at a little under the limit.
+            let r = rng.range((limit * limit / 3.0).max(60.0), 400.0);
+            let l = rng.range(30.0, 120.0).min(r * 1.2);
+            segs.push((if rng.chance(0.5) { 1.0 } else { -1.0 } / r, l));
+            l
+        };
+        total += l;
+    }
+    let over = total - length;
+    if let Some(last) = segs.last_mut() {
+        last.1 -= over;
+    }
+    segs.retain(|s| s.1 > 1e-3);
+    Path::chain(Pose::default(), &segs)
+}
+
+fn road(kind: Kind, rng: &mut Rng) -> Scene {
+    let w = rng.range(3.2, 3.8);
+    let one_way = match kind {
+        Kind::Straight | Kind::CutIn | Kind::LaneChange => true,
+        Kind::TwoWay | Kind::Parked => false,
+        _ => rng.chance(0.5),
+    };
+    let forward = match kind {
+        Kind::Straight => 2 + rng.below(3),
+        Kind::CutIn | Kind::LaneChange => 2 + rng.below(2),
+        Kind::Parked => 1,
+        _ if one_way => 2 + rng.below(2),
+        _ => 1 + rng.below(2),
+    };
+    let backward = if one_way {
+        0
+    } else if kind == Kind::Parked {
+        1
+    } else {
+        forward
+    };
+    let parked_in_lane = kind == Kind::Parked && rng.chance(0.5);
+    let shoulder = match kind {
+        Kind::Parked if !parked_in_lane => rng.range(1.2, 2.2),
+        _ => rng.range(0.2, 0.6),
+    };
+    let limit: f64 = if one_way { pick(rng, &[13.9, 16.7, 22.2, 27.8]) } else { pick(rng, &[11.1, 13.9, 16.7]) };
+    let limit = if kind == Kind::Parked { limit.min(13.9) } else { limit };
+    let style = Style::draw(rng);
+    let s_ego = rng.range(45.0, 55.0);
+    let length = s_ego + WINDOW * limit * 1.15 + 60.0;
+    let curved = match kind {
+        Kind::Straight => false,
+        Kind::Curved => true,
+        _ => rng.chance(0.4),
+    };
+    let road = Road::new(reference(curved, length, limit, rng), forward, backward, w, shoulder, limit);
+    let length = road.length();
+    let forward_lanes: Vec<usize> = (0..forward).collect();
+    let mut ego_lane = pick(rng, &forward_lanes);
+    let mut change = None;
+    let adjacent = |k: usize, rng: &mut Rng| -> usize {
+        if k == 0 {
+            1
+        } else if k + 1 == forward || rng.chance(0.5) {
+            k - 1
+        } else {
+            k + 1
+        }
+    };
+    let mut side_lane = None;
+    if matches!(kind, Kind::CutIn | Kind::LaneChange) {
+        let other = adjacent(ego_lane, rng);
+        side_lane = Some(other);
+        if kind == Kind::LaneChange {
+            change = Some((rng.range(0.5, 3.0), road.lanes[other].d));
+        }
+    }
+    if kind == Kind::Parked {
+        ego_lane = 0;
+    }
+    let ego_d = road.lanes[ego_lane].d;
+    let v_ego = limit * style.factor * rng.range(0.6, 1.0);
+    let mut ego = ego_vehicle(0, s_ego, v_ego, &style, limit);
+    ego.lat = Lat::fixed(ego_d);
+    let mut vs = vec![ego];
+    // Stretches of lanes (reference s, lane) kept free of filler traffic: (lane, from, to).
+    let mut keep_out: Vec<(usize, f64, f64)> = vec![(ego_lane, s_ego - 12.0 - v_ego * 1.5, s_ego + 10.0 + v_ego * 1.5)];
+    let mut next_id = 1u64;
+    let mut add = |vs: &mut Vec<Vehicle>, mut v: Vehicle| {
+        v.id = next_id;
+        next_id += 1;
+        vs.push(v);
+    };
+    let place = |lane: usize, s_ref: f64| -> (usize, f64, f64) {
+        let l = road.lanes[lane];
+        if l.dir > 0.0 { (0, s_ref, l.d) } else { (1, length - s_ref, -l.d) }
+    };
+    match kind {
+        Kind::Parked => {
+            let n = 1 + rng.below(4);
+            let mut s = s_ego + rng.range(25.0, 75.0);
+            let start = s;
+            for _ in 0..n {
+                let (class, l, wd) = if rng.chance(0.3) {
+                    (AgentClass::StaticObject, rng.range(1.0, 4.0), rng.range(0.6, 1.6))
+                } else {
+                    (AgentClass::Vehicle, rng.range(4.0, 5.0), rng.range(1.75, 1.95))
+                };
+                let d = road.right_edge + rng.range(0.15, 0.4) + wd / 2.0;
+                let mut p = Vehicle::new(0, class, Role::Static, l, wd, 0, s + l / 2.0, 0.0);
+                p.lat = Lat::fixed(d);
+                add(&mut vs, p);
+                s += l + rng.range(1.0, 6.0);
+            }
+            keep_out.push((0, start - 25.0, s + 10.0));
+        }
+        Kind::SlowLeader => {
+            let gap = rng.range(20.0, 50.0);
+            let (class, l, wd, v, d) = if rng.chance(0.35) {
+                let wd = rng.range(0.6, 0.8);
+                (AgentClass::Cyclist, 1.8, wd, rng.range(3.0, 6.0), road.lanes[ego_lane].d - w / 2.0 + 0.5 + wd / 2.0)
+            } else {
+                let (c, l, wd) = car(rng);
+                (c, l, wd, rng.range(2.0, 0.6 * limit), ego_d)
+            };
+            let s = s_ego + ego::REAR_AXLE_TO_FRONT + gap + l / 2.0;
+            let mut p = Vehicle::new(0, class, Role::Idm, l, wd, 0, s, v);
+            p.lat = Lat::fixed(d);
+            p.v0 = v;
+            add(&mut vs, p);
+            keep_out.push((ego_lane, s_ego, s + 40.0));
+        }
+        Kind::CutIn => {
+            let other = side_lane.expect("cut-ins have a side lane");
+            let (class, l, wd) = car(rng);
+            let v = v_ego * rng.range(0.75, 1.0);
+            let s = s_ego + ego::REAR_AXLE_TO_FRONT + rng.range(8.0, 25.0) + l / 2.0;
+            let mut p = Vehicle::new(0, class, Role::Idm, l, wd, 0, s, v);
+            p.lat = Lat::fixed(road.lanes[other].d);
+            p.v0 = v * rng.range(0.95, 1.1);
+            let start = s + v * rng.range(1.0, 3.0);
+            p.lat.push(start, (v * rng.range(2.5, 4.0)).max(12.0), ego_d);
+            add(&mut vs, p);
+            keep_out.push((other, s - 25.0, s + 25.0));
+            keep_out.push((ego_lane, s_ego, s + 60.0));
+        }
+        Kind::LaneChange => {
+            let other = side_lane.expect("lane changes have a side lane");
+            keep_out.push((other, s_ego - 25.0 - v_ego * 2.0, s_ego + 35.0 + v_ego * 2.0));
+        }
+        _ => {}
+    }
+    // Filler traffic lane by lane, nearest the ego first when capping the count.
+    let density = rng.range(0.3, 1.0);
+    let mut filler: Vec<(f64, Vehicle)> = Vec::new();
+    for (k, lane) in road.lanes.iter().enumerate() {
+        let v_lane = limit * rng.range(0.7, 1.0);
+        let mut s = rng.range(-10.0, 10.0);
+        while s < length + 10.0 {
+            let (class, l, wd) = car(rng);
+            let s_ref = s + l / 2.0;
+            let free = keep_out.iter().all(|&(kl, a, b)| kl != k || s_ref + l < a || s_ref - l > b);
+            let near_parked = kind == Kind::Parked && k == 0;
+            if free && !near_parked && rng.chance(density) {
+                let (path, so, d) = place(k, s_ref);
+                let mut a = Vehicle::new(0, class, Role::Idm, l, wd, path, so, v_lane * rng.range(0.97, 1.0));
+                a.lat = Lat::fixed(d);
+                a.v0 = v_lane * rng.range(0.95, 1.1);
+                filler.push(((s_ref - s_ego).abs(), a));
+            }
+            s += l + 2.0 + v_lane * 1.5 * rng.range(1.0, 2.0) + rng.range(0.0, 25.0) * (1.2 - density);
+            let _ = lane;
+        }
+    }
+    filler.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let cap = MAX_AGENTS.min(rng.range(8.0, MAX_AGENTS as f64 + 1.0) as usize);
+    let room = cap.saturating_sub(vs.len() - 1);
+    for (_, a) in filler.into_iter().take(room) {
+        add(&mut vs, a);
+    }
+    // Pedestrians on the sidewalks, one direction and speed per sidewalk strip.
+    let slots = [road.left_edge + 1.0, road.left_edge + 2.2, road.right_edge - 1.0, road.right_edge - 2.2];
+    let want = 5usize.saturating_sub(vs.len() - 1).max(if rng.chance(0.4) { 1 + rng.below(3) } else { 0 });
+    for i in 0..want.min(MAX_AGENTS + 1 - vs.len()) {
+        let d = slots[i % slots.len()];
+        let along = (i / slots.len()) as f64;
+        let back = i % 2 == 1;
+        let v = rng.range(0.8, 1.6);
+        let s = s_ego + rng.range(-20.0, 60.0) + along * 8.0;
+        let (path, so, dd) = if back { (1, length - s, -d) } else { (0, s, d) };
+        let mut p = Vehicle::new(0, AgentClass::Pedestrian, Role::Walker, 0.6, 0.6, path, so, v);
+        p.lat = Lat::fixed(dd);
+        add(&mut vs, p);
+    }
+    let lanes: Vec<f64> = {
+        let mut l: Vec<f64> = road.lanes.iter().filter(|l| l.dir > 0.0).map(|l| l.d).collect();
+        l.sort_by(f64::total_cmp);
+        l
+    };
+    let plan = RoadPlan { left_edge: road.left_edge, right_edge: road.right_edge, lanes, lane: ego_d, change };
+    let world =
+        World { paths: vec![road.reference.clone(), road.reference.reversed()], topology: Topology::Road { length } };
+    for v in vs.iter_mut().filter(|v| v.moves()) {
+        let (a_lat, b) = if v.role == Role::Expert { (style.a_lat, 1.5) } else { (2.5, 2.0) };
+        let horizon = v.v0 * WINDOW * 1.3 + 80.0;
+        v.plan_curve_speed(&world.paths[v.path], a_lat, b, horizon);
+    }
+    Scene {
+        layout: Layout::Road(road),
+        world,
+        vehicles: vs,
+        expert: Expert::new(style, Some(plan)),
+        command: DrivingCommand::Straight,
+    }
+}
+
+fn junction(turn: Turn, rng: &mut Rng) -> Scene {
+    let lanes = if rng.chance(0.6) { 1 } else { 2 };
+    let width = rng.range(3.2, 3.7);
+    let corner = rng.range(6.0, 12.0);
+    let limit = pick(rng, &[11.1, 13.9]);
+    let mut j = Junction { lanes, width, corner, arm: 0.0, speed_limit: limit };
+    j.arm = j.entry() + rng.range(85.0, 100.0);
+    let style = Style::draw(rng);
+    let allowed = |t: Turn| -> Vec<usize> { (0..lanes).filter(|&k| j.allows(k, t)).collect() };
+    let ego_k = pick(rng, &allowed(turn));
+    let oncoming_green = turn != Turn::Left && rng.chance(0.6);
+    let approach = j.arm - j.entry();
+    let dist = rng.range(12.0, 55.0);
+    let v_ego = rng.range(4.0, 11.0).min(3.0 + (4.0 * dist).sqrt());
+    let mut paths = Vec::new();
+    let mut vs = Vec::new();
+    let route_of = |a: usize, k: usize, t: Turn, paths: &mut Vec<Path>| {
+        let (p, l) = j.route(a, k, t);
+        paths.push(p);
+        (paths.len() - 1, l)
+    };
+    let (p, l) = route_of(0, ego_k, turn, &mut paths);
+    let mut ego = ego_vehicle(p, approach - dist, v_ego, &style, limit);
+    ego.lanes = l.clone();
+    let route: Vec<u64> = l.iter().map(|x| x.0).collect();
+    vs.push(ego);
+    let cap = MAX_AGENTS.min(rng.range(8.0, MAX_AGENTS as f64 + 1.0) as usize);
+    let mut next_id = 1u64;
+    // Arm 0 turns that cannot meet oncoming traffic (no lefts across a moving oncoming stream).
+    let turn_for = |k: usize, green_opposite: bool, rng: &mut Rng| -> Turn {
+        let ok: Vec<Turn> =
+            Turn::ALL.into_iter().filter(|&t| j.allows(k, t) && !(green_opposite && t == Turn::Left)).collect();
+        pick(rng, &ok)
+    };
+    for a in 0..4 {
+        let green = a == 0 || (a == 2 && oncoming_green);
+        for k in 0..lanes {
+            // Queue or flow on the incoming lane.
+            let mut s = approach - if green { rng.range(0.0, 30.0) } else { rng.range(0.5, 1.5) };
+            let ego_lane = a == 0 && k == ego_k;
+            let v_flow = limit * rng.range(0.5, 0.85);
+            let mut stopped = !green && rng.chance(0.6);
+            while s > 5.0 && vs.len() <= cap {
+                let (class, l, wd) = car(rng);
+                let front = s;
+                let centre = front - l / 2.0;
+                let t = if ego_lane && rng.chance(0.5) {
+                    turn
+                } else {
+                    turn_for(k, (a == 0 || a == 2) && oncoming_green, rng)
+                };
+                let ego_s = approach - dist;
+                let clash = ego_lane
+                    && centre + l / 2.0 > ego_s - 12.0 - v_ego * 1.5
+                    && centre - l / 2.0 < ego_s + 10.0 + v_ego * 1.5;
+                let (p, lanes_of) = route_of(a, k, t, &mut paths);
+                let v = if stopped {
+                    0.0
+                } else if green {
+                    v_flow
+                } else {
+                    v_flow.min((2.0 * 1.5 * (approach - front).max(0.0)).sqrt())
+                };
+                if !clash && rng.chance(0.8) {
+                    let mut veh = Vehicle::new(next_id, class, Role::Idm, l, wd, p, centre, v);
+                    next_id += 1;
+                    veh.lanes = lanes_of;
+                    veh.v0 = limit * rng.range(0.8, 1.05);
+                    if !green {
+                        veh.stop_at = Some(approach - 0.5);
+                    }
+                    vs.push(veh);
+                }
+                s -= l + if stopped { rng.range(2.5, 4.0) } else { 2.0 + v * 1.5 * rng.range(1.0, 2.0) + v * v / 3.0 };
+                if stopped && rng.chance(0.3) {
+                    stopped = false;
+                }
+            }
+            // Traffic already leaving on the outgoing lane.
+            let n_out = rng.below(3);
+            for i in 0..n_out {
+                if vs.len() > cap {
+                    break;
+                }
+                let src: Vec<(usize, Turn)> = (0..4)
+                    .flat_map(|b| Turn::ALL.into_iter().map(move |t| (b, t)))
+                    .filter(|&(b, t)| t.exit(b) == a && j.allows(k, t))
+                    .collect();
+                let (b, t) = pick(rng, &src);
+                let (class, l, wd) = car(rng);
+                let (p, lanes_of) = route_of(b, k, t, &mut paths);
+                let start = lanes_of[2].1 + 10.0 + 30.0 * i as f64 + rng.range(0.0, 20.0);
+                let v = limit * rng.range(0.6, 0.9);
+                let mut veh = Vehicle::new(next_id, class, Role::Idm, l, wd, p, start, v);
+                next_id += 1;
+                veh.lanes = lanes_of;
+                veh.v0 = v;
+                vs.push(veh);
+            }
+        }
+    }
+    let world = World { paths, topology: Topology::Junction };
+    for v in vs.iter_mut().filter(|v| v.moves()) {
+        let (a_lat, b) = if v.role == Role::Expert { (style.a_lat, 1.5) } else { (2.5, 2.0) };
+        let horizon = v.v0 * WINDOW * 1.3 + 80.0;
+        v.plan_curve_speed(&world.paths[v.path], a_lat, b, horizon);
+    }
+    Scene {
+        layout: Layout::Junction { junction: j, route },
+        world,
+        vehicles: vs,
+        expert: Expert::new(style, None),
+        command: turn.command(),
+    }
+}
