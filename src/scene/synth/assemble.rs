@@ -57,6 +57,7 @@ pub fn assemble(token: String, scene: &Scene, log: &[Vec<Logged>]) -> Sample {
         Layout::Junction { junction, route } => (junction.map_lanes(), vec![junction.drivable()], route.clone()),
     };
     for l in &mut lanes {
+        l.speed_limit = q(l.speed_limit);
         l.centerline = tf.line(&l.centerline);
         l.left_boundary = tf.line(&l.left_boundary);
         l.right_boundary = tf.line(&l.right_boundary);
@@ -79,8 +80,8 @@ pub fn assemble(token: String, scene: &Scene, log: &[Vec<Logged>]) -> Sample {
         .map(|(i, (v, l))| Agent {
             id: v.id,
             class: v.class,
-            length: v.length,
-            width: v.width,
+            length: q(v.length),
+            width: q(v.width),
             states: l
                 .iter()
                 .map(|lg| {

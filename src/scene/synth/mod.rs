@@ -113,32 +113,31 @@ mod tests {
 mod debug_tests {
     use super::*;
     #[test]
-    fn debug_junction() {
-        for i in 0..4 {
-            let mut rng = Rng::stream(99, i);
-            let mut scene = scenario::build(Kind::JunctionStraight, &mut rng);
-            let mut expert =
-                std::mem::replace(&mut scene.expert, expert::Expert::new(expert::Style::draw(&mut rng), None));
-            let log = scene.world.simulate(&mut scene.vehicles, |w, vs, t| expert.decide(w, vs, t));
-            let sample = assemble::assemble("x".into(), &scene, &log);
-            if let Err(e) = assemble::check(&sample) {
-                eprintln!("{e}");
-                for v in &scene.vehicles {
-                    eprintln!(
-                        "id {} path {} s {:.1} lanes {:?} v {:.1}",
-                        v.id,
-                        v.path,
-                        v.s,
-                        v.lanes.iter().map(|l| l.0).collect::<Vec<_>>(),
-                        v.v
-                    );
-                }
-                for a in &sample.agents {
-                    let s = a.states[0];
-                    eprintln!("agent {} at0 ({:.1},{:.1}) present {}", a.id, s.pose.x, s.pose.y, s.present);
-                }
-                break;
-            }
+    fn debug_stats() {
+        let mut by: std::collections::BTreeMap<&str, Vec<(f64, f64, f64, usize, f64)>> = Default::default();
+        for i in 0..300 {
+            let g = generate_with_info(17, i);
+            let s = &g.sample;
+            let last = s.ego[60].pose;
+            let dist: f64 =
+                s.ego.windows(2).map(|w| (w[1].pose.x - w[0].pose.x).hypot(w[1].pose.y - w[0].pose.y)).sum();
+            let maxacc = s.ego.iter().map(|e| e.acceleration.abs()).fold(0.0, f64::max);
+            by.entry(g.kind.name()).or_default().push((dist, last.y, last.heading, s.agents.len(), maxacc));
+        }
+        for (k, v) in &by {
+            let n = v.len() as f64;
+            let m = |f: &dyn Fn(&(f64, f64, f64, usize, f64)) -> f64| v.iter().map(f).sum::<f64>() / n;
+            eprintln!(
+                "{k:18} n {:3} dist {:5.1} |y4| {:4.2} |h4| {:4.2} agents {:4.1} min agents {} max|a| {:4.2} stopped {}",
+                v.len(),
+                m(&|x| x.0),
+                m(&|x| x.1.abs()),
+                m(&|x| x.2.abs()),
+                m(&|x| x.3 as f64),
+                v.iter().map(|x| x.3).min().unwrap(),
+                m(&|x| x.4),
+                v.iter().filter(|x| x.0 < 1.0).count()
+            );
         }
     }
 }

@@ -309,13 +309,14 @@ fn road(kind: Kind, rng: &mut Rng) -> Scene {
     }
     // Pedestrians on the sidewalks, one direction and speed per sidewalk strip.
     let slots = [road.left_edge + 1.0, road.left_edge + 2.2, road.right_edge - 1.0, road.right_edge - 2.2];
-    let want = 5usize.saturating_sub(vs.len() - 1).max(if rng.chance(0.4) { 1 + rng.below(3) } else { 0 });
+    // Filler near the road's ends may never be on the map: aim above the minimum of 5 agents.
+    let want = 7usize.saturating_sub(vs.len() - 1).max(if rng.chance(0.4) { 1 + rng.below(3) } else { 0 });
     for i in 0..want.min(MAX_AGENTS + 1 - vs.len()) {
         let d = slots[i % slots.len()];
         let along = (i / slots.len()) as f64;
         let back = i % 2 == 1;
         let v = rng.range(0.8, 1.6);
-        let s = s_ego + rng.range(-20.0, 60.0) + along * 8.0;
+        let s = s_ego + rng.range(-10.0, 50.0) + along * 8.0;
         let (path, so, dd) = if back { (1, length - s, -d) } else { (0, s, d) };
         let mut p = Vehicle::new(0, AgentClass::Pedestrian, Role::Walker, 0.6, 0.6, path, so, v);
         p.lat = Lat::fixed(dd);
@@ -385,6 +386,7 @@ fn junction(turn: Turn, rng: &mut Rng) -> Scene {
             let ego_lane = a == 0 && k == ego_k;
             let v_flow = limit * rng.range(0.5, 0.85);
             let mut stopped = !green && rng.chance(0.6);
+            let mut tail = approach - 0.5;
             while s > 5.0 && vs.len() <= cap {
                 let (class, l, wd) = car(rng);
                 let front = s;
@@ -404,7 +406,8 @@ fn junction(turn: Turn, rng: &mut Rng) -> Scene {
                 } else if green {
                     v_flow
                 } else {
-                    v_flow.min((2.0 * 1.5 * (approach - front).max(0.0)).sqrt())
+                    // Slow enough to stop at 1.5 m/s² behind whatever is ahead.
+                    v_flow.min((2.0 * 1.5 * (tail - front - 3.0).max(0.0)).sqrt())
                 };
                 if !clash && rng.chance(0.8) {
                     let mut veh = Vehicle::new(next_id, class, Role::Idm, l, wd, p, centre, v);
@@ -414,6 +417,7 @@ fn junction(turn: Turn, rng: &mut Rng) -> Scene {
                     if !green {
                         veh.stop_at = Some(approach - 0.5);
                     }
+                    tail = centre - l / 2.0;
                     vs.push(veh);
                 }
                 s -= l + if stopped { rng.range(2.5, 4.0) } else { 2.0 + v * 1.5 * rng.range(1.0, 2.0) + v * v / 3.0 };
