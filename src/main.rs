@@ -22,6 +22,8 @@ enum Command {
     Render(cli::render::Args),
     /// Speed benchmarks, one JSON line each (docs/BENCHMARKS.md).
     Bench(cli::bench::Args),
+    /// Generate a synthetic scene set (MCAP).
+    Gen(cli::r#gen::Args),
 }
 
 fn main() {
@@ -31,6 +33,7 @@ fn main() {
         Command::Label(a) => cli::label::run(a),
         Command::Render(a) => cli::render::run(a),
         Command::Bench(a) => cli::bench::run(a),
+        Command::Gen(a) => cli::r#gen::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e}");

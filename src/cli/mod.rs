@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod bench_clearance;
 pub mod bench_render;
+pub mod r#gen;
 pub mod info;
 pub mod label;
 pub mod render;
