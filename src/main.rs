@@ -16,6 +16,8 @@ struct Cli {
 enum Command {
     /// List the GPU adapters and show the chosen one with its limits.
     Info(cli::info::Args),
+    /// The main job on the embedded default: generate scenes, label, render (no data needed).
+    Demo(cli::demo::Args),
     /// Exact clearance and feasibility class (0..4) for query poses of a scene set.
     Label(cli::label::Args),
     /// PNG images of the exact feasibility field of every scene and step.
@@ -30,6 +32,7 @@ fn main() {
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Info(a) => cli::info::run(a),
+        Command::Demo(a) => cli::demo::run(a),
         Command::Label(a) => cli::label::run(a),
         Command::Render(a) => cli::render::run(a),
         Command::Bench(a) => cli::bench::run(a),

@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod bench_clearance;
 pub mod bench_render;
+pub mod demo;
 pub mod r#gen;
 pub mod info;
 pub mod label;

@@ -9,6 +9,7 @@ pub mod cpu;
 pub mod gpu;
 pub mod grid;
 pub mod labeler;
+pub mod queries;
 pub mod scene_geometry;
 
 pub use scene_geometry::SceneGeometry;
