@@ -36,14 +36,16 @@ pub struct Args {
 }
 
 /// Queries where a planner's would be: around the expert pose of each step, within a few metres
-/// laterally, several metres along, and a few tenths of a radian in heading; grouped by scene
-/// as `label` groups them.
+/// laterally, several metres along, and a few tenths of a radian in heading.
 pub fn queries_around_expert(samples: &[Sample], total: usize, seed: u64) -> Vec<Query> {
     let mut rng = Rng::new(seed);
+    let per_step = (total as f64 / (samples.len() * (LABEL_STEPS - 1)) as f64).max(1.0);
     (0..total)
         .map(|i| {
-            let scene = i * samples.len() / total;
-            let step = 1 + rng.below(LABEL_STEPS - 1);
+            // Grouped by scene, then by step, as a trajectory's queries are built.
+            let slot = (i as f64 / per_step) as usize;
+            let scene = (slot / (LABEL_STEPS - 1)).min(samples.len() - 1);
+            let step = 1 + slot % (LABEL_STEPS - 1);
             let p = samples[scene].expert_plan()[step - 1];
             let (lon, lat) = (rng.range(-6.0, 6.0), rng.range(-4.0, 4.0));
             let (s, c) = p.heading.sin_cos();
