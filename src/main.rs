@@ -16,12 +16,15 @@ struct Cli {
 enum Command {
     /// List the GPU adapters and show the chosen one with its limits.
     Info(cli::info::Args),
+    /// Import recorded traffic (CommonRoad XML) as a scene set.
+    Import(cli::import::Args),
 }
 
 fn main() {
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Info(a) => cli::info::run(a),
+        Command::Import(a) => cli::import::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e}");

@@ -1,5 +1,6 @@
 //! Scenes: the sample model, scene-set files (MCAP), the synthetic generator and importers.
 
+pub mod commonroad;
 pub mod foxglove;
 pub mod io;
 pub mod model;

@@ -1,0 +1,125 @@
+//! `feasibleflow import commonroad PATH... --out set.mcap`: recorded traffic as a scene set.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use super::CliResult;
+use crate::fail;
+use crate::scene::SceneWriter;
+use crate::scene::commonroad::{self, Options, quality};
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    #[command(subcommand)]
+    pub source: Source,
+}
+
+#[derive(clap::Subcommand, Debug)]
+pub enum Source {
+    /// CommonRoad XML scenarios (2018a, 2018b, 2020a): files, or folders of `.xml` files.
+    Commonroad(CommonRoadArgs),
+}
+
+#[derive(clap::Args, Debug)]
+pub struct CommonRoadArgs {
+    /// Scenario files or folders (searched recursively for `.xml`).
+    #[arg(required = true)]
+    pub paths: Vec<PathBuf>,
+    /// Output scene set (MCAP); written whole or not at all.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Seconds of recorded ego history required before t = 0 (0..=2).
+    #[arg(long, default_value_t = 1.0)]
+    pub history: f64,
+    /// Seconds between the start times of one vehicle's samples.
+    #[arg(long, default_value_t = 1.0)]
+    pub stride: f64,
+}
+
+fn collect(path: &Path, out: &mut Vec<PathBuf>) -> Result<(), super::Fail> {
+    if path.is_dir() {
+        let mut entries: Vec<PathBuf> = std::fs::read_dir(path)
+            .map_err(|e| fail!("{}: {e}", path.display()))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .collect();
+        entries.sort();
+        for e in entries {
+            if e.is_dir() || e.extension().is_some_and(|x| x.eq_ignore_ascii_case("xml")) {
+                collect(&e, out)?;
+            }
+        }
+        Ok(())
+    } else if path.is_file() {
+        out.push(path.to_path_buf());
+        Ok(())
+    } else {
+        Err(fail!("{}: no such file or folder", path.display()))
+    }
+}
+
+fn pct(n: usize, of: usize) -> String {
+    format!("{:.1}%", 100.0 * quality::Quality::share(n, of))
+}
+
+pub fn run(args: &Args) -> CliResult {
+    let Source::Commonroad(a) = &args.source;
+    if !(0.0..=2.0).contains(&a.history) {
+        return Err(fail!("--history must be between 0 and 2 s, got {}", a.history));
+    }
+    if !(a.stride >= 0.1 && a.stride.is_finite()) {
+        return Err(fail!("--stride must be at least 0.1 s, got {}", a.stride));
+    }
+    let mut files = Vec::new();
+    for p in &a.paths {
+        collect(p, &mut files)?;
+    }
+    if files.is_empty() {
+        return Err(fail!("no .xml files under {:?}", a.paths));
+    }
+    let opts = Options { history: a.history, stride: a.stride };
+    let meta = BTreeMap::from([
+        ("generator".to_owned(), "commonroad-import".to_owned()),
+        ("history_s".to_owned(), a.history.to_string()),
+        ("stride_s".to_owned(), a.stride.to_string()),
+        ("files".to_owned(), files.len().to_string()),
+    ]);
+    let started = Instant::now();
+    let mut writer = SceneWriter::create(&a.out, &meta)?;
+    let pb = super::progress(files.len() as u64, "import");
+    let mut total = quality::Quality::default();
+    for path in &files {
+        let mut q = quality::Quality::default();
+        let r = commonroad::import_file(path, &opts, |s| {
+            q.add(&quality::check(&s));
+            writer.write(&s)
+        })?;
+        let s = &r.summary;
+        let skipped: Vec<String> = s.skipped.iter().map(|(why, n)| format!("{n} {why}")).collect();
+        let name = path.file_stem().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        pb.suspend(|| println!(
+            "{name}: {} samples from {} vehicles; skipped: {}; no route: {}; expert poses off drivable {}, overlapping an agent {}{}",
+            s.samples,
+            s.egos,
+            if skipped.is_empty() { "none".to_owned() } else { skipped.join(", ") },
+            s.no_route,
+            pct(q.off_drivable, q.poses),
+            pct(q.overlaps_agent, q.poses),
+            if r.warnings.is_empty() { String::new() } else { format!("; {} warnings, first: {}", r.warnings.len(), r.warnings[0]) },
+        ));
+        total.add(&q);
+        pb.inc(1);
+    }
+    pb.finish_and_clear();
+    let n = writer.finish()?;
+    println!(
+        "wrote {n} samples from {} files to {} in {:.1} s; expert poses: {} off drivable, {} overlapping an agent; samples with either: {}",
+        files.len(),
+        a.out.display(),
+        started.elapsed().as_secs_f64(),
+        pct(total.off_drivable, total.poses),
+        pct(total.overlaps_agent, total.poses),
+        pct(total.flagged_samples, total.samples),
+    );
+    Ok(())
+}

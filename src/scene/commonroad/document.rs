@@ -1,0 +1,106 @@
+//! The CommonRoad document model: what the importer keeps of a scenario file, version-neutral.
+//!
+//! World frame of the file, metres, radians; every time is in seconds from the scenario start
+//! (the parser converts time steps). Obstacle poses are the centre of their bounding rectangle.
+
+use crate::scene::model::{AgentClass, LaneLink, Point};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Version {
+    V2018a,
+    V2018b,
+    V2020a,
+}
+
+impl Version {
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "2018a" => Some(Self::V2018a),
+            "2018b" => Some(Self::V2018b),
+            "2020a" => Some(Self::V2020a),
+            _ => None,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Lanelet {
+    pub id: u64,
+    /// Both bounds run in the driving direction.
+    pub left: Vec<Point>,
+    pub right: Vec<Point>,
+    pub predecessors: Vec<u64>,
+    pub successors: Vec<u64>,
+    pub adjacent_left: Option<LaneLink>,
+    pub adjacent_right: Option<LaneLink>,
+    /// m/s, from `<speedLimit>` (2018) or a speed-limit traffic sign (2020a).
+    pub speed_limit: Option<f64>,
+    /// Named as a successor of an intersection incoming (2020a).
+    pub in_intersection: bool,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Role {
+    Dynamic,
+    Static,
+}
+
+/// One recorded state, already moved to the centre of the obstacle's bounding rectangle.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct State {
+    /// Seconds from the scenario start.
+    pub time: f64,
+    pub x: f64,
+    pub y: f64,
+    pub heading: f64,
+    /// Signed speed along the heading, m/s.
+    pub velocity: Option<f64>,
+    /// Longitudinal acceleration, m/s².
+    pub acceleration: Option<f64>,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Obstacle {
+    pub id: u64,
+    pub role: Role,
+    /// The CommonRoad type as written (`car`, `parkedVehicle`, ...).
+    pub kind: String,
+    pub class: AgentClass,
+    /// Bounding rectangle, m.
+    pub length: f64,
+    pub width: f64,
+    /// Sorted by time; a static obstacle has one.
+    pub states: Vec<State>,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Document {
+    pub benchmark_id: String,
+    pub version: Version,
+    /// `timeStepSize`, s.
+    pub time_step: f64,
+    pub lanelets: Vec<Lanelet>,
+    pub obstacles: Vec<Obstacle>,
+    /// Things the importer approximated (non-rectangle shapes, unknown types, ...).
+    pub warnings: Vec<String>,
+}
+
+/// Maps a CommonRoad obstacle type to the scene model's classes.
+///
+/// Static obstacles are static objects whatever their type. Motorcycles are vehicles: they
+/// travel in lanes at traffic speed, which is what the at-fault and TTC rules of the evaluator
+/// key on; bicycles are cyclists. An unknown moving type is treated as a vehicle (the cautious
+/// reading on a road). Returns `None` for a type the format does not define.
+pub fn class_of(role: Role, kind: &str) -> Option<AgentClass> {
+    let known_static = ["parkedVehicle", "constructionZone", "roadBoundary", "building", "pillar", "median_strip"];
+    let class = match kind {
+        "car" | "truck" | "bus" | "motorcycle" | "priorityVehicle" | "taxi" | "train" | "vehicle" | "unknown" => {
+            AgentClass::Vehicle
+        }
+        "pedestrian" => AgentClass::Pedestrian,
+        "bicycle" => AgentClass::Cyclist,
+        k if known_static.contains(&k) => AgentClass::StaticObject,
+        _ => return None,
+    };
+    Some(if role == Role::Static { AgentClass::StaticObject } else { class })
+}

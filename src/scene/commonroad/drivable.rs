@@ -1,0 +1,157 @@
+//! The drivable region: the union of the lanelet polygons, welded, and its crop around an ego.
+//!
+//! Neighbouring lanelets share bounds only up to rounding, so a plain union leaves slivers and
+//! hairline gaps whose edges would count as road boundaries. The union is therefore closed
+//! morphologically: every polygon is dilated by `WELD`, the dilations are unioned, and the
+//! result is eroded by `WELD` again (mitred joins both ways, so corners come back sharp). Gaps
+//! narrower than 2·`WELD` close; the outer boundary moves by less than the integer grid of the
+//! boolean engine (about a micrometre on these maps). Boolean work is i_overlay's, in OGC mode
+//! so that exteriors are CCW, holes CW, and no two polygons share an edge.
+
+use i_overlay::core::fill_rule::FillRule;
+use i_overlay::core::overlay_rule::OverlayRule;
+use i_overlay::core::solver::Solver;
+use i_overlay::float::overlay::{FloatOverlay, OverlayOptions};
+use i_overlay::mesh::float::outline::offset::OutlineOffset;
+use i_overlay::mesh::float::style::{LineJoin, OutlineStyle};
+
+use crate::geometry::region::signed_area;
+use crate::scene::model::{Point, Polygon};
+
+/// Half the widest gap between lanelets that is welded shut, m. Lanelet bounds in the files
+/// agree to the centimetre where they are meant to meet; 5 cm also closes a real 10 cm gap,
+/// which no vehicle could use.
+pub const WELD: f64 = 0.05;
+/// Rings below this area are numerical debris, m².
+pub const MIN_AREA: f64 = 0.01;
+/// Mitres are clipped only at corners sharper than this, rad (about 10°).
+const MITER_MIN_ANGLE: f64 = 0.17;
+
+type Shapes = Vec<Vec<Vec<Point>>>;
+
+fn options() -> OverlayOptions<f64> {
+    let mut o = OverlayOptions::ogc();
+    o.min_output_area = MIN_AREA;
+    o
+}
+
+fn overlay_subject(shapes: &[Vec<Point>]) -> Shapes {
+    FloatOverlay::<Point>::from_subj_custom(&shapes.to_vec(), options(), Solver::default())
+        .overlay(OverlayRule::Subject, FillRule::NonZero)
+}
+
+fn to_polygons(shapes: Shapes) -> Vec<Polygon> {
+    shapes
+        .into_iter()
+        .filter(|s| !s.is_empty())
+        .map(|mut s| {
+            let exterior = s.remove(0);
+            Polygon { exterior, holes: s }
+        })
+        .collect()
+}
+
+fn to_shapes(polys: &[Polygon]) -> Shapes {
+    polys.iter().map(|p| std::iter::once(p.exterior.clone()).chain(p.holes.iter().cloned()).collect()).collect()
+}
+
+/// The welded union of simple rings (lanelet outlines; any orientation, self-touching allowed).
+pub fn union(rings: &[Vec<Point>]) -> Vec<Polygon> {
+    let ccw: Vec<Vec<Point>> = rings
+        .iter()
+        .filter(|r| r.len() >= 3)
+        .map(|r| {
+            let mut r = r.clone();
+            if signed_area(&r) < 0.0 {
+                r.reverse();
+            }
+            r
+        })
+        .collect();
+    let clean = overlay_subject(&ccw);
+    let join = || LineJoin::Miter(MITER_MIN_ANGLE);
+    let grown = clean.outline(&OutlineStyle::new(WELD).line_join(join()));
+    let closed = grown.outline(&OutlineStyle::new(-WELD).line_join(join()));
+    let rings: Vec<Vec<Point>> = closed.into_iter().flatten().collect();
+    to_polygons(overlay_subject(&rings))
+}
+
+/// The region moved by `to_local` (a rigid motion) and clipped to the square |x|, |y| ≤ `half`.
+pub fn crop(world: &[Polygon], to_local: impl Fn(Point) -> Point, half: f64) -> Vec<Polygon> {
+    let moved: Shapes = to_shapes(world)
+        .into_iter()
+        .map(|s| s.into_iter().map(|r| r.into_iter().map(&to_local).collect()).collect())
+        .collect();
+    let window = vec![[-half, -half], [half, -half], [half, half], [-half, half]];
+    let out = FloatOverlay::<Point>::from_subj_and_clip_custom(&moved, &window, options(), Solver::default())
+        .overlay(OverlayRule::Intersect, FillRule::NonZero);
+    to_polygons(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::Region;
+
+    /// Area agreement for shapes the weld should leave alone, m² (mitre rounding at the grid).
+    const AREA_TOL: f64 = 1e-3;
+
+    fn area(p: &[Polygon]) -> f64 {
+        p.iter().map(|q| signed_area(&q.exterior) + q.holes.iter().map(|h| signed_area(h)).sum::<f64>()).sum()
+    }
+
+    fn rect(x0: f64, y0: f64, x1: f64, y1: f64) -> Vec<Point> {
+        vec![[x0, y0], [x1, y0], [x1, y1], [x0, y1]]
+    }
+
+    #[test]
+    fn adjacent_lanelets_with_a_hairline_gap_become_one_polygon() {
+        // Two 3.5 m lanes, 50 m long, 1e-6 m apart, the lower one written clockwise.
+        let mut low = rect(0.0, -3.5, 50.0, -1e-6);
+        low.reverse();
+        let high = rect(0.0, 0.0, 50.0, 3.5);
+        let u = union(&[low, high]);
+        assert_eq!(u.len(), 1, "{u:?}");
+        assert!(u[0].holes.is_empty());
+        assert!((area(&u) - 50.0 * 7.0).abs() < AREA_TOL, "area {}", area(&u));
+        assert!(signed_area(&u[0].exterior) > 0.0);
+        // The seam is inside: no boundary edge runs along y = 0.
+        let r = Region::new(&u);
+        assert!(r.contains([25.0, -5e-7]));
+        assert!(r.segments().all(|(a, b)| a[1].abs() > 1.0 || b[1].abs() > 1.0));
+    }
+
+    #[test]
+    fn a_successor_with_a_small_offset_and_a_ring_road_keep_their_shape() {
+        // A lane and its successor that starts 2 cm behind the lane's end (an overlap), plus a
+        // square ring whose hole must survive as a clockwise hole.
+        let a = rect(0.0, 0.0, 30.0, 3.5);
+        let b = rect(29.98, 0.0, 60.0, 3.5);
+        let ring = [
+            rect(100.0, 0.0, 140.0, 10.0),
+            rect(100.0, 30.0, 140.0, 40.0),
+            rect(100.0, 0.0, 110.0, 40.0),
+            rect(130.0, 0.0, 140.0, 40.0),
+        ];
+        let mut all = vec![a, b];
+        all.extend(ring);
+        let u = union(&all);
+        assert_eq!(u.len(), 2, "{u:?}");
+        let expect = 60.0 * 3.5 + (40.0 * 40.0 - 20.0 * 20.0);
+        assert!((area(&u) - expect).abs() < AREA_TOL, "area {} vs {expect}", area(&u));
+        let with_hole = u.iter().find(|p| !p.holes.is_empty()).expect("the ring keeps its hole");
+        assert!(signed_area(&with_hole.holes[0]) < 0.0);
+    }
+
+    #[test]
+    fn crop_clips_to_the_window_in_the_local_frame() {
+        let road = union(&[rect(-500.0, -2.0, 500.0, 2.0)]);
+        // Local frame shifted by +100 m in x: the window covers world x in [-150, 50].
+        let c = crop(&road, |p| [p[0] - 100.0, p[1]], 50.0);
+        assert_eq!(c.len(), 1);
+        assert!((area(&c) - 100.0 * 4.0).abs() < AREA_TOL);
+        let r = Region::new(&c);
+        let (lo, hi) = r.bounds().unwrap();
+        assert!((lo[0] + 50.0).abs() < 1e-6 && (hi[0] - 50.0).abs() < 1e-6);
+    }
+}

@@ -1,0 +1,338 @@
+//! CommonRoad XML (2018a, 2018b, 2020a) into the document model.
+//!
+//! Values may be `<exact>` or `<intervalStart>/<intervalEnd>` (the midpoint is taken). Times
+//! are seconds in some files and integer time steps in others: when every time in the file is
+//! an integer they are steps (the 2018b and 2020a schemas say so), otherwise seconds. Errors
+//! name the element and its line.
+
+use std::collections::{BTreeMap, HashSet};
+
+use roxmltree::Node;
+
+use super::document::{Document, Lanelet, Obstacle, Role, State, Version, class_of};
+use crate::scene::model::{LaneLink, Point};
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+#[error("{0}")]
+pub struct ParseError(pub String);
+
+/// Traffic sign ids that carry a speed limit in their `additionalValue` (m/s): German 274,
+/// US R2-1, and the 2020 generic name.
+const SPEED_LIMIT_SIGNS: [&str; 3] = ["274", "R2-1", "MAX_SPEED"];
+/// Times within this of an integer count as integers when telling steps from seconds.
+const INTEGER_TIME_TOLERANCE: f64 = 1e-9;
+
+/// `line N: <tag id="..">`, the way every error names an element.
+fn name(n: Node) -> String {
+    let pos = n.document().text_pos_at(n.range().start);
+    let attrs: String = ["id", "ref"].iter().filter_map(|a| n.attribute(*a).map(|v| format!(" {a}=\"{v}\""))).collect();
+    format!("line {}: <{}{}>", pos.row, n.tag_name().name(), attrs)
+}
+
+fn fail<T>(n: Node, msg: impl std::fmt::Display) -> Result<T, ParseError> {
+    Err(ParseError(format!("{}: {msg}", name(n))))
+}
+
+fn children<'a, 'i>(n: Node<'a, 'i>, tag: &'a str) -> impl Iterator<Item = Node<'a, 'i>> + 'a {
+    n.children().filter(move |c| c.is_element() && c.tag_name().name() == tag)
+}
+
+fn child<'a, 'i>(n: Node<'a, 'i>, tag: &'a str) -> Option<Node<'a, 'i>> {
+    children(n, tag).next()
+}
+
+fn req<'a, 'i>(n: Node<'a, 'i>, tag: &'a str) -> Result<Node<'a, 'i>, ParseError> {
+    child(n, tag).map_or_else(|| fail(n, format!("missing <{tag}>")), Ok)
+}
+
+fn number(n: Node) -> Result<f64, ParseError> {
+    let t = n.text().unwrap_or("").trim();
+    match t.parse::<f64>() {
+        Ok(v) if v.is_finite() => Ok(v),
+        _ => fail(n, format!("'{t}' is not a finite number")),
+    }
+}
+
+fn u64_attr(n: Node, attr: &str) -> Result<u64, ParseError> {
+    let Some(v) = n.attribute(attr) else { return fail(n, format!("missing attribute {attr}")) };
+    v.trim().parse().or_else(|_| fail(n, format!("{attr}=\"{v}\" is not a non-negative integer")))
+}
+
+/// An exact value or the midpoint of an interval.
+fn value(n: Node) -> Result<f64, ParseError> {
+    if let Some(e) = child(n, "exact") {
+        return number(e);
+    }
+    match (child(n, "intervalStart"), child(n, "intervalEnd")) {
+        (Some(a), Some(b)) => Ok(0.5 * (number(a)? + number(b)?)),
+        _ => fail(n, "needs <exact> or <intervalStart> and <intervalEnd>"),
+    }
+}
+
+fn opt_value(n: Node, tag: &str) -> Result<Option<f64>, ParseError> {
+    child(n, tag).map(value).transpose()
+}
+
+fn point(n: Node) -> Result<Point, ParseError> {
+    Ok([number(req(n, "x")?)?, number(req(n, "y")?)?])
+}
+
+fn points(n: Node, min: usize) -> Result<Vec<Point>, ParseError> {
+    let pts = children(n, "point").map(point).collect::<Result<Vec<_>, _>>()?;
+    if pts.len() < min {
+        return fail(n, format!("needs at least {min} points, has {}", pts.len()));
+    }
+    Ok(pts)
+}
+
+/// The bounding rectangle of a `<shape>` in the obstacle's frame.
+struct Footprint {
+    length: f64,
+    width: f64,
+    /// Centre offset and heading offset in the obstacle frame.
+    center: Point,
+    orientation: f64,
+}
+
+fn footprint(shape: Node, warnings: &mut Vec<String>) -> Result<Footprint, ParseError> {
+    let parts: Vec<Node> = shape.children().filter(|c| c.is_element()).collect();
+    if let [r] = parts[..]
+        && r.tag_name().name() == "rectangle"
+    {
+        let center = child(r, "center").map(point).transpose()?.unwrap_or([0.0, 0.0]);
+        let orientation = child(r, "orientation").map(number).transpose()?.unwrap_or(0.0);
+        return Ok(Footprint {
+            length: number(req(r, "length")?)?,
+            width: number(req(r, "width")?)?,
+            center,
+            orientation,
+        });
+    }
+    // Anything else: the axis-aligned bounding rectangle of every part, in the obstacle frame.
+    let mut pts: Vec<Point> = Vec::new();
+    for p in &parts {
+        match p.tag_name().name() {
+            "rectangle" => {
+                let (l, w) = (number(req(*p, "length")?)? / 2.0, number(req(*p, "width")?)? / 2.0);
+                let c = child(*p, "center").map(point).transpose()?.unwrap_or([0.0, 0.0]);
+                let o = child(*p, "orientation").map(number).transpose()?.unwrap_or(0.0);
+                let (s, co) = o.sin_cos();
+                for (a, b) in [(l, w), (l, -w), (-l, w), (-l, -w)] {
+                    pts.push([c[0] + co * a - s * b, c[1] + s * a + co * b]);
+                }
+            }
+            "circle" => {
+                let r = number(req(*p, "radius")?)?;
+                let c = child(*p, "center").map(point).transpose()?.unwrap_or([0.0, 0.0]);
+                pts.extend([[c[0] - r, c[1] - r], [c[0] + r, c[1] + r]]);
+            }
+            "polygon" => pts.extend(points(*p, 3)?),
+            other => return fail(*p, format!("unknown shape <{other}>")),
+        }
+    }
+    if pts.is_empty() {
+        return fail(shape, "needs a <rectangle>, <circle> or <polygon>");
+    }
+    let lo = pts.iter().fold([f64::MAX; 2], |m, p| [m[0].min(p[0]), m[1].min(p[1])]);
+    let hi = pts.iter().fold([f64::MIN; 2], |m, p| [m[0].max(p[0]), m[1].max(p[1])]);
+    let kinds: Vec<&str> = parts.iter().map(|p| p.tag_name().name()).collect();
+    warnings.push(format!("{}: {} replaced by its bounding rectangle", name(shape), kinds.join("+")));
+    let (length, width) = (hi[0] - lo[0], hi[1] - lo[1]);
+    if !(length > 0.0 && width > 0.0) {
+        return fail(shape, "has a zero-area bounding rectangle");
+    }
+    Ok(Footprint { length, width, center: [0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1])], orientation: 0.0 })
+}
+
+/// A state's position: a point, or the centre of an uncertain region.
+fn position(n: Node) -> Result<Point, ParseError> {
+    if let Some(p) = child(n, "point") {
+        return point(p);
+    }
+    for tag in ["rectangle", "circle"] {
+        if let Some(r) = child(n, tag) {
+            return point(req(r, "center")?);
+        }
+    }
+    if let Some(poly) = child(n, "polygon") {
+        let pts = points(poly, 3)?;
+        let k = pts.len() as f64;
+        return Ok([pts.iter().map(|p| p[0]).sum::<f64>() / k, pts.iter().map(|p| p[1]).sum::<f64>() / k]);
+    }
+    fail(n, "needs a <point> (or a <rectangle>/<circle>/<polygon> region)")
+}
+
+/// A state with its raw time (seconds or steps, decided once the whole file is read).
+fn state(n: Node, fp: &Footprint) -> Result<State, ParseError> {
+    let p = position(req(n, "position")?)?;
+    let heading = value(req(n, "orientation")?)?;
+    let (s, c) = heading.sin_cos();
+    let (cx, cy) = (fp.center[0], fp.center[1]);
+    Ok(State {
+        time: value(req(n, "time")?)?,
+        x: p[0] + c * cx - s * cy,
+        y: p[1] + s * cx + c * cy,
+        heading: heading + fp.orientation,
+        velocity: opt_value(n, "velocity")?,
+        acceleration: opt_value(n, "acceleration")?,
+    })
+}
+
+fn obstacle(n: Node, role: Role, warnings: &mut Vec<String>) -> Result<Obstacle, ParseError> {
+    let id = u64_attr(n, "id")?;
+    let kind = req(n, "type")?.text().unwrap_or("").trim().to_owned();
+    let class = class_of(role, &kind).unwrap_or_else(|| {
+        warnings.push(format!("{}: unknown type '{kind}', treated as a vehicle", name(n)));
+        crate::scene::model::AgentClass::Vehicle
+    });
+    let fp = footprint(req(n, "shape")?, warnings)?;
+    let mut states = Vec::new();
+    if let Some(s) = child(n, "initialState") {
+        states.push(state(s, &fp)?);
+    }
+    if let Some(t) = child(n, "trajectory") {
+        for s in children(t, "state") {
+            states.push(state(s, &fp)?);
+        }
+    }
+    if states.is_empty() {
+        if role == Role::Dynamic {
+            return fail(n, "a dynamic obstacle needs <initialState> or <trajectory> states");
+        }
+        // A 2018 static obstacle: its shape is placed in the world by the shape itself.
+        let (x, y, heading) = (fp.center[0], fp.center[1], fp.orientation);
+        states.push(State { time: 0.0, x, y, heading, velocity: Some(0.0), acceleration: Some(0.0) });
+    }
+    states.sort_by(|a, b| a.time.total_cmp(&b.time));
+    Ok(Obstacle { id, role, kind, class, length: fp.length, width: fp.width, states })
+}
+
+fn link(n: Node) -> Result<LaneLink, ParseError> {
+    let same_direction = match n.attribute("drivingDir") {
+        Some("same") => true,
+        Some("opposite") => false,
+        Some(o) => return fail(n, format!("drivingDir=\"{o}\" is neither 'same' nor 'opposite'")),
+        None => return fail(n, "missing attribute drivingDir"),
+    };
+    Ok(LaneLink { id: u64_attr(n, "ref")?, same_direction })
+}
+
+fn lanelet(n: Node, signs: &BTreeMap<u64, f64>) -> Result<Lanelet, ParseError> {
+    let left = points(req(n, "leftBound")?, 2)?;
+    let right = points(req(n, "rightBound")?, 2)?;
+    let refs = |tag| children(n, tag).map(|c| u64_attr(c, "ref")).collect::<Result<Vec<_>, _>>();
+    let speed_limit = match child(n, "speedLimit") {
+        Some(s) if child(s, "exact").is_some() || child(s, "intervalStart").is_some() => Some(value(s)?),
+        Some(s) => Some(number(s)?),
+        None => children(n, "trafficSignRef")
+            .find_map(|r| r.attribute("ref")?.parse().ok().and_then(|i| signs.get(&i)))
+            .copied(),
+    };
+    Ok(Lanelet {
+        id: u64_attr(n, "id")?,
+        left,
+        right,
+        predecessors: refs("predecessor")?,
+        successors: refs("successor")?,
+        adjacent_left: child(n, "adjacentLeft").map(link).transpose()?,
+        adjacent_right: child(n, "adjacentRight").map(link).transpose()?,
+        speed_limit,
+        in_intersection: false,
+    })
+}
+
+/// Every lanelet reference must name a lanelet of the file.
+fn check_refs(root: Node, ids: &HashSet<u64>) -> Result<(), ParseError> {
+    const LANELET_REFS: [&str; 8] = [
+        "predecessor",
+        "successor",
+        "adjacentLeft",
+        "adjacentRight",
+        "incomingLanelet",
+        "successorsRight",
+        "successorsStraight",
+        "successorsLeft",
+    ];
+    for n in root.descendants().filter(|n| n.is_element() && LANELET_REFS.contains(&n.tag_name().name())) {
+        let r = u64_attr(n, "ref")?;
+        if !ids.contains(&r) {
+            let owner = n.ancestors().find(|a| a.has_tag_name("lanelet") || a.has_tag_name("intersection"));
+            let inside = owner.map(|o| format!(" (in {})", name(o))).unwrap_or_default();
+            return fail(n, format!("dangling reference: there is no lanelet {r}{inside}"));
+        }
+    }
+    Ok(())
+}
+
+pub fn parse(text: &str) -> Result<Document, ParseError> {
+    let xml = roxmltree::Document::parse(text).map_err(|e| ParseError(format!("malformed XML: {e}")))?;
+    let root = xml.root_element();
+    if root.tag_name().name() != "commonRoad" {
+        return fail(root, "the root element must be <commonRoad>");
+    }
+    let Some(v) = root.attribute("commonRoadVersion") else { return fail(root, "missing attribute commonRoadVersion") };
+    let Some(version) = Version::parse(v) else {
+        return fail(root, format!("commonRoadVersion=\"{v}\" is not one of 2018a, 2018b, 2020a"));
+    };
+    let time_step = match root.attribute("timeStepSize").map(|t| t.trim().parse::<f64>()) {
+        Some(Ok(t)) if t > 0.0 && t.is_finite() => t,
+        Some(_) => return fail(root, "timeStepSize must be a positive number"),
+        None => return fail(root, "missing attribute timeStepSize"),
+    };
+    let mut warnings = Vec::new();
+
+    let mut signs = BTreeMap::new();
+    for s in children(root, "trafficSign") {
+        for e in children(s, "trafficSignElement") {
+            let id = child(e, "trafficSignID").and_then(|i| i.text()).unwrap_or("").trim();
+            if SPEED_LIMIT_SIGNS.contains(&id)
+                && let Some(v) = child(e, "additionalValue")
+            {
+                signs.insert(u64_attr(s, "id")?, number(v)?);
+            }
+        }
+    }
+    let mut lanelets = children(root, "lanelet").map(|n| lanelet(n, &signs)).collect::<Result<Vec<_>, _>>()?;
+    if lanelets.is_empty() {
+        return fail(root, "has no <lanelet>");
+    }
+    let ids: HashSet<u64> = lanelets.iter().map(|l| l.id).collect();
+    if ids.len() != lanelets.len() {
+        return fail(root, "two lanelets share an id");
+    }
+    check_refs(root, &ids)?;
+    let connectors: HashSet<u64> = children(root, "intersection")
+        .flat_map(|i| children(i, "incoming"))
+        .flat_map(|inc| ["successorsRight", "successorsStraight", "successorsLeft"].map(|t| children(inc, t)))
+        .flatten()
+        .filter_map(|r| r.attribute("ref")?.parse().ok())
+        .collect();
+    for l in &mut lanelets {
+        l.in_intersection = connectors.contains(&l.id);
+    }
+
+    let mut obstacles = Vec::new();
+    for n in root.children().filter(|c| c.is_element()) {
+        let role = match n.tag_name().name() {
+            "dynamicObstacle" => Role::Dynamic,
+            "staticObstacle" => Role::Static,
+            "obstacle" => match req(n, "role")?.text().map(str::trim) {
+                Some("dynamic") => Role::Dynamic,
+                Some("static") => Role::Static,
+                other => return fail(n, format!("<role> '{}' is neither dynamic nor static", other.unwrap_or(""))),
+            },
+            _ => continue,
+        };
+        obstacles.push(obstacle(n, role, &mut warnings)?);
+    }
+    // Steps or seconds: integer times everywhere mean steps.
+    let steps =
+        obstacles.iter().flat_map(|o| &o.states).all(|s| (s.time - s.time.round()).abs() < INTEGER_TIME_TOLERANCE);
+    if steps {
+        for s in obstacles.iter_mut().flat_map(|o| o.states.iter_mut()) {
+            s.time *= time_step;
+        }
+    }
+    let benchmark_id = root.attribute("benchmarkID").unwrap_or("").to_owned();
+    Ok(Document { benchmark_id, version, time_step, lanelets, obstacles, warnings })
+}

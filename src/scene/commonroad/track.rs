@@ -1,0 +1,132 @@
+//! Obstacle states on the scene model's 10 Hz grid: frame k of a scenario is t = k / HZ s.
+//!
+//! Files at another `timeStepSize` are resampled by linear interpolation (headings along the
+//! shorter arc); a frame falls in a recording gap, and is absent, when its neighbouring states
+//! are more than `MAX_GAP_STEPS` time steps apart. Missing speeds and accelerations come from
+//! finite differences of the recorded states.
+
+use super::document::{Obstacle, Role, State};
+use crate::scene::model::HZ;
+
+/// Neighbouring states further apart than this many time steps leave a gap.
+pub const MAX_GAP_STEPS: f64 = 1.5;
+/// Times this close to a frame count as on it (timestamps are written with a few decimals).
+const TIME_EPS: f64 = 1e-6;
+
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct TrackState {
+    pub x: f64,
+    pub y: f64,
+    pub heading: f64,
+    pub speed: f64,
+    pub acceleration: f64,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Track {
+    /// Frame of `states[0]`.
+    pub first: i64,
+    pub states: Vec<Option<TrackState>>,
+    /// A static obstacle: `states[0]` holds at every frame.
+    pub stationary: bool,
+}
+
+pub fn wrap_angle(a: f64) -> f64 {
+    let t = std::f64::consts::TAU;
+    a - t * ((a + std::f64::consts::PI) / t).floor()
+}
+
+/// Fills in missing speeds and accelerations by finite differences.
+fn kinematics(states: &[State]) -> Vec<TrackState> {
+    let n = states.len();
+    let diff = |i: usize, f: &dyn Fn(usize) -> f64| -> f64 {
+        if n < 2 {
+            return 0.0;
+        }
+        let (a, b) = if i == 0 {
+            (0, 1)
+        } else if i == n - 1 {
+            (n - 2, n - 1)
+        } else {
+            (i - 1, i + 1)
+        };
+        let dt = states[b].time - states[a].time;
+        if dt > 0.0 { (f(b) - f(a)) / dt } else { 0.0 }
+    };
+    let speed: Vec<f64> = (0..n)
+        .map(|i| {
+            states[i].velocity.unwrap_or_else(|| {
+                let (s, c) = states[i].heading.sin_cos();
+                c * diff(i, &|j| states[j].x) + s * diff(i, &|j| states[j].y)
+            })
+        })
+        .collect();
+    (0..n)
+        .map(|i| {
+            let s = &states[i];
+            let acceleration = s.acceleration.unwrap_or_else(|| diff(i, &|j| speed[j]));
+            TrackState { x: s.x, y: s.y, heading: s.heading, speed: speed[i], acceleration }
+        })
+        .collect()
+}
+
+fn lerp(a: &TrackState, b: &TrackState, w: f64) -> TrackState {
+    let l = |p: f64, q: f64| p + w * (q - p);
+    TrackState {
+        x: l(a.x, b.x),
+        y: l(a.y, b.y),
+        heading: wrap_angle(a.heading + w * wrap_angle(b.heading - a.heading)),
+        speed: l(a.speed, b.speed),
+        acceleration: l(a.acceleration, b.acceleration),
+    }
+}
+
+impl Track {
+    /// Resamples an obstacle's states (sorted by time, seconds) to the 10 Hz grid.
+    pub fn new(ob: &Obstacle, time_step: f64) -> Self {
+        let ks = kinematics(&ob.states);
+        if ob.role == Role::Static {
+            let s = TrackState { speed: 0.0, acceleration: 0.0, ..ks[0] };
+            return Self { first: 0, states: vec![Some(s)], stationary: true };
+        }
+        let times: Vec<f64> = ob.states.iter().map(|s| s.time).collect();
+        let first = (times[0] * HZ - TIME_EPS).ceil() as i64;
+        let last = (times[times.len() - 1] * HZ + TIME_EPS).floor() as i64;
+        let max_gap = MAX_GAP_STEPS * time_step;
+        let mut states = Vec::with_capacity((last - first + 1).max(0) as usize);
+        let mut i = 0;
+        for k in first..=last {
+            let t = k as f64 / HZ;
+            while i + 1 < times.len() && times[i + 1] <= t + TIME_EPS {
+                i += 1;
+            }
+            let s = if (t - times[i]).abs() <= TIME_EPS {
+                Some(ks[i])
+            } else if i + 1 < times.len() && times[i + 1] - times[i] <= max_gap + TIME_EPS {
+                Some(lerp(&ks[i], &ks[i + 1], (t - times[i]) / (times[i + 1] - times[i])))
+            } else {
+                None
+            };
+            states.push(s);
+        }
+        Self { first, states, stationary: false }
+    }
+
+    pub fn get(&self, frame: i64) -> Option<&TrackState> {
+        if self.stationary {
+            return self.states[0].as_ref();
+        }
+        let i = frame - self.first;
+        if i < 0 { None } else { self.states.get(i as usize)?.as_ref() }
+    }
+
+    /// Last frame with a state slot.
+    pub fn last(&self) -> i64 {
+        self.first + self.states.len() as i64 - 1
+    }
+
+    /// True when every frame of `from..=to` has a state.
+    pub fn covers(&self, from: i64, to: i64) -> bool {
+        (from..=to).all(|k| self.get(k).is_some())
+    }
+}
