@@ -1,0 +1,252 @@
+//! CommonRoad import on the hand-written fixtures (tests/fixtures/commonroad, one per format
+//! version; their header comments give the layouts the expectations below come from), the
+//! parser's error messages, and the `import` command end to end.
+
+use std::path::{Path, PathBuf};
+
+use feasibleflow::geometry::Region;
+use feasibleflow::geometry::region::signed_area;
+use feasibleflow::scene::commonroad::{self, Options, lanes::LaneMap, parse};
+use feasibleflow::scene::model::{AgentClass, DrivingCommand, Sample, T0, ego, frame_of_step};
+
+/// Positions are written with 4-6 decimals and moved by one rigid transform, m.
+const POS_TOL: f64 = 1e-6;
+/// Areas of welded, cropped polygons (the boolean engine's integer grid), m².
+const AREA_TOL: f64 = 1e-3;
+
+fn fixture(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/commonroad").join(name)
+}
+
+fn import(name: &str) -> (Vec<Sample>, commonroad::FileImport) {
+    let mut out = Vec::new();
+    let r = commonroad::import_file(&fixture(name), &Options::default(), |s| {
+        s.validate().map(|_| out.push(s)).map_err(|e| e.to_string())
+    })
+    .unwrap();
+    (out, r)
+}
+
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() < POS_TOL
+}
+
+fn area(s: &Sample) -> f64 {
+    s.map.drivable.iter().map(|p| signed_area(&p.exterior) + p.holes.iter().map(|h| signed_area(h)).sum::<f64>()).sum()
+}
+
+#[test]
+fn v2018a_seconds_intervals_shapes_classes_and_map() {
+    let (samples, r) = import("minimal_2018a.xml");
+    let s = &r.summary;
+    assert_eq!((s.samples, s.egos, s.no_route), (4, 2, 0));
+    assert_eq!(s.skipped.get("not a vehicle"), Some(&3));
+    assert_eq!(s.skipped.get("recorded for less than history + 4 s"), Some(&1));
+    assert!(r.warnings.iter().any(|w| w.contains("<shape>") && w.contains("circle")), "{:?}", r.warnings);
+    let tokens: Vec<&str> = samples.iter().map(|s| s.token.as_str()).collect();
+    assert_eq!(
+        tokens,
+        ["fixture-2018a/v10/t1.0", "fixture-2018a/v11/t1.0", "fixture-2018a/v10/t2.0", "fixture-2018a/v11/t2.0"]
+    );
+
+    let car = &samples[0];
+    // Ego: rear axle 1.461 m behind the recorded centre; 10 m/s along +x, recorded a = 0.25.
+    assert_eq!(car.ego[T0].pose, feasibleflow::scene::Pose::new(0.0, 0.0, 0.0));
+    assert!(close(car.ego[T0 + 10].pose.x, 10.0) && close(car.expert_plan()[7].x, 40.0));
+    assert!(close(car.ego[T0].speed, 10.0) && close(car.ego[T0].acceleration, 0.25));
+    // t = 3.0 s has orientation in [-0.1, 0.1] and velocity in [9, 11]: the midpoints.
+    assert!(close(car.ego[T0 + 20].pose.heading, 0.0) && close(car.ego[T0 + 20].speed, 10.0));
+    // History before the recording (t < 0) carries the first state backwards.
+    assert!(close(car.ego[T0 - 10].pose.x, -10.0) && close(car.ego[T0 - 10].acceleration, 0.25));
+    assert!(close(car.ego[0].pose.x, -20.0) && close(car.ego[0].speed, 10.0) && car.ego[0].acceleration == 0.0);
+
+    let rear = 20.0 - ego::CENTER_OFFSET;
+    let agent = |id| car.agents.iter().find(|a| a.id == id).unwrap_or_else(|| panic!("agent {id}"));
+    let truck = agent(11);
+    assert_eq!((truck.class, truck.length, truck.width), (AgentClass::Vehicle, 8.0, 2.5));
+    let t = truck.at(T0).unwrap();
+    assert!(close(t.pose.x, 38.0 - rear) && close(t.pose.y, 3.5), "{t:?}");
+    assert!(close(t.vx, 8.0) && close(t.vy, 0.0), "speed by finite differences: {t:?}");
+    let parked = agent(20);
+    assert_eq!((parked.class, parked.length, parked.width), (AgentClass::StaticObject, 4.0, 2.0));
+    assert!(
+        parked.states.iter().all(|s| s.present
+            && close(s.pose.x, 110.0 - rear)
+            && close(s.pose.y, -3.75)
+            && close(s.pose.heading, 0.1))
+    );
+    let ped = agent(12);
+    assert_eq!(ped.class, AgentClass::Pedestrian);
+    let present: Vec<usize> = (0..ped.states.len()).filter(|&i| ped.states[i].present).collect();
+    assert_eq!(present, [T0 - 10, T0 - 9]);
+    let bike = agent(14);
+    assert_eq!((bike.class, bike.length, bike.width), (AgentClass::Cyclist, 0.8, 0.8));
+
+    let lane = |id| car.map.lanes.iter().find(|l| l.id == id).unwrap();
+    assert_eq!((lane(1).speed_limit, lane(2).speed_limit, lane(3).speed_limit), (20.0, 20.0, 15.0));
+    assert_eq!((lane(1).successors.as_slice(), lane(2).predecessors.as_slice()), (&[2][..], &[1][..]));
+    let l1 = lane(1).left_neighbor.unwrap();
+    assert!(l1.id == 3 && l1.same_direction && lane(3).right_neighbor.unwrap().id == 1);
+    assert!(lane(1).centerline.iter().all(|p| close(p[1], 0.0)) && close(lane(1).centerline[0][0], -rear));
+    assert_eq!(lane(1).centerline.len(), 101);
+    assert_eq!(lane(2).left_boundary.len(), 3);
+    assert_eq!((car.map.route.as_slice(), car.command), (&[1, 2][..], DrivingCommand::Straight));
+    // Lanes 1 and 3 meet 1e-6 m apart: one polygon, the seam inside, cut at x = 120.
+    assert_eq!(car.map.drivable.len(), 1, "{:?}", car.map.drivable);
+    assert!(car.map.drivable[0].holes.is_empty());
+    let region = Region::new(&car.map.drivable);
+    assert!(region.contains([50.0, 1.75]) && region.contains([50.0, 3.5]) && !region.contains([50.0, -2.0]));
+    assert!(!region.contains([125.0, 0.0]));
+    let expect = (120.0 + rear) * 3.5 + 100.0 * 3.5;
+    assert!((area(car) - expect).abs() < AREA_TOL, "area {} vs {expect}", area(car));
+
+    let truck_ego = &samples[1];
+    assert!(close(truck_ego.ego[T0].speed, 8.0));
+    assert_eq!(truck_ego.map.route, [3]);
+}
+
+#[test]
+fn v2018b_steps_resampled_from_5_hz_and_a_left_turn() {
+    let (samples, r) = import("minimal_2018b.xml");
+    assert_eq!((r.summary.samples, r.summary.egos), (4, 1));
+    assert!(r.warnings.iter().any(|w| w.contains("polygon")), "{:?}", r.warnings);
+    // timeStepSize 0.2: t = 1.1 s lies halfway between steps 5 and 6 (x = 24 and 25).
+    let first = &samples[0];
+    assert_eq!(first.token, "fixture-2018b/v30/t1.0");
+    assert!(close(first.ego[T0 + 1].pose.x, 0.5) && close(first.ego[T0 + 1].speed, 5.0));
+    assert!(close(first.ego[frame_of_step(8)].pose.x, 20.0));
+    let commands: Vec<DrivingCommand> = samples.iter().map(|s| s.command).collect();
+    use DrivingCommand::*;
+    assert_eq!(commands, [Straight, Straight, Left, Left]);
+    // Driven [1] then [1, 2]; the 50 m extension runs through the short turn into lanelet 3.
+    assert!(samples.iter().all(|s| s.map.route == [1, 2, 3]));
+    let zone = samples[0].agents.iter().find(|a| a.id == 40).unwrap();
+    assert_eq!((zone.class, zone.length, zone.width), (AgentClass::StaticObject, 4.0, 2.0));
+    let z = zone.at(T0).unwrap();
+    assert!(close(z.pose.x, 12.0 - (24.0 - ego::CENTER_OFFSET)) && close(z.pose.y, -2.0 - 1.75));
+    // The turn's outer and inner bounds weld to the straight lanes: one region, no holes.
+    assert!(samples.iter().all(|s| s.map.drivable.len() == 1 && s.map.drivable[0].holes.is_empty()));
+}
+
+#[test]
+fn v2020a_initial_states_signs_intersections_and_opposite_lanes() {
+    let (samples, r) = import("minimal_2020a.xml");
+    let s = &r.summary;
+    assert_eq!((s.samples, s.egos), (4, 2));
+    assert_eq!(s.skipped.get("not a vehicle"), Some(&2));
+    assert_eq!(s.skipped.get("recorded for less than history + 4 s"), Some(&1));
+    let car = samples.iter().find(|s| s.token == "fixture-2020a/v200/t1.0").unwrap();
+    // The initial state (t = 0, velocity interval 11..13) is frame T0 - 10.
+    assert!(close(car.ego[T0 - 10].speed, 12.0) && close(car.ego[T0 - 10].pose.x, -12.0));
+    let rear = 17.0 - ego::CENTER_OFFSET;
+    let lane = |id| car.map.lanes.iter().find(|l| l.id == id).unwrap();
+    assert_eq!((lane(100).speed_limit, lane(101).speed_limit, lane(102).speed_limit), (17.88, 11.18, 17.88));
+    assert!(lane(102).in_intersection && !lane(100).in_intersection);
+    let n = lane(100).left_neighbor.unwrap();
+    assert!(n.id == 101 && !n.same_direction);
+    assert_eq!((car.map.route.as_slice(), car.command), (&[100, 102][..], DrivingCommand::Straight));
+    let parked = car.agents.iter().find(|a| a.id == 300).unwrap();
+    let p = parked.at(0).unwrap();
+    assert!(parked.class == AgentClass::StaticObject && close(p.pose.x, 91.0 - rear) && close(p.pose.y, 6.75));
+    let oncoming = car.agents.iter().find(|a| a.id == 201).unwrap().at(T0).unwrap();
+    assert!(close(oncoming.pose.x, 100.0 - rear) && close(oncoming.pose.heading.cos(), -1.0));
+    assert!(close(oncoming.vx, -10.0) && close(oncoming.vy, 0.0));
+    assert!((area(car) - (140.0 * 3.5 + 120.0 * 3.5)).abs() < AREA_TOL, "area {}", area(car));
+
+    let west = samples.iter().find(|s| s.token == "fixture-2020a/v201/t1.0").unwrap();
+    assert_eq!(west.map.route, [101]);
+    let other = west.agents.iter().find(|a| a.id == 200).unwrap().at(T0).unwrap();
+    assert!(close(other.pose.x, 100.0 + ego::CENTER_OFFSET - 17.0) && close(other.pose.y, 3.5), "{other:?}");
+    assert!(close(other.vx, -12.0) && close(other.vy, 0.0));
+}
+
+#[test]
+fn history_and_stride_options_change_the_start_times() {
+    let text = std::fs::read_to_string(fixture("minimal_2018a.xml")).unwrap();
+    let doc = parse(&text).unwrap();
+    let map = LaneMap::new(&doc);
+    let tokens = |history, stride| {
+        let mut t = Vec::new();
+        let opts = Options { history, stride };
+        commonroad::extract::extract(&doc, &map, &opts, |s| Ok::<_, ()>(t.push(s.token))).unwrap();
+        t
+    };
+    assert_eq!(tokens(2.0, 1.0), ["fixture-2018a/v10/t2.0", "fixture-2018a/v11/t2.0"]);
+    assert_eq!(tokens(0.0, 2.0).len(), 4, "{:?}", tokens(0.0, 2.0));
+    assert_eq!(tokens(1.0, 0.5).len(), 6);
+}
+
+const HEAD: &str = r#"<commonRoad commonRoadVersion="2018a" benchmarkID="e" timeStepSize="0.1">"#;
+const LANE: &str = r#"<lanelet id="1"><leftBound><point><x>0</x><y>1</y></point><point><x>9</x><y>1</y></point></leftBound>
+<rightBound><point><x>0</x><y>0</y></point><point><x>9</x><y>0</y></point></rightBound></lanelet>"#;
+
+fn err(xml: &str) -> String {
+    parse(xml).expect_err("must fail").to_string()
+}
+
+#[test]
+fn malformed_and_incomplete_files_name_the_element() {
+    assert!(err(&format!("{HEAD}{LANE}")).starts_with("malformed XML"), "truncated");
+    let e = err(&format!("{HEAD}<lanelet id=\"7\"><rightBound/></lanelet></commonRoad>"));
+    assert!(e.contains("<lanelet id=\"7\">") && e.contains("missing <leftBound>"), "{e}");
+    let e = err(&format!("{HEAD}{}</commonRoad>", LANE.replace("<x>9</x><y>1</y>", "<x>nine</x><y>1</y>")));
+    assert!(e.contains("<x>") && e.contains("'nine' is not a finite number") && e.starts_with("line 1"), "{e}");
+    let e = err(&format!("{HEAD}{}</commonRoad>", LANE.replace("</lanelet>", "<successor ref=\"99\"/></lanelet>")));
+    assert!(
+        e.contains("<successor ref=\"99\">") && e.contains("no lanelet 99") && e.contains("<lanelet id=\"1\">"),
+        "{e}"
+    );
+    let e = err(&format!(
+        "{HEAD}{}</commonRoad>",
+        LANE.replace("</lanelet>", "<adjacentLeft ref=\"5\" drivingDir=\"same\"/></lanelet>")
+    ));
+    assert!(e.contains("<adjacentLeft ref=\"5\">") && e.contains("no lanelet 5"), "{e}");
+    let ob = r#"<obstacle id="3"><role>dynamic</role><type>car</type><shape><rectangle><length>4</length><width>2</width></rectangle></shape>
+<trajectory><state><position><point><x>1</x><y>0</y></point></position><orientation><exact>0</exact></orientation><time><exact>0</exact></time></state></trajectory></obstacle>"#;
+    parse(&format!("{HEAD}{LANE}{ob}</commonRoad>")).expect("the obstacle itself is complete");
+    let e = err(&format!("{HEAD}{LANE}{}</commonRoad>", ob.replace("<orientation><exact>0</exact></orientation>", "")));
+    assert!(e.contains("<state>") && e.contains("missing <orientation>"), "{e}");
+    let e = err(&format!("{HEAD}{LANE}{}</commonRoad>", ob.replace("<length>4</length>", "")));
+    assert!(e.contains("<rectangle>") && e.contains("missing <length>"), "{e}");
+    let e = err(&format!("{HEAD}{LANE}{}</commonRoad>", ob.replace("dynamic", "flying")));
+    assert!(e.contains("<obstacle id=\"3\">") && e.contains("'flying'"), "{e}");
+    let e = err(&format!("{HEAD}{LANE}{}</commonRoad>", ob.replace("<exact>0</exact></time>", "</time>")));
+    assert!(e.contains("<time>") && e.contains("<exact>"), "{e}");
+    let e = err(&format!("{}{LANE}</commonRoad>", HEAD.replace("2018a", "2017")));
+    assert!(e.contains("<commonRoad") && e.contains("2017"), "{e}");
+    let e = err(&format!("{}{LANE}</commonRoad>", HEAD.replace(r#" timeStepSize="0.1""#, "")));
+    assert!(e.contains("missing attribute timeStepSize"), "{e}");
+    let e = err(&format!("{HEAD}</commonRoad>"));
+    assert!(e.contains("has no <lanelet>"), "{e}");
+}
+
+#[test]
+fn import_command_writes_a_set_and_leaves_nothing_on_bad_input() {
+    let dir = std::env::temp_dir().join(format!("ff-cr-import-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("set.mcap");
+    let bin = env!("CARGO_BIN_EXE_feasibleflow");
+    let folder = fixture("");
+    let run = |args: &[&str]| std::process::Command::new(bin).args(args).output().unwrap();
+    let o = run(&["import", "commonroad", folder.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("minimal_2018a: 4 samples from 2 vehicles"), "{stdout}");
+    assert!(stdout.contains("minimal_2020a: 4 samples from 2 vehicles"), "{stdout}");
+    let set = feasibleflow::scene::io::read_all(&out).unwrap();
+    assert_eq!(set.len(), 12);
+
+    let bad = dir.join("bad.xml");
+    std::fs::write(
+        &bad,
+        format!("{HEAD}{}</commonRoad>", LANE.replace("</lanelet>", "<successor ref=\"42\"/></lanelet>")),
+    )
+    .unwrap();
+    let out2 = dir.join("bad.mcap");
+    let o = run(&["import", "commonroad", bad.to_str().unwrap(), "--out", out2.to_str().unwrap()]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(stderr.contains("bad.xml") && stderr.contains("no lanelet 42") && stderr.lines().count() == 1, "{stderr}");
+    assert!(!out2.exists() && !dir.join("bad.mcap.tmp").exists());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
