@@ -9,8 +9,8 @@ use feasibleflow::geometry::region::signed_area;
 use feasibleflow::scene::commonroad::{self, Options, lanes::LaneMap, parse};
 use feasibleflow::scene::model::{AgentClass, DrivingCommand, Sample, T0, ego, frame_of_step};
 
-/// Positions are written with 4-6 decimals and moved by one rigid transform, m.
-const POS_TOL: f64 = 1e-6;
+/// The importer rounds ego-frame values to 1e-5 (half of that either way), plus float noise.
+const POS_TOL: f64 = 0.6e-5;
 /// Areas of welded, cropped polygons (the boolean engine's integer grid), m².
 const AREA_TOL: f64 = 1e-3;
 

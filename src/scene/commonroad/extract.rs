@@ -29,6 +29,18 @@ pub const ROUTE_EXTENSION: f64 = 50.0;
 /// an intersection changes heading by ~90°, road curvature over one lanelet far less.
 pub const TURN_THRESHOLD: f64 = 0.5;
 
+/// Ego-frame values are written rounded to 1/ROUND_SCALE (10 µm, 1e-5 rad): finer than the files'
+/// own 4-5 decimals and than f32 at 100 m, and it halves the JSON the set stores and compresses.
+pub const ROUND_SCALE: f64 = 1e5;
+
+fn round(x: f64) -> f64 {
+    (x * ROUND_SCALE).round() / ROUND_SCALE
+}
+
+fn round_pose(p: Pose) -> Pose {
+    Pose::new(round(p.x), round(p.y), round(p.heading))
+}
+
 #[derive(Clone, Copy, Debug)]
 pub struct Options {
     /// Seconds of recorded ego history required before t = 0 (at most 2).
@@ -161,7 +173,8 @@ fn ego_states(track: &Track, f: &Frame, k0: i64) -> Vec<EgoState> {
                     let (sin, cos) = s0.heading.sin_cos();
                     let r = rear_axle(&s0);
                     let p = f.point([r[0] - cos * back, r[1] - sin * back]);
-                    EgoState { pose: Pose::new(p[0], p[1], f.heading(s0.heading)), speed: s0.speed, acceleration: 0.0 }
+                    let pose = round_pose(Pose::new(p[0], p[1], f.heading(s0.heading)));
+                    EgoState { pose, speed: round(s0.speed), acceleration: 0.0 }
                 }
             }
         })
@@ -230,7 +243,7 @@ fn build(doc: &Document, map: &LaneMap, tracks: &[Track], i: usize, k0: i64) -> 
         .zip(&map.bounds)
         .filter(|(_, (lo, hi))| near([lo[0].max(f.origin[0]).min(hi[0]), lo[1].max(f.origin[1]).min(hi[1])]))
         .map(|(l, _)| {
-            let mv = |p: &Vec<[f64; 2]>| p.iter().map(|q| f.point(*q)).collect();
+            let mv = |p: &Vec<[f64; 2]>| p.iter().map(|q| f.point(*q).map(round)).collect();
             crate::scene::model::Lane {
                 centerline: mv(&l.centerline),
                 left_boundary: mv(&l.left_boundary),

@@ -1,0 +1,76 @@
+//! The 42 shared NGSIM scenarios (../shared/data/commonroad): every file parses, its welded
+//! drivable region covers every lanelet, and every sample it gives is valid. Skips, saying so,
+//! where the data is absent.
+
+use std::path::PathBuf;
+
+use feasibleflow::geometry::Region;
+use feasibleflow::geometry::region::signed_area;
+use feasibleflow::scene::commonroad::{Options, extract, lanes::LaneMap, parse};
+
+fn data_dir() -> Option<PathBuf> {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    [root.join("../shared/data/commonroad"), root.join("../../shared/data/commonroad")].into_iter().find(|p| p.is_dir())
+}
+
+fn files() -> Option<Vec<PathBuf>> {
+    let Some(dir) = data_dir() else {
+        eprintln!("skipped: ../shared/data/commonroad is absent");
+        return None;
+    };
+    let mut f: Vec<PathBuf> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "xml"))
+        .collect();
+    f.sort();
+    Some(f)
+}
+
+/// Inside test of one lanelet outline, away from its edges by this much, m (points closer
+/// to an edge may fall either way of the weld's integer grid).
+const EDGE_MARGIN: f64 = 0.01;
+
+fn distance_to_ring(ring: &[[f64; 2]], p: [f64; 2]) -> f64 {
+    (0..ring.len())
+        .map(|i| {
+            let (a, b) = (ring[i], ring[(i + 1) % ring.len()]);
+            let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+            let l2 = dx * dx + dy * dy;
+            let t = if l2 > 0.0 { (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / l2).clamp(0.0, 1.0) } else { 0.0 };
+            (p[0] - a[0] - t * dx).hypot(p[1] - a[1] - t * dy)
+        })
+        .fold(f64::MAX, f64::min)
+}
+
+#[test]
+fn every_shared_file_parses_welds_and_gives_valid_samples() {
+    let Some(files) = files() else { return };
+    assert_eq!(files.len(), 42, "the shared set has 42 scenarios");
+    let mut total = 0;
+    for path in &files {
+        let doc = parse(&std::fs::read_to_string(path).unwrap()).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let map = LaneMap::new(&doc);
+        for p in &map.drivable {
+            assert!(signed_area(&p.exterior) > 0.0, "{}: exterior not CCW", path.display());
+            assert!(p.holes.iter().all(|h| signed_area(h) < 0.0), "{}: hole not CW", path.display());
+        }
+        // Obstacle positions inside a lanelet (clear of its edges) are inside the union.
+        let region = Region::new(&map.drivable);
+        for ob in doc.obstacles.iter().step_by(3) {
+            for s in ob.states.iter().step_by(10) {
+                let p = [s.x, s.y];
+                let on_lane = map.outlines.iter().any(|o| {
+                    feasibleflow::geometry::Region { rings: vec![o.clone()] }.contains(p)
+                        && distance_to_ring(o, p) > EDGE_MARGIN
+                });
+                assert!(!on_lane || region.contains(p), "{}: {p:?} is on a lanelet but not drivable", path.display());
+            }
+        }
+        let n = extract::extract(&doc, &map, &Options::default(), |s| s.validate().map_err(|e| e.to_string()))
+            .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+            .samples;
+        total += n;
+    }
+    assert!(total > 1000, "only {total} samples");
+}
