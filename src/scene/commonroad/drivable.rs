@@ -15,6 +15,7 @@ use i_overlay::float::overlay::{FloatOverlay, OverlayOptions};
 use i_overlay::mesh::float::outline::offset::OutlineOffset;
 use i_overlay::mesh::float::style::{LineJoin, OutlineStyle};
 
+use crate::geometry::Region;
 use crate::geometry::region::signed_area;
 use crate::scene::model::{Point, Polygon};
 
@@ -24,6 +25,10 @@ use crate::scene::model::{Point, Polygon};
 pub const WELD: f64 = 0.05;
 /// Rings below this area are numerical debris, m².
 pub const MIN_AREA: f64 = 0.01;
+/// Holes smaller than this are filled, m²: they are the gaps left where an intersection's
+/// connector lanelets do not quite tile it (0.03-0.6 m² on Lankershim), far smaller than any
+/// traffic island, and as boundaries they would be obstacles in the middle of the road.
+pub const MIN_HOLE_AREA: f64 = 1.0;
 /// Mitres are clipped only at corners sharper than this, rad (about 10°).
 const MITER_MIN_ANGLE: f64 = 0.17;
 
@@ -73,7 +78,15 @@ pub fn union(rings: &[Vec<Point>]) -> Vec<Polygon> {
     let grown = clean.outline(&OutlineStyle::new(WELD).line_join(join()));
     let closed = grown.outline(&OutlineStyle::new(-WELD).line_join(join()));
     let rings: Vec<Vec<Point>> = closed.into_iter().flatten().collect();
-    to_polygons(overlay_subject(&rings))
+    let mut polys = to_polygons(overlay_subject(&rings));
+    // A hole is filled only when no other polygon sits inside it.
+    let firsts: Vec<Point> = polys.iter().map(|p| p.exterior[0]).collect();
+    for p in &mut polys {
+        p.holes.retain(|h| {
+            -signed_area(h) >= MIN_HOLE_AREA || firsts.iter().any(|q| Region { rings: vec![h.clone()] }.contains(*q))
+        });
+    }
+    polys
 }
 
 /// The region moved by `to_local` (a rigid motion) and clipped to the square |x|, |y| ≤ `half`.
@@ -91,7 +104,6 @@ pub fn crop(world: &[Polygon], to_local: impl Fn(Point) -> Point, half: f64) -> 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::Region;
 
     /// Area agreement for shapes the weld should leave alone, m² (mitre rounding at the grid).
     const AREA_TOL: f64 = 1e-3;
@@ -141,6 +153,26 @@ mod tests {
         assert!((area(&u) - expect).abs() < AREA_TOL, "area {} vs {expect}", area(&u));
         let with_hole = u.iter().find(|p| !p.holes.is_empty()).expect("the ring keeps its hole");
         assert!(signed_area(&with_hole.holes[0]) < 0.0);
+    }
+
+    #[test]
+    fn gaps_inside_an_intersection_are_filled_but_islands_kept() {
+        // Four lanes framing a 0.5 m square gap, and four framing a 3 m island with a small
+        // separate plot (a polygon) inside it.
+        let frame = |x: f64, gap: f64| {
+            let (w, top) = (x + 20.0 + gap, 10.0 + gap);
+            let (a, b) = (x + 10.0, x + 10.0 + gap);
+            vec![rect(x, 0.0, w, 10.0), rect(x, top, w, 20.0 + gap), rect(x, 10.0, a, top), rect(b, 10.0, w, top)]
+        };
+        let mut all = frame(0.0, 0.5);
+        all.extend(frame(100.0, 3.0));
+        all.push(rect(111.0, 11.0, 112.0, 12.0));
+        let u = union(&all);
+        assert_eq!(u.len(), 3, "{u:?}");
+        let holes: Vec<f64> = u.iter().flat_map(|p| p.holes.iter().map(|h| signed_area(h))).collect();
+        assert_eq!(holes.len(), 1, "{holes:?}");
+        assert!((holes[0] + 9.0).abs() < AREA_TOL, "{holes:?}");
+        assert!(Region::new(&u).contains([10.25, 10.25]));
     }
 
     #[test]
