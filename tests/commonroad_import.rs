@@ -208,6 +208,8 @@ fn malformed_and_incomplete_files_name_the_element() {
     assert!(e.contains("<state>") && e.contains("missing <orientation>"), "{e}");
     let e = err(&format!("{HEAD}{LANE}{}</commonRoad>", ob.replace("<length>4</length>", "")));
     assert!(e.contains("<rectangle>") && e.contains("missing <length>"), "{e}");
+    let e = err(&format!("{HEAD}{LANE}{}</commonRoad>", ob.replace("<width>2</width>", "<width>0</width>")));
+    assert!(e.contains("<rectangle>") && e.contains("must be positive"), "{e}");
     let e = err(&format!("{HEAD}{LANE}{}</commonRoad>", ob.replace("dynamic", "flying")));
     assert!(e.contains("<obstacle id=\"3\">") && e.contains("'flying'"), "{e}");
     let e = err(&format!("{HEAD}{LANE}{}</commonRoad>", ob.replace("<exact>0</exact></time>", "</time>")));

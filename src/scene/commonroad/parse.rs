@@ -101,12 +101,11 @@ fn footprint(shape: Node, warnings: &mut Vec<String>) -> Result<Footprint, Parse
     {
         let center = child(r, "center").map(point).transpose()?.unwrap_or([0.0, 0.0]);
         let orientation = child(r, "orientation").map(number).transpose()?.unwrap_or(0.0);
-        return Ok(Footprint {
-            length: number(req(r, "length")?)?,
-            width: number(req(r, "width")?)?,
-            center,
-            orientation,
-        });
+        let (length, width) = (number(req(r, "length")?)?, number(req(r, "width")?)?);
+        if !(length > 0.0 && width > 0.0) {
+            return fail(r, "length and width must be positive");
+        }
+        return Ok(Footprint { length, width, center, orientation });
     }
     // Anything else: the axis-aligned bounding rectangle of every part, in the obstacle frame.
     let mut pts: Vec<Point> = Vec::new();
