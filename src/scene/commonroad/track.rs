@@ -130,3 +130,38 @@ impl Track {
         (from..=to).all(|k| self.get(k).is_some())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::model::AgentClass;
+
+    fn ob(states: Vec<State>) -> Obstacle {
+        let kind = "car".to_owned();
+        Obstacle { id: 1, role: Role::Dynamic, kind, class: AgentClass::Vehicle, length: 4.0, width: 2.0, states }
+    }
+
+    fn at(time: f64, x: f64, heading: f64) -> State {
+        State { time, x, y: 0.0, heading, velocity: None, acceleration: None }
+    }
+
+    #[test]
+    fn gaps_stay_absent_and_speeds_come_from_positions() {
+        // 10 Hz states at 0.0 and 0.1 s, then nothing until 0.5 s: frames 2..=4 are a gap.
+        let t = Track::new(&ob(vec![at(0.0, 0.0, 0.0), at(0.1, 1.0, 0.0), at(0.5, 5.0, 0.0)]), 0.1);
+        assert_eq!((t.first, t.last()), (0, 5));
+        let present: Vec<bool> = (0..=5).map(|k| t.get(k).is_some()).collect();
+        assert_eq!(present, [true, true, false, false, false, true]);
+        assert!((t.get(0).unwrap().speed - 10.0).abs() < 1e-9);
+        assert!(!t.covers(0, 5) && t.covers(0, 1));
+    }
+
+    #[test]
+    fn five_hz_states_interpolate_with_headings_across_pi() {
+        // 0.2 s steps; the heading goes from 3.0 to -3.0 rad, the short way through pi.
+        let t = Track::new(&ob(vec![at(0.0, 0.0, 3.0), at(0.2, 2.0, -3.0)]), 0.2);
+        let mid = t.get(1).unwrap();
+        assert!((mid.x - 1.0).abs() < 1e-12);
+        assert!((wrap_angle(mid.heading - std::f64::consts::PI)).abs() < 1e-12, "{}", mid.heading);
+    }
+}
