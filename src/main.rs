@@ -26,6 +26,8 @@ enum Command {
     Bench(cli::bench::Args),
     /// Generate a synthetic scene set (MCAP).
     Gen(cli::r#gen::Args),
+    /// Import recorded traffic (CommonRoad XML) as a scene set.
+    Import(cli::import::Args),
 }
 
 fn main() {
@@ -37,6 +39,7 @@ fn main() {
         Command::Render(a) => cli::render::run(a),
         Command::Bench(a) => cli::bench::run(a),
         Command::Gen(a) => cli::r#gen::run(a),
+        Command::Import(a) => cli::import::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e}");

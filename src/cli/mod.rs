@@ -5,6 +5,7 @@ pub mod bench_clearance;
 pub mod bench_render;
 pub mod demo;
 pub mod r#gen;
+pub mod import;
 pub mod info;
 pub mod label;
 pub mod render;
