@@ -49,6 +49,8 @@ impl SceneWriter {
         let file = AtomicFile::create(&path).map_err(|e| err(&e))?;
         let mut w = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
+            // Level 1: sets are JSON; higher levels cost several times the time for ~10% size.
+            .compression_level(1)
             .profile("")
             .create(file)
             .map_err(|e| err(&e))?;
