@@ -5,6 +5,7 @@
 //! under all of them.
 
 pub mod cli;
+pub mod eval;
 pub mod feasibility;
 pub mod geometry;
 pub mod gpu;

@@ -16,12 +16,18 @@ struct Cli {
 enum Command {
     /// List the GPU adapters and show the chosen one with its limits.
     Info(cli::info::Args),
+    /// PDM score (NAVSIM v1) of a planner's plans on a scene set.
+    Score(cli::score::Args),
+    /// Throughput benchmarks, one JSON line each.
+    Bench(cli::bench::Args),
 }
 
 fn main() {
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Info(a) => cli::info::run(a),
+        Command::Score(a) => cli::score::run(a),
+        Command::Bench(a) => cli::bench::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e}");

@@ -4,8 +4,10 @@
 //! The distance queries of the CPU reference are parry2d's (`feasibility::cpu`); this module
 //! holds the shapes both sides agree on.
 
+pub mod intersect;
 pub mod obb;
 pub mod region;
 
+pub use intersect::{obb_intersects_obb, ring_contains, segment_intersects_obb};
 pub use obb::{Obb, ego_footprint};
 pub use region::Region;

@@ -1,0 +1,138 @@
+//! `feasibleflow bench`: throughput measurements, one JSON line each.
+//! `bench score`: PDM-Closed builds per second, then plans scored per second against the
+//! already-built references (the figure the training loop sees).
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use super::CliResult;
+use crate::eval::batch::worker_count;
+use crate::eval::fixtures::{LANE_WIDTH, add_car_ahead, add_track, plan_from, straight_road};
+use crate::eval::pdm_closed::{Reference, build};
+use crate::eval::scene::EvalScene;
+use crate::eval::score::score_plan;
+use crate::fail;
+use crate::scene::io::SceneReader;
+use crate::scene::model::{AgentClass, PLAN_STEPS, Pose, Sample};
+use crate::util::Rng;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    #[command(subcommand)]
+    pub which: Which,
+}
+
+#[derive(clap::Subcommand, Debug)]
+pub enum Which {
+    /// Evaluator throughput: PDM-Closed builds/s and plans/s once built.
+    Score(ScoreArgs),
+}
+
+#[derive(clap::Args, Debug)]
+pub struct ScoreArgs {
+    /// Scenes to score on (the first `--max-scenes`); default: a built-in two-lane road with traffic.
+    #[arg(long, value_name = "SET.mcap")]
+    pub scenes: Option<PathBuf>,
+    #[arg(long, default_value_t = 64)]
+    pub max_scenes: usize,
+    /// Plans to score in total, spread over the scenes.
+    #[arg(long, default_value_t = 20_000)]
+    pub plans: usize,
+    /// Worker threads (0: all cores).
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+pub fn run(args: &Args) -> CliResult {
+    match &args.which {
+        Which::Score(a) => score(a),
+    }
+}
+
+/// The built-in bench scenes: traffic ahead and beside at assorted gaps and speeds.
+fn builtin_scenes(n: usize, seed: u64) -> Vec<Sample> {
+    (0..n)
+        .map(|i| {
+            let mut rng = Rng::stream(seed, i as u64);
+            let v = rng.range(5.0, 15.0);
+            let mut s = straight_road(v, 15.0);
+            s.token = format!("bench-{i:03}");
+            for _ in 0..12 {
+                let lane = if rng.chance(0.5) { 0.0 } else { LANE_WIDTH };
+                add_car_ahead(&mut s, rng.range(-40.0, 80.0), lane, rng.range(0.0, 15.0));
+            }
+            add_track(&mut s, AgentClass::StaticObject, Pose::new(rng.range(40.0, 120.0), -1.0, 0.0), 0.0, 0.6, 0.6);
+            s
+        })
+        .collect()
+}
+
+/// A plausible plan around constant velocity: random acceleration, curvature and drift.
+fn random_plan(rng: &mut Rng, speed: f64) -> [Pose; PLAN_STEPS] {
+    let (a, k, y) = (rng.range(-3.0, 2.0), rng.range(-0.02, 0.02), rng.range(-0.3, 0.3));
+    plan_from(|t| {
+        let d = (speed * t + 0.5 * a * t * t).max(0.0);
+        Pose::new(d, y * t + 0.5 * k * d * d, k * d)
+    })
+}
+
+fn score(args: &ScoreArgs) -> CliResult {
+    let samples = match &args.scenes {
+        Some(p) => SceneReader::open(p)?.take(args.max_scenes).collect::<Result<Vec<_>, _>>()?,
+        None => builtin_scenes(args.max_scenes, args.seed),
+    };
+    if samples.is_empty() {
+        return Err(fail!("bench score: no scenes"));
+    }
+    let threads = worker_count(args.threads);
+    let t0 = Instant::now();
+    let scenes: Vec<EvalScene> = samples.iter().map(EvalScene::new).collect::<Result<_, _>>()?;
+    let scene_s = t0.elapsed().as_secs_f64();
+    let t1 = Instant::now();
+    let refs: Vec<Reference> = parallel(&scenes, threads, |_, s| build(s));
+    let build_s = t1.elapsed().as_secs_f64();
+    // Plans drawn before timing; scored round-robin over the scenes.
+    let mut rng = Rng::new(args.seed);
+    let plans: Vec<(usize, [Pose; PLAN_STEPS])> = (0..args.plans)
+        .map(|i| {
+            let j = i % scenes.len();
+            (j, random_plan(&mut rng, scenes[j].init.speed))
+        })
+        .collect();
+    let t2 = Instant::now();
+    let pdms = parallel(&plans, threads, |_, (j, plan)| score_plan(&scenes[*j], &refs[*j], plan).pdms);
+    let score_s = t2.elapsed().as_secs_f64();
+    let mean_pdms = pdms.iter().sum::<f64>() / pdms.len().max(1) as f64;
+    println!(
+        "{}",
+        serde_json::json!({
+            "bench": "score",
+            "scenes": scenes.len(),
+            "plans": plans.len(),
+            "threads": threads,
+            "plans_per_s": plans.len() as f64 / score_s,
+            "pdm_closed_builds_per_s": scenes.len() as f64 / build_s,
+            "scene_prep_per_s": scenes.len() as f64 / scene_s,
+            "mean_pdms": mean_pdms,
+        })
+    );
+    Ok(())
+}
+
+/// Maps `f` over `items` on `threads` scoped workers, keeping order.
+fn parallel<T: Sync, R: Send>(items: &[T], threads: usize, f: impl Fn(usize, &T) -> R + Sync) -> Vec<R> {
+    let chunk = items.len().div_ceil(threads.max(1)).max(1);
+    std::thread::scope(|scope| {
+        let f = &f;
+        let handles: Vec<_> = items
+            .chunks(chunk)
+            .enumerate()
+            .map(|(c, part)| {
+                scope.spawn(move || part.iter().enumerate().map(|(i, x)| f(c * chunk + i, x)).collect::<Vec<_>>())
+            })
+            .collect();
+        handles.into_iter().flat_map(|h| h.join().expect("bench worker panicked")).collect()
+    })
+}

@@ -1,0 +1,42 @@
+//! Where each footprint is: in several lanes (some corner in more than one lane polygon and no
+//! lane holding all four), off the drivable region (some corner outside it), and whether the
+//! rear axle is in an intersection lane. NC's lateral rule and TTC read these.
+
+use crate::eval::NUM_STATES;
+use crate::eval::scene::EvalScene;
+use crate::eval::tracker::SimState;
+use crate::geometry::Obb;
+
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct EgoArea {
+    pub multiple_lanes: bool,
+    pub off_road: bool,
+    pub in_intersection: bool,
+}
+
+impl EgoArea {
+    /// The condition under which a lateral collision or a TTC hit from the side is at fault.
+    pub fn exposed(&self) -> bool {
+        self.multiple_lanes || self.off_road
+    }
+}
+
+pub fn ego_areas(
+    scene: &EvalScene,
+    states: &[SimState; NUM_STATES],
+    footprints: &[Obb; NUM_STATES],
+) -> [EgoArea; NUM_STATES] {
+    std::array::from_fn(|k| {
+        let corners = footprints[k].corners();
+        let off_road = corners.iter().any(|&c| !scene.region.contains(c));
+        let (mut touched, mut whole) = (0, false);
+        for lane in &scene.lanes {
+            let inside = corners.iter().filter(|&&c| lane.contains(c)).count();
+            touched += (inside > 0) as usize;
+            whole |= inside == 4;
+        }
+        let axle = [states[k].pose.x, states[k].pose.y];
+        let in_intersection = scene.lanes.iter().any(|l| l.in_intersection && l.contains(axle));
+        EgoArea { multiple_lanes: touched > 1 && !whole, off_road, in_intersection }
+    })
+}

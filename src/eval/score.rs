@@ -1,0 +1,104 @@
+//! Scoring: simulate a plan, take its metrics, normalise its progress against the PDM-Closed
+//! reference, combine: PDMS = NC · DAC · (5·TTC + 5·EP + 2·Comf) / 12.
+
+use super::interpolate::reference_poses;
+use super::metrics::{areas::ego_areas, comfort::comfort, dac::drivable_area_compliance};
+use super::metrics::{nc::no_at_fault_collision, progress, ttc::time_to_collision};
+use super::pdm_closed::Reference;
+use super::scene::EvalScene;
+use super::tracker::{SimState, simulate};
+use super::{DT, HORIZON_S, NUM_STATES};
+use crate::geometry::ego_footprint;
+use crate::scene::model::{PLAN_STEPS, Pose};
+
+pub const TTC_WEIGHT: f64 = 5.0;
+pub const EP_WEIGHT: f64 = 5.0;
+pub const COMFORT_WEIGHT: f64 = 2.0;
+
+/// A simulated trajectory's metrics before progress normalisation.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Metrics {
+    pub nc: f64,
+    pub dac: f64,
+    pub ttc: f64,
+    pub comfort: f64,
+    /// Route progress of the footprint centre, m, clipped at 0.
+    pub progress: f64,
+    /// First state index of an at-fault collision / a TTC infraction.
+    pub collision_step: Option<usize>,
+    pub ttc_step: Option<usize>,
+}
+
+impl Metrics {
+    /// The multiplicative part, NC × DAC.
+    pub fn multiplier(&self) -> f64 {
+        self.nc * self.dac
+    }
+    /// Progress as EP's normaliser counts it.
+    pub fn weighted_progress(&self) -> f64 {
+        self.progress * self.multiplier()
+    }
+}
+
+/// One plan's sub-scores, in [0, 1] except `progress` (m).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PlanScore {
+    pub nc: f64,
+    pub dac: f64,
+    pub ttc: f64,
+    pub comfort: f64,
+    pub ep: f64,
+    pub pdms: f64,
+    /// Time to first at-fault collision / TTC infraction over the horizon (1 when none).
+    pub cis: f64,
+    pub tis: f64,
+    pub progress: f64,
+}
+
+/// The metrics of 41 simulated states.
+pub fn evaluate(scene: &EvalScene, states: &[SimState; NUM_STATES]) -> Metrics {
+    let footprints = std::array::from_fn(|k| ego_footprint(states[k].pose));
+    let areas = ego_areas(scene, states, &footprints);
+    let (nc, collision_step) = no_at_fault_collision(scene, states, &footprints, &areas);
+    let (ttc, ttc_step) = time_to_collision(scene, states, &footprints, &areas);
+    Metrics {
+        nc,
+        dac: drivable_area_compliance(&areas),
+        ttc,
+        comfort: comfort(states),
+        progress: progress::raw_progress(&scene.route, &footprints),
+        collision_step,
+        ttc_step,
+    }
+}
+
+/// Combines metrics into the score, with `best` the largest weighted progress of the set the
+/// plan is compared against (itself included).
+pub fn finish(m: &Metrics, best: f64) -> PlanScore {
+    let ep = progress::ego_progress(m.progress, m.multiplier(), best);
+    let weighted =
+        (TTC_WEIGHT * m.ttc + EP_WEIGHT * ep + COMFORT_WEIGHT * m.comfort) / (TTC_WEIGHT + EP_WEIGHT + COMFORT_WEIGHT);
+    let fraction = |step: Option<usize>| step.map_or(1.0, |k| k as f64 * DT / HORIZON_S);
+    PlanScore {
+        nc: m.nc,
+        dac: m.dac,
+        ttc: m.ttc,
+        comfort: m.comfort,
+        ep,
+        pdms: m.multiplier() * weighted,
+        cis: fraction(m.collision_step),
+        tis: fraction(m.ttc_step),
+        progress: m.progress,
+    }
+}
+
+/// Simulates `plan` (ego-frame poses at steps 1..=8) from the logged start.
+pub fn simulate_plan(scene: &EvalScene, plan: &[Pose; PLAN_STEPS]) -> [SimState; NUM_STATES] {
+    simulate(&reference_poses(scene.init.pose, plan), scene.init)
+}
+
+/// The PDM score of `plan` on `scene`, EP normalised against PDM-Closed's `reference`.
+pub fn score_plan(scene: &EvalScene, reference: &Reference, plan: &[Pose; PLAN_STEPS]) -> PlanScore {
+    let m = evaluate(scene, &simulate_plan(scene, plan));
+    finish(&m, m.weighted_progress().max(reference.metrics.weighted_progress()))
+}
