@@ -20,6 +20,8 @@ enum Command {
     Score(cli::score::Args),
     /// Throughput benchmarks, one JSON line each.
     Bench(cli::bench::Args),
+    /// Generate a synthetic scene set (MCAP).
+    Gen(cli::r#gen::Args),
 }
 
 fn main() {
@@ -28,6 +30,7 @@ fn main() {
         Command::Info(a) => cli::info::run(a),
         Command::Score(a) => cli::score::run(a),
         Command::Bench(a) => cli::bench::run(a),
+        Command::Gen(a) => cli::r#gen::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e}");

@@ -1,6 +1,7 @@
 //! The command-line front end: one module per subcommand, each with its own `Args` and `run`.
 
 pub mod bench;
+pub mod r#gen;
 pub mod info;
 pub mod score;
 

@@ -48,49 +48,64 @@ pub fn idm_accel(speed: f64, target: f64, leader: Option<(f64, f64)>) -> f64 {
     (IDM_ACCEL_MAX * (free - interaction)).clamp(-IDM_DECEL_MAX, IDM_ACCEL_MAX)
 }
 
-/// The nearest track at state `k` whose box overlaps the ego's corridor along `path` ahead of
-/// the rear axle at arc length `s`: (bumper-to-box gap, its speed along the path).
-fn leader(scene: &EvalScene, path: &Path, s: f64, k: usize) -> Option<(f64, f64)> {
-    let here = path.pose_at(s);
+/// A track's box at one frame seen along a path: the arc-length of its nearest corner and
+/// of its centre, and its speed along the path. Only boxes overlapping the ego's corridor.
+#[derive(Clone, Copy, Debug)]
+struct PathObstacle {
+    near: f64,
+    centre: f64,
+    speed: f64,
+}
+
+/// Per frame, the boxes whose lateral extent overlaps the ego's width around `path`;
+/// independent of the ego's position, so shared by every speed on the path.
+fn corridor_obstacles(scene: &EvalScene, path: &Path) -> Vec<Vec<PathObstacle>> {
     let half_width = ego::WIDTH / 2.0;
+    scene
+        .boxes
+        .iter()
+        .map(|frame| {
+            frame
+                .iter()
+                .filter(|b| !scene.tracks[b.track].ignored)
+                .filter_map(|b| {
+                    let corners = b.obb.corners().map(|c| path.project(c));
+                    let lat_lo = corners.iter().map(|p| p.lateral).fold(f64::INFINITY, f64::min);
+                    let lat_hi = corners.iter().map(|p| p.lateral).fold(f64::NEG_INFINITY, f64::max);
+                    if lat_lo > half_width || lat_hi < -half_width {
+                        return None;
+                    }
+                    let centre = path.project([b.obb.cx, b.obb.cy]).s;
+                    let tangent = path.pose_at(centre).heading;
+                    Some(PathObstacle {
+                        near: corners.iter().map(|p| p.s).fold(f64::INFINITY, f64::min),
+                        centre,
+                        speed: (b.vx * tangent.cos() + b.vy * tangent.sin()).max(0.0),
+                    })
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// The nearest corridor obstacle ahead of the rear axle at arc length `s`: (bumper-to-box
+/// gap, its speed along the path).
+fn leader(obstacles: &[PathObstacle], s: f64) -> Option<(f64, f64)> {
     let front = s + ego::REAR_AXLE_TO_FRONT;
-    let mut best: Option<(f64, f64)> = None;
-    for b in &scene.boxes[k] {
-        if scene.tracks[b.track].ignored {
-            continue;
-        }
-        let (dx, dy) = (b.obb.cx - here.x, b.obb.cy - here.y);
-        if dx.hypot(dy) > LEADER_LOOKAHEAD + b.obb.radius() {
-            continue;
-        }
-        let centre = path.project([b.obb.cx, b.obb.cy]);
-        if centre.s <= s || centre.s - s > LEADER_LOOKAHEAD {
-            continue;
-        }
-        let corners = b.obb.corners().map(|c| path.project(c));
-        let lat_lo = corners.iter().map(|p| p.lateral).fold(f64::INFINITY, f64::min);
-        let lat_hi = corners.iter().map(|p| p.lateral).fold(f64::NEG_INFINITY, f64::max);
-        if lat_lo > half_width || lat_hi < -half_width {
-            continue;
-        }
-        let near = corners.iter().map(|p| p.s).fold(f64::INFINITY, f64::min);
-        let gap = (near - front).max(0.0);
-        let tangent = path.pose_at(centre.s).heading;
-        let speed = (b.vx * tangent.cos() + b.vy * tangent.sin()).max(0.0);
-        if best.is_none_or(|(g, _)| gap < g) {
-            best = Some((gap, speed));
-        }
-    }
-    best
+    obstacles
+        .iter()
+        .filter(|o| o.centre > s && o.centre - s <= LEADER_LOOKAHEAD)
+        .map(|o| ((o.near - front).max(0.0), o.speed))
+        .min_by(|a, b| a.0.total_cmp(&b.0))
 }
 
 /// The 41 IDM poses along `path` towards `target` m/s.
-fn idm_rollout(scene: &EvalScene, path: &Path, target: f64) -> [Pose; NUM_STATES] {
+fn idm_rollout(scene: &EvalScene, path: &Path, obstacles: &[Vec<PathObstacle>], target: f64) -> [Pose; NUM_STATES] {
     let mut s = path.project([scene.init.pose.x, scene.init.pose.y]).s;
     let mut v = scene.init.speed.max(0.0);
     let mut poses = [path.pose_at(s); NUM_STATES];
     for (k, pose) in poses.iter_mut().enumerate().skip(1) {
-        let a = idm_accel(v, target, leader(scene, path, s, k - 1));
+        let a = idm_accel(v, target, leader(&obstacles[k - 1], s));
         let v_next = (v + a * DT).max(0.0);
         s += 0.5 * (v + v_next) * DT;
         v = v_next;
@@ -104,8 +119,9 @@ pub fn build(scene: &EvalScene) -> Reference {
     let mut candidates: Vec<([Pose; NUM_STATES], [SimState; NUM_STATES], Metrics)> = Vec::with_capacity(NUM_PROPOSALS);
     for &offset in &LATERAL_OFFSETS {
         let path = if offset == 0.0 { scene.route.clone() } else { scene.route.offset(offset) };
+        let obstacles = corridor_obstacles(scene, &path);
         for &fraction in &SPEED_FRACTIONS {
-            let poses = idm_rollout(scene, &path, fraction * scene.speed_limit);
+            let poses = idm_rollout(scene, &path, &obstacles, fraction * scene.speed_limit);
             let states = simulate(&poses, scene.init);
             let metrics = evaluate(scene, &states);
             candidates.push((poses, states, metrics));

@@ -5,7 +5,7 @@
 use super::NUM_STATES;
 use super::path::Path;
 use super::tracker::SimState;
-use crate::geometry::{Obb, Region, ego_footprint, obb_intersects_obb, ring_contains};
+use crate::geometry::{Obb, Region, ego_footprint, obb_overlap, ring_contains};
 use crate::scene::model::{AgentClass, Lane, Point, Sample, T0};
 
 /// A lane's area: its left boundary then its right boundary reversed.
@@ -103,8 +103,7 @@ impl EvalScene {
             .agents
             .iter()
             .map(|a| {
-                let ignored =
-                    a.at(T0).is_some_and(|s| obb_intersects_obb(&ego0, &Obb::centered(s.pose, a.length, a.width)));
+                let ignored = a.at(T0).is_some_and(|s| obb_overlap(&ego0, &Obb::centered(s.pose, a.length, a.width)));
                 Track { id: a.id, is_agent: a.class != AgentClass::StaticObject, ignored }
             })
             .collect();

@@ -1,5 +1,5 @@
-//! Exact overlap tests by the separating-axis theorem: box versus box, segment versus box,
-//! and point in a simple ring. Touching counts as overlapping (closed sets), as shapely's
+//! Exact overlap tests for the evaluator: segment versus box (separating axes) and point in a
+//! simple ring; box versus box is `sat::obb_overlap`. Touching counts as overlapping (closed sets), as shapely's
 //! `intersects` does in the evaluator this mirrors.
 
 use super::Obb;
@@ -22,16 +22,6 @@ fn project_box(b: &Obb, axis: Point) -> (f64, f64) {
 
 fn disjoint(a: (f64, f64), b: (f64, f64)) -> bool {
     a.1 < b.0 || b.1 < a.0
-}
-
-/// True when the two closed boxes share a point.
-pub fn obb_intersects_obb(a: &Obb, b: &Obb) -> bool {
-    let (dx, dy) = (a.cx - b.cx, a.cy - b.cy);
-    let reach = a.radius() + b.radius();
-    if dx * dx + dy * dy > reach * reach {
-        return false;
-    }
-    axes(a).into_iter().chain(axes(b)).all(|axis| !disjoint(project_box(a, axis), project_box(b, axis)))
 }
 
 /// True when the closed segment `p`–`q` meets the closed box.
@@ -69,21 +59,6 @@ pub fn ring_contains(ring: &[Point], p: Point) -> bool {
 mod tests {
     use super::*;
     use crate::scene::model::Pose;
-
-    #[test]
-    fn rotated_boxes_overlap_only_when_no_axis_separates_them() {
-        let a = Obb::centered(Pose::new(0.0, 0.0, 0.0), 4.0, 2.0);
-        // A diamond whose tip reaches x = 2 - 0.1 overlaps; shifted 0.3 further it does not,
-        // although the two bounding circles still overlap.
-        let half_diag = 1.0_f64.hypot(1.0);
-        let inside = Obb::centered(Pose::new(1.9 + half_diag, 0.0, std::f64::consts::FRAC_PI_4), 2.0, 2.0);
-        let outside = Obb::centered(Pose::new(2.2 + half_diag, 0.0, std::f64::consts::FRAC_PI_4), 2.0, 2.0);
-        assert!(obb_intersects_obb(&a, &inside));
-        assert!(!obb_intersects_obb(&a, &outside));
-        // A box near a's corner, separated only along its own diagonal axis.
-        let corner = Obb::centered(Pose::new(2.4, 1.4, std::f64::consts::FRAC_PI_4), 1.0, 1.0);
-        assert!(!obb_intersects_obb(&a, &corner));
-    }
 
     #[test]
     fn segment_hits_box_through_it_and_misses_beside_it() {

@@ -7,7 +7,9 @@
 pub mod intersect;
 pub mod obb;
 pub mod region;
+pub mod sat;
 
-pub use intersect::{obb_intersects_obb, ring_contains, segment_intersects_obb};
+pub use intersect::{ring_contains, segment_intersects_obb};
 pub use obb::{Obb, ego_footprint};
 pub use region::Region;
+pub use sat::obb_overlap;

@@ -9,7 +9,7 @@ use super::{STOPPED_SPEED, centre, is_behind};
 use crate::eval::NUM_STATES;
 use crate::eval::scene::EvalScene;
 use crate::eval::tracker::SimState;
-use crate::geometry::{Obb, obb_intersects_obb, segment_intersects_obb};
+use crate::geometry::{Obb, obb_overlap, segment_intersects_obb};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum CollisionType {
@@ -31,7 +31,7 @@ pub fn no_at_fault_collision(
     let (mut score, mut first) = (1.0f64, None);
     for k in 0..NUM_STATES {
         for b in &scene.boxes[k] {
-            if skip[b.track] || !obb_intersects_obb(&footprints[k], &b.obb) {
+            if skip[b.track] || !obb_overlap(&footprints[k], &b.obb) {
                 continue;
             }
             let track = &scene.tracks[b.track];

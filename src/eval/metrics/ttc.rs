@@ -9,7 +9,7 @@ use super::{centre, is_ahead, is_behind};
 use crate::eval::scene::EvalScene;
 use crate::eval::tracker::SimState;
 use crate::eval::{DT, NUM_STATES};
-use crate::geometry::{Obb, obb_intersects_obb};
+use crate::geometry::{Obb, obb_overlap};
 
 /// Look-ahead offsets in states (0, 0.3, 0.6, 0.9 s).
 pub const PROJECTION_STEPS: [usize; 4] = [0, 3, 6, 9];
@@ -42,7 +42,7 @@ pub fn time_to_collision(
             let projected =
                 Obb { cx: footprints[k].cx + cos * shift, cy: footprints[k].cy + sin * shift, ..footprints[k] };
             for b in &scene.boxes[kk] {
-                if skip[b.track] || !obb_intersects_obb(&projected, &b.obb) {
+                if skip[b.track] || !obb_overlap(&projected, &b.obb) {
                     continue;
                 }
                 let c = centre(&b.obb);
