@@ -111,3 +111,25 @@ fn log_replay_of_a_clean_scene_scores_one_everywhere() {
     assert_eq!((r.nc, r.dac, r.ttc, r.comfort, r.cis, r.tis), (1.0, 1.0, 1.0, 1.0, 1.0, 1.0), "{r:?}");
     assert!(r.ep > 1.0 - 1e-6 && r.pdms > 1.0 - 1e-6, "{r:?}");
 }
+
+/// A car alongside in the left lane, drifting right into the ego's lane at `vy` m/s.
+fn drifting_neighbour(vy: f64) -> Sample {
+    let mut s = straight_road(10.0, 10.0);
+    add_track(&mut s, AgentClass::Vehicle, Pose::new(-0.5, LANE_WIDTH, 0.0), 10.0, 4.5, 1.9);
+    for (f, st) in s.agents[0].states.iter_mut().enumerate() {
+        st.pose.y = LANE_WIDTH + vy * time_of(f);
+        st.vy = vy;
+    }
+    s
+}
+
+#[test]
+fn a_side_swipe_is_the_ego_fault_only_while_it_straddles_lanes() {
+    // Staying in lane: the neighbour hits the ego's side, not its front: not at fault.
+    let r = score(&drifting_neighbour(-0.5), &constant_speed_plan(10.0));
+    assert_eq!(r.nc, 1.0, "{r:?}");
+    // Drifting left across the lane line into the same neighbour: at fault.
+    let drift = plan_from(|t| Pose::new(10.0 * t, (0.6 * t).min(1.2), 0.0));
+    let r = score(&drifting_neighbour(-0.3), &drift);
+    assert_eq!(r.nc, 0.0, "{r:?}");
+}
