@@ -9,6 +9,9 @@ use super::score::PlanScore;
 use crate::scene::model::{PLAN_STEPS, Pose};
 
 pub const TRAJECTORY_HEADER: &str = "scene,step,x,y,heading";
+/// Plan coordinates beyond this many metres from the ego are rejected as malformed: a 4 s plan
+/// cannot reach them, and the tracker's fits are only well conditioned on sane inputs.
+pub const MAX_ABS_COORDINATE: f64 = 1000.0;
 pub const SCORE_HEADER: &str = "scene,nc,dac,ttc,comfort,ep,pdms,cis,tis,progress";
 
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -58,7 +61,11 @@ pub fn read_trajectories(path: &str, input: impl BufRead) -> Result<BTreeMap<Str
             let v: f64 = fields[k].parse().map_err(|_| err(line, format!("{name} '{}' is not a number", fields[k])))?;
             if v.is_finite() { Ok(v) } else { Err(err(line, format!("{name} '{}' is not finite", fields[k]))) }
         };
-        let pose = Pose::new(num(2, "x")?, num(3, "y")?, num(4, "heading")?);
+        let (x, y) = (num(2, "x")?, num(3, "y")?);
+        if x.abs().max(y.abs()) > MAX_ABS_COORDINATE {
+            return Err(err(line, format!("({x}, {y}) is more than {MAX_ABS_COORDINATE} m from the ego")));
+        }
+        let pose = Pose::new(x, y, num(4, "heading")?);
         let entry = partial.entry(fields[0].to_owned()).or_insert((line, [None; PLAN_STEPS]));
         if entry.1[step - 1].replace(pose).is_some() {
             return Err(err(line, format!("scene '{}' has step {step} twice", fields[0])));
@@ -163,6 +170,8 @@ mod tests {
         let e = parse(&format!("{TRAJECTORY_HEADER}\na,1,NaN,0,0\n")).unwrap_err();
         assert_eq!(e.line, 2);
         assert_eq!(parse("scene,x\n").unwrap_err().line, 1);
+        let e = parse(&format!("{TRAJECTORY_HEADER}\na,1,0,1e300,0\n")).unwrap_err();
+        assert!(e.line == 2 && e.msg.contains("from the ego"), "{e}");
         let e = parse(&format!("{TRAJECTORY_HEADER}\n{}a,3,1,1,1\n", rows("a", None))).unwrap_err();
         assert!(e.line == 10 && e.msg.contains("twice"), "{e}");
     }
