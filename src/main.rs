@@ -3,8 +3,8 @@
 use clap::{Parser, Subcommand};
 use feasibleflow::cli;
 
-/// FeasibleFlow on wgpu: exact feasibility labels, field rendering, PDM scoring and training,
-/// on any GPU or a software adapter.
+/// FeasibleFlow on wgpu: exact feasibility labels, field rendering and PDM scoring of driving
+/// scenes, on any GPU or a software adapter.
 #[derive(Parser, Debug)]
 #[command(name = "feasibleflow", version, propagate_version = true)]
 struct Cli {
@@ -18,16 +18,18 @@ enum Command {
     Info(cli::info::Args),
     /// The main job on the embedded default: generate scenes, label, render (no data needed).
     Demo(cli::demo::Args),
-    /// Exact clearance and feasibility class (0..4) for query poses of a scene set.
-    Label(cli::label::Args),
-    /// PNG images of the exact feasibility field of every scene and step.
-    Render(cli::render::Args),
-    /// Speed benchmarks, one JSON line each (docs/BENCHMARKS.md).
-    Bench(cli::bench::Args),
     /// Generate a synthetic scene set (MCAP).
     Gen(cli::r#gen::Args),
     /// Import recorded traffic (CommonRoad XML) as a scene set.
     Import(cli::import::Args),
+    /// Exact clearance and feasibility class (0..4) for query poses of a scene set.
+    Label(cli::label::Args),
+    /// PNG images of the exact feasibility field of every scene and step.
+    Render(cli::render::Args),
+    /// PDM score (NAVSIM v1) of a planner's plans on a scene set.
+    Score(cli::score::Args),
+    /// Speed benchmarks, one JSON line each (docs/BENCHMARKS.md).
+    Bench(cli::bench::Args),
 }
 
 fn main() {
@@ -35,11 +37,12 @@ fn main() {
     let result = match &cli.command {
         Command::Info(a) => cli::info::run(a),
         Command::Demo(a) => cli::demo::run(a),
-        Command::Label(a) => cli::label::run(a),
-        Command::Render(a) => cli::render::run(a),
-        Command::Bench(a) => cli::bench::run(a),
         Command::Gen(a) => cli::r#gen::run(a),
         Command::Import(a) => cli::import::run(a),
+        Command::Label(a) => cli::label::run(a),
+        Command::Render(a) => cli::render::run(a),
+        Command::Score(a) => cli::score::run(a),
+        Command::Bench(a) => cli::bench::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e}");

@@ -14,12 +14,15 @@ pub enum Which {
     Clearance(super::bench_clearance::Args),
     /// Bulk field rendering: images/s and peak memory.
     Render(super::bench_render::Args),
+    /// Evaluator throughput: PDM-Closed builds/s and plans/s once built.
+    Score(super::bench_score::Args),
 }
 
 pub fn run(args: &Args) -> CliResult {
     match &args.which {
         Which::Clearance(a) => super::bench_clearance::run(a),
         Which::Render(a) => super::bench_render::run(a),
+        Which::Score(a) => super::bench_score::run(a),
     }
 }
 

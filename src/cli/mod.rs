@@ -3,12 +3,14 @@
 pub mod bench;
 pub mod bench_clearance;
 pub mod bench_render;
+pub mod bench_score;
 pub mod demo;
 pub mod r#gen;
 pub mod import;
 pub mod info;
 pub mod label;
 pub mod render;
+pub mod score;
 
 use std::fmt;
 

@@ -4,10 +4,12 @@
 //! The distance queries of the CPU reference are parry2d's (`feasibility::cpu`); this module
 //! holds the shapes both sides agree on.
 
+pub mod intersect;
 pub mod obb;
 pub mod region;
 pub mod sat;
 
+pub use intersect::{ring_contains, segment_intersects_obb};
 pub use obb::{Obb, ego_footprint};
 pub use region::Region;
 pub use sat::obb_overlap;
