@@ -40,6 +40,7 @@ pub fn run(args: &Args) -> CliResult {
         lane_heading: false,
         strip: false,
         out_dir: args.out.clone(),
+        first_index: 0,
     };
     let reader = SceneReader::open(&args.scenes)?;
     let t = Instant::now();

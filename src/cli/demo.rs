@@ -100,6 +100,7 @@ pub fn run(args: &Args) -> CliResult {
         lane_heading: false,
         strip: true,
         out_dir: args.out.join("fields"),
+        first_index: 0,
     };
     let bar = progress(args.scenes, "rendered");
     let stats =

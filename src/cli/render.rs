@@ -43,7 +43,10 @@ pub struct Args {
     /// One image per scene with the steps side by side.
     #[arg(long)]
     pub strip: bool,
-    /// Render only the first N scenes.
+    /// Skip the first N scenes of the set.
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub skip: usize,
+    /// Render at most N scenes.
     #[arg(long, value_name = "N")]
     pub limit: Option<usize>,
     #[command(flatten)]
@@ -88,12 +91,14 @@ pub fn run(args: &Args) -> CliResult {
         lane_heading: args.heading == HeadingMode::Lane,
         strip: args.strip,
         out_dir: args.out.clone(),
+        first_index: args.skip,
     };
     let reader = SceneReader::open(&args.scenes)?;
     let limit = args.limit.unwrap_or(usize::MAX);
     let bar = progress(args.limit.unwrap_or(0) as u64, "scenes");
     let t = Instant::now();
-    let stats = render_set(&ctx, &kernel, reader.take(limit), &opts, |n| bar.inc(n as u64)).map_err(super::Fail)?;
+    let stats = render_set(&ctx, &kernel, reader.skip(args.skip).take(limit), &opts, |n| bar.inc(n as u64))
+        .map_err(super::Fail)?;
     bar.finish_and_clear();
     let secs = t.elapsed().as_secs_f64();
     eprintln!(

@@ -28,6 +28,8 @@ pub struct RenderOptions {
     /// One image per scene with the steps side by side, instead of one per step.
     pub strip: bool,
     pub out_dir: PathBuf,
+    /// Set index of the first sample streamed (file names carry set indices).
+    pub first_index: usize,
 }
 
 struct Batch {
@@ -108,7 +110,7 @@ where
             Ok(n)
         });
         let mut pending: Vec<Sample> = Vec::new();
-        let mut first_index = 0;
+        let mut first_index = opts.first_index;
         let mut send = |pending: &mut Vec<Sample>, first_index: &mut usize| -> Result<(), String> {
             if pending.is_empty() {
                 return Ok(());
@@ -153,7 +155,7 @@ where
     let mut write_index = || -> std::io::Result<()> {
         writeln!(index, "index,token")?;
         for (i, t) in tokens.iter().enumerate() {
-            writeln!(index, "{i},{t}")?;
+            writeln!(index, "{},{t}", opts.first_index + i)?;
         }
         Ok(())
     };
