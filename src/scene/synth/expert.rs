@@ -11,6 +11,11 @@ use crate::util::Rng;
 pub const BAND_MARGIN: f64 = 0.25;
 /// Extra room the expert keeps behind an obstacle it waits to pass, to have space to swing out.
 const SWING_ROOM: f64 = 6.0;
+/// IDM demand (m/s²) below which the expert may brake beyond its comfortable jerk.
+const EMERGENCY: f64 = -2.5;
+/// Room kept to the road edge when swinging out: a short move's heading pushes the front
+/// corner out past the body's final offset.
+const EDGE_ROOM: f64 = 0.5;
 /// How far ahead the expert looks for obstacles to pass (m).
 const LOOKAHEAD: f64 = 70.0;
 
@@ -85,7 +90,9 @@ impl Expert {
             }
         }
         let target = self.style.idm.accel(me.v, me.desired(), lead);
-        let step = self.style.jerk * DT;
+        // Comfort bounds the jerk, except when braking hard is what keeps the ego clear.
+        let jerk = if target < EMERGENCY { 3.0 * self.style.jerk } else { self.style.jerk };
+        let step = jerk * DT;
         let mut a = (me.a + (target - me.a).clamp(-step, step)).clamp(-6.0, self.style.idm.a_max);
         if me.v <= 0.0 && a < 0.0 {
             a = 0.0;
@@ -153,7 +160,7 @@ impl Expert {
             Some(d) if d >= need => (d, false),
             _ => (need.max(plan.lane), true),
         };
-        if to + w / 2.0 + 0.2 > plan.left_edge {
+        if to + w / 2.0 + EDGE_ROOM > plan.left_edge {
             self.hold = Some(rear);
             return;
         }

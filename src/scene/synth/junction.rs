@@ -9,6 +9,9 @@ use super::path::Path;
 use super::road::{ARC_STEP, LINE_STEP};
 use crate::scene::model::{DrivingCommand, Lane, LaneLink, Point, Polygon, Pose};
 
+/// Share of a left turn's natural radius driven straight before and after its arc.
+const LEFT_LEAD: f64 = 0.35;
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Turn {
     Left,
@@ -108,7 +111,16 @@ impl Junction {
         let seg = match t {
             Turn::Straight => (0.0, 2.0 * e),
             Turn::Right => (-1.0 / (e - x), (e - x) * FRAC_PI_2),
-            Turn::Left => (1.0 / (e + x), (e + x) * FRAC_PI_2),
+            Turn::Left => {
+                // Straight in, a tighter arc, straight out: the front overhang sweeps outside the
+                // arc, and pulling the arc's centre into the junction keeps it off the far curb.
+                let d = LEFT_LEAD * (e + x);
+                let r = e + x - d;
+                return Path::chain(
+                    rotate_pose(Pose::new(x, -e, FRAC_PI_2), a),
+                    &[(0.0, d), (1.0 / r, r * FRAC_PI_2), (0.0, d)],
+                );
+            }
         };
         Path::chain(rotate_pose(Pose::new(x, -e, FRAC_PI_2), a), &[seg])
     }

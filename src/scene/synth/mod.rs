@@ -83,7 +83,7 @@ mod tests {
     use std::collections::BTreeMap;
 
     /// Rejections are a safety net, not the generator: most first attempts must pass.
-    const MAX_REJECTION_RATE: f64 = 0.5;
+    const MAX_REJECTION_RATE: f64 = 0.1;
 
     #[test]
     fn the_mix_is_varied_consistent_and_mostly_right_first_time() {
@@ -110,34 +110,62 @@ mod tests {
     }
 }
 #[cfg(test)]
-mod debug_tests {
+mod log_tests {
     use super::*;
+    use crate::scene::model::{AgentClass, T0};
+
+    /// Logged speed against pose displacement over one 0.1 s frame: the chord of a curved
+    /// path and the explicit step along a lateral move differ from the arc by millimetres.
+    const SPEED_TOL: f64 = 0.05;
+    /// Agents' IDM acceleration may jump between the two 20 Hz steps of a frame (a leader
+    /// appears); the frame-average speed then differs from distance / time by up to dt·Δa/4.
+    const AGENT_SPEED_TOL: f64 = SPEED_TOL + traffic::DT * (traffic::MAX_BRAKE + traffic::Idm::AGENT.a_max) / 4.0;
+    /// Heading against the direction of motion, when moving faster than 1 m/s (rad).
+    const HEADING_TOL: f64 = 0.02;
+
+    fn wrap(a: f64) -> f64 {
+        (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+    }
+
     #[test]
-    fn debug_stats() {
-        let mut by: std::collections::BTreeMap<&str, Vec<(f64, f64, f64, usize, f64)>> = Default::default();
-        for i in 0..300 {
-            let g = generate_with_info(17, i);
-            let s = &g.sample;
-            let last = s.ego[60].pose;
-            let dist: f64 =
-                s.ego.windows(2).map(|w| (w[1].pose.x - w[0].pose.x).hypot(w[1].pose.y - w[0].pose.y)).sum();
-            let maxacc = s.ego.iter().map(|e| e.acceleration.abs()).fold(0.0, f64::max);
-            by.entry(g.kind.name()).or_default().push((dist, last.y, last.heading, s.agents.len(), maxacc));
-        }
-        for (k, v) in &by {
-            let n = v.len() as f64;
-            let m = |f: &dyn Fn(&(f64, f64, f64, usize, f64)) -> f64| v.iter().map(f).sum::<f64>() / n;
-            eprintln!(
-                "{k:18} n {:3} dist {:5.1} |y4| {:4.2} |h4| {:4.2} agents {:4.1} min agents {} max|a| {:4.2} stopped {}",
-                v.len(),
-                m(&|x| x.0),
-                m(&|x| x.1.abs()),
-                m(&|x| x.2.abs()),
-                m(&|x| x.3 as f64),
-                v.iter().map(|x| x.3).min().unwrap(),
-                m(&|x| x.4),
-                v.iter().filter(|x| x.0 < 1.0).count()
-            );
+    fn logs_are_consistent_with_their_poses_and_maps_with_their_routes() {
+        for i in 0..37 {
+            let s = generate(2, i);
+            assert_eq!(s.ego[T0].pose, crate::scene::model::Pose::default(), "{}", s.token);
+            for w in s.ego.windows(2) {
+                let (a, b) = (w[0], w[1]);
+                let dist = (b.pose.x - a.pose.x).hypot(b.pose.y - a.pose.y);
+                let v = 0.5 * (a.speed + b.speed);
+                assert!((dist * 10.0 - v).abs() < SPEED_TOL, "{}: moved {dist} at {v} m/s", s.token);
+                if v > 1.0 {
+                    let dir = (b.pose.y - a.pose.y).atan2(b.pose.x - a.pose.x);
+                    let mid = a.pose.heading + 0.5 * wrap(b.pose.heading - a.pose.heading);
+                    assert!(wrap(dir - mid).abs() < HEADING_TOL, "{}: heading {mid} moving {dir}", s.token);
+                }
+            }
+            for a in s.agents.iter().filter(|a| a.class != AgentClass::StaticObject) {
+                for w in a.states.windows(2).filter(|w| w[0].present && w[1].present) {
+                    let dist = (w[1].pose.x - w[0].pose.x).hypot(w[1].pose.y - w[0].pose.y);
+                    let v = 0.5 * (w[0].vx.hypot(w[0].vy) + w[1].vx.hypot(w[1].vy));
+                    assert!((dist * 10.0 - v).abs() < AGENT_SPEED_TOL, "{} agent {}: {dist} at {v}", s.token, a.id);
+                }
+            }
+            let ids: std::collections::BTreeMap<u64, &crate::scene::model::Lane> =
+                s.map.lanes.iter().map(|l| (l.id, l)).collect();
+            assert!(!s.map.route.is_empty());
+            for r in s.map.route.windows(2) {
+                let l = ids[&r[0]];
+                let linked = l.successors.contains(&r[1])
+                    || ids[&r[1]].predecessors.iter().any(|p| {
+                        l.left_neighbor.is_some_and(|n| n.id == *p) || l.right_neighbor.is_some_and(|n| n.id == *p)
+                    });
+                assert!(linked, "{}: route {} -> {} is not linked", s.token, r[0], r[1]);
+            }
+            let turning = s.command != crate::scene::model::DrivingCommand::Straight;
+            if turning {
+                assert!(s.map.route.iter().any(|r| ids[r].in_intersection), "{}: a turn crosses a junction", s.token);
+            }
+            assert!((1..=30).contains(&s.agents.len()), "{}: {} agents", s.token, s.agents.len());
         }
     }
 }

@@ -244,7 +244,6 @@ fn road(kind: Kind, rng: &mut Rng) -> Scene {
             keep_out.push((0, start - 25.0, s + 10.0));
         }
         Kind::SlowLeader => {
-            let gap = rng.range(20.0, 50.0);
             let (class, l, wd, v, d) = if rng.chance(0.35) {
                 let wd = rng.range(0.6, 0.8);
                 (AgentClass::Cyclist, 1.8, wd, rng.range(3.0, 6.0), road.lanes[ego_lane].d - w / 2.0 + 0.5 + wd / 2.0)
@@ -252,6 +251,9 @@ fn road(kind: Kind, rng: &mut Rng) -> Scene {
                 let (c, l, wd) = car(rng);
                 (c, l, wd, rng.range(2.0, 0.6 * limit), ego_d)
             };
+            // Far enough that comfortable braking closes the speed difference.
+            let closing = (v_ego - v).max(0.0);
+            let gap = rng.range(10.0, 40.0) + closing * closing / 4.0 + v_ego;
             let s = s_ego + ego::REAR_AXLE_TO_FRONT + gap + l / 2.0;
             let mut p = Vehicle::new(0, class, Role::Idm, l, wd, 0, s, v);
             p.lat = Lat::fixed(d);
@@ -262,8 +264,8 @@ fn road(kind: Kind, rng: &mut Rng) -> Scene {
         Kind::CutIn => {
             let other = side_lane.expect("cut-ins have a side lane");
             let (class, l, wd) = car(rng);
-            let v = v_ego * rng.range(0.75, 1.0);
-            let s = s_ego + ego::REAR_AXLE_TO_FRONT + rng.range(8.0, 25.0) + l / 2.0;
+            let v = v_ego * rng.range(0.8, 1.0);
+            let s = s_ego + ego::REAR_AXLE_TO_FRONT + rng.range(8.0, 25.0) + v_ego * 0.8 + l / 2.0;
             let mut p = Vehicle::new(0, class, Role::Idm, l, wd, 0, s, v);
             p.lat = Lat::fixed(road.lanes[other].d);
             p.v0 = v * rng.range(0.95, 1.1);

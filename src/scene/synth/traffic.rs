@@ -11,6 +11,8 @@ use crate::scene::model::{AgentClass, NUM_FRAMES};
 /// Simulation steps per logged frame (20 Hz integration for 10 Hz logs).
 pub const SUBSTEPS: usize = 2;
 pub const DT: f64 = 0.1 / SUBSTEPS as f64;
+/// Longest ground distance integrated with one stretch evaluation (m).
+const MICRO_STEP: f64 = 0.1;
 /// Strongest braking an agent applies (m/s²): harder than comfort, as in an emergency.
 pub const MAX_BRAKE: f64 = 7.0;
 /// Band shrink for agents: they squeeze past obstacles that leave them this much room (m).
@@ -276,7 +278,8 @@ impl World {
                     let reach = (ds - me.front - facing).max(0.0);
                     let (_, d_reach, _) = road_coords(me, length, me.s + reach);
                     let (_, d_then, _) = road_coords(me, length, me.s + ds);
-                    let (_, o_then, _) = road_coords(o, length, o.s + 5.0);
+                    // Its lateral plan over the next 1.5 s is visible (a turn signal).
+                    let (_, o_then, _) = road_coords(o, length, o.s + 5.0 + 1.5 * o.v);
                     let (lo, hi) = (d_reach.min(d_then) - half, d_reach.max(d_then) + half);
                     let (olo, ohi) = (d_o.min(o_then) - o.width / 2.0, d_o.max(o_then) + o.width / 2.0);
                     if olo >= hi || ohi <= lo {
@@ -345,8 +348,13 @@ impl World {
                 for (v, &a) in vs.iter_mut().zip(&accel) {
                     let a = if v.v + a * DT < 0.0 { -v.v / DT } else { a };
                     let v1 = v.v + a * DT;
-                    let ds = 0.5 * (v.v + v1) * DT / self.stretch(v);
-                    v.s += ds;
+                    // Ground distance to arc length in short pieces: the stretch jumps where a
+                    // line meets an arc, and a long explicit step across it would misplace the car.
+                    let ground = 0.5 * (v.v + v1) * DT;
+                    let n = (ground / MICRO_STEP).ceil().max(1.0);
+                    for _ in 0..n as usize {
+                        v.s += ground / n / self.stretch(v);
+                    }
                     v.v = v1;
                     if v.role != Role::Expert {
                         v.a = a;
