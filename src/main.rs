@@ -16,7 +16,6 @@ struct Cli {
 enum Command {
     /// List the GPU adapters and show the chosen one with its limits.
     Info(cli::info::Args),
-    /// Generate a synthetic scene set (MCAP).
     Gen(cli::r#gen::Args),
 }
 

@@ -184,8 +184,7 @@ mod tests {
             let s = i as f64 * 3.0;
             let f = p.frame(s);
             let q = f.offset(3.5);
-            let so = s * 0.0 + o_param(&p, &o, s);
-            let g = o.frame(so);
+            let g = o.frame(offset_arc_length(&p, &o, s));
             assert!((g.x - q[0]).abs() < 1e-6 && (g.y - q[1]).abs() < 1e-6, "s {s}");
         }
         let r = p.reversed();
@@ -195,15 +194,12 @@ mod tests {
         assert!((a.curvature + b.curvature).abs() < EXACT);
     }
 
-    /// Arc length on the offset path that corresponds to `s` on the base path.
-    fn o_param(p: &Path, o: &Path, s: f64) -> f64 {
-        let mut acc = 0.0;
-        for (a, b) in p.pieces().iter().zip(o.pieces()) {
-            let u = (s - acc).clamp(0.0, a.length);
-            if s <= acc + a.length {
-                return o.starts[p.pieces().iter().position(|q| q == a).unwrap()] + u * b.length / a.length;
+    /// Arc length on the offset path that corresponds to `s` on the base path (pieces scale).
+    fn offset_arc_length(p: &Path, o: &Path, s: f64) -> f64 {
+        for (i, (a, b)) in p.pieces().iter().zip(o.pieces()).enumerate() {
+            if s <= p.starts[i] + a.length {
+                return o.starts[i] + (s - p.starts[i]) * b.length / a.length;
             }
-            acc += a.length;
         }
         o.length()
     }
