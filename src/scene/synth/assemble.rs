@@ -144,3 +144,32 @@ pub fn check(sample: &Sample) -> Result<(), String> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::synth::generate;
+
+    #[test]
+    fn the_check_catches_collisions_and_leaving_the_road() {
+        let good = generate(4, 1);
+        check(&good).unwrap();
+        // An agent parked on the ego's rear axle at one frame.
+        let mut bad = good.clone();
+        let f = frame_of_step(3);
+        let a = &mut bad.agents[0];
+        a.states[f] = AgentState { present: true, pose: bad.ego[f].pose, vx: 0.0, vy: 0.0 };
+        assert!(check(&bad).unwrap_err().contains("overlaps"), "{:?}", check(&bad));
+        // The ego 100 m to the side of the road at the last frame.
+        let mut bad = good.clone();
+        bad.ego[NUM_FRAMES - 1].pose.y += 100.0;
+        assert!(check(&bad).unwrap_err().contains("leaves the drivable region"));
+        // Two agents on top of each other, away from the ego.
+        let mut bad = good.clone();
+        if bad.agents.len() >= 2 {
+            let s = AgentState { present: true, ..bad.agents[0].states[T0] };
+            bad.agents[1].states[T0] = s;
+            assert!(check(&bad).is_err());
+        }
+    }
+}

@@ -11,11 +11,17 @@ use crate::util::Rng;
 pub const BAND_MARGIN: f64 = 0.25;
 /// Extra room the expert keeps behind an obstacle it waits to pass, to have space to swing out.
 const SWING_ROOM: f64 = 6.0;
-/// IDM demand (m/s²) below which the expert may brake beyond its comfortable jerk.
+/// IDM demand (m/s²) below which the expert may brake with more than its own comfortable jerk.
 const EMERGENCY: f64 = -2.5;
 /// Room kept to the road edge when swinging out: a short move's heading pushes the front
 /// corner out past the body's final offset.
 const EDGE_ROOM: f64 = 0.5;
+/// Hardest braking the expert uses (m/s², NAVSIM's comfort bound is 4.05).
+const MAX_DECEL: f64 = 4.0;
+/// Jerk allowed in an emergency (m/s³, NAVSIM's comfort bound is 4.13).
+const MAX_JERK: f64 = 4.0;
+/// Time constant of the speed's decay into a stop (s).
+const STOP_EASE: f64 = 1.0;
 /// How far ahead the expert looks for obstacles to pass (m).
 const LOOKAHEAD: f64 = 70.0;
 
@@ -91,12 +97,11 @@ impl Expert {
         }
         let target = self.style.idm.accel(me.v, me.desired(), lead);
         // Comfort bounds the jerk, except when braking hard is what keeps the ego clear.
-        let jerk = if target < EMERGENCY { 3.0 * self.style.jerk } else { self.style.jerk };
+        let jerk = if target < EMERGENCY { self.style.jerk.max(MAX_JERK) } else { self.style.jerk };
         let step = jerk * DT;
-        let mut a = (me.a + (target - me.a).clamp(-step, step)).clamp(-6.0, self.style.idm.a_max);
-        if me.v <= 0.0 && a < 0.0 {
-            a = 0.0;
-        }
+        // Coming to a stop, braking eases off with the speed so the stop itself has no jerk.
+        let floor = (-me.v / STOP_EASE).max(-MAX_DECEL);
+        let a = (me.a + (target - me.a).clamp(-step, step)).clamp(floor, self.style.idm.a_max);
         vs[0].a = a;
     }
 
