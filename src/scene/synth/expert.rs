@@ -17,9 +17,9 @@ const EMERGENCY: f64 = -2.5;
 /// corner out past the body's final offset.
 const EDGE_ROOM: f64 = 0.5;
 /// Hardest braking the expert uses (m/s², NAVSIM's comfort bound is 4.05).
-const MAX_DECEL: f64 = 4.0;
+pub const MAX_DECEL: f64 = 4.0;
 /// Jerk allowed in an emergency (m/s³, NAVSIM's comfort bound is 4.13).
-const MAX_JERK: f64 = 4.0;
+pub const MAX_JERK: f64 = 4.0;
 /// Time constant of the speed's decay into a stop (s).
 const STOP_EASE: f64 = 1.0;
 /// How far ahead the expert looks for obstacles to pass (m).

@@ -120,6 +120,8 @@ mod log_tests {
     /// Agents' IDM acceleration may jump between the two 20 Hz steps of a frame (a leader
     /// appears); the frame-average speed then differs from distance / time by up to dt·Δa/4.
     const AGENT_SPEED_TOL: f64 = SPEED_TOL + traffic::DT * (traffic::MAX_BRAKE + traffic::Idm::AGENT.a_max) / 4.0;
+    /// Logged accelerations are micrometre-rounded speed differences: 1e-6 m/s over 0.2 s.
+    const COMFORT_TOL: f64 = 1e-3;
     /// Heading against the direction of motion, when moving faster than 1 m/s (rad).
     const HEADING_TOL: f64 = 0.02;
 
@@ -142,6 +144,12 @@ mod log_tests {
                     let mid = a.pose.heading + 0.5 * wrap(b.pose.heading - a.pose.heading);
                     assert!(wrap(dir - mid).abs() < HEADING_TOL, "{}: heading {mid} moving {dir}", s.token);
                 }
+            }
+            // Comfort: the expert's own bounds hold on the logged (differenced) signals too.
+            assert!(s.ego.iter().all(|e| e.acceleration >= -expert::MAX_DECEL - COMFORT_TOL), "{}", s.token);
+            for w in s.ego.windows(2) {
+                let jerk = (w[1].acceleration - w[0].acceleration) * 10.0;
+                assert!(jerk.abs() <= expert::MAX_JERK + COMFORT_TOL, "{}: jerk {jerk}", s.token);
             }
             for a in s.agents.iter().filter(|a| a.class != AgentClass::StaticObject) {
                 for w in a.states.windows(2).filter(|w| w[0].present && w[1].present) {
