@@ -129,8 +129,25 @@ mod log_tests {
         (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
     }
 
+    /// True when no two non-adjacent edges of the closed ring meet.
+    fn simple(r: &[crate::scene::model::Point]) -> bool {
+        let n = r.len();
+        let cross =
+            |o: [f64; 2], a: [f64; 2], b: [f64; 2]| (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]);
+        (0..n).all(|i| {
+            let (a, b) = (r[i], r[(i + 1) % n]);
+            (i + 2..n).filter(|&j| (j + 1) % n != i).all(|j| {
+                let (c, d) = (r[j], r[(j + 1) % n]);
+                let straddle = |p: f64, q: f64| (p > 0.0 && q < 0.0) || (p < 0.0 && q > 0.0);
+                !(straddle(cross(a, b, c), cross(a, b, d)) && straddle(cross(c, d, a), cross(c, d, b)))
+            })
+        })
+    }
+
     #[test]
     fn logs_are_consistent_with_their_poses_and_maps_with_their_routes() {
+        assert!(!simple(&[[0.0, 0.0], [1.0, 1.0], [1.0, 0.0], [0.0, 1.0]]), "a bow tie crosses itself");
+        assert!(simple(&[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]));
         for i in 0..37 {
             let s = generate(2, i);
             assert_eq!(s.ego[T0].pose, crate::scene::model::Pose::default(), "{}", s.token);
@@ -157,6 +174,9 @@ mod log_tests {
                     let v = 0.5 * (w[0].vx.hypot(w[0].vy) + w[1].vx.hypot(w[1].vy));
                     assert!((dist * 10.0 - v).abs() < AGENT_SPEED_TOL, "{} agent {}: {dist} at {v}", s.token, a.id);
                 }
+            }
+            for p in &s.map.drivable {
+                assert!(simple(&p.exterior), "{}: the drivable ring crosses itself", s.token);
             }
             let ids: std::collections::BTreeMap<u64, &crate::scene::model::Lane> =
                 s.map.lanes.iter().map(|l| (l.id, l)).collect();
