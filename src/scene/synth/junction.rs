@@ -55,7 +55,8 @@ fn rotate(p: Point, a: usize) -> Point {
     [c * p[0] - s * p[1], s * p[0] + c * p[1]]
 }
 
-fn rotate_pose(p: Pose, a: usize) -> Pose {
+/// `p` turned by `a` quarter turns about the junction's centre.
+pub fn rotate_pose(p: Pose, a: usize) -> Pose {
     let q = rotate([p.x, p.y], a);
     Pose::new(q[0], q[1], p.heading + a as f64 * FRAC_PI_2)
 }

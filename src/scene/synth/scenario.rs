@@ -2,7 +2,9 @@
 //! Every position and speed here is at the window's start (t = -2 s), in the world frame.
 
 use super::expert::{Expert, RoadPlan, Style};
-use super::junction::{Junction, Turn};
+use std::f64::consts::FRAC_PI_2;
+
+use super::junction::{Junction, Turn, rotate_pose as rotate};
 use super::path::Path;
 use super::road::Road;
 use super::traffic::{Lat, Role, Topology, Vehicle, World};
@@ -449,6 +451,29 @@ fn junction(turn: Turn, rng: &mut Rng) -> Scene {
                 vs.push(veh);
             }
         }
+    }
+    // Pedestrians on the sidewalks along the arms, one per strip, walking out or in.
+    let walkers = if rng.chance(0.5) { 1 + rng.below(3) } else { 0 };
+    let mut strips: Vec<(usize, f64)> = (0..4).flat_map(|a| [(a, 1.0), (a, -1.0)]).collect();
+    for _ in 0..walkers.min(MAX_AGENTS + 1 - vs.len()) {
+        let (a, side) = strips.swap_remove(rng.below(strips.len()));
+        let x = side * (j.half() + rng.range(1.0, 2.5));
+        let len = j.arm - j.entry() - 2.0;
+        let out = Path::chain(rotate(Pose::new(x, -j.entry() - 1.0, -FRAC_PI_2), a), &[(0.0, len)]);
+        let path = if rng.chance(0.5) { out } else { out.reversed() };
+        paths.push(path);
+        let p = Vehicle::new(
+            next_id,
+            AgentClass::Pedestrian,
+            Role::Walker,
+            0.6,
+            0.6,
+            paths.len() - 1,
+            rng.range(1.0, len - 1.0),
+            rng.range(0.8, 1.6),
+        );
+        next_id += 1;
+        vs.push(p);
     }
     let world = World { paths, topology: Topology::Junction };
     for v in vs.iter_mut().filter(|v| v.moves()) {
