@@ -18,7 +18,6 @@ enum Command {
     Info(cli::info::Args),
     /// The main job on the embedded default: generate scenes, label, render (no data needed).
     Demo(cli::demo::Args),
-    /// Generate a synthetic scene set (MCAP).
     Gen(cli::r#gen::Args),
     /// Import recorded traffic (CommonRoad XML) as a scene set.
     Import(cli::import::Args),

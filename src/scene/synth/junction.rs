@@ -9,6 +9,9 @@ use super::path::Path;
 use super::road::{ARC_STEP, LINE_STEP};
 use crate::scene::model::{DrivingCommand, Lane, LaneLink, Point, Polygon, Pose};
 
+/// Share of a left turn's natural radius driven straight before and after its arc.
+const LEFT_LEAD: f64 = 0.35;
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Turn {
     Left,
@@ -52,7 +55,8 @@ fn rotate(p: Point, a: usize) -> Point {
     [c * p[0] - s * p[1], s * p[0] + c * p[1]]
 }
 
-fn rotate_pose(p: Pose, a: usize) -> Pose {
+/// `p` turned by `a` quarter turns about the junction's centre.
+pub fn rotate_pose(p: Pose, a: usize) -> Pose {
     let q = rotate([p.x, p.y], a);
     Pose::new(q[0], q[1], p.heading + a as f64 * FRAC_PI_2)
 }
@@ -108,7 +112,16 @@ impl Junction {
         let seg = match t {
             Turn::Straight => (0.0, 2.0 * e),
             Turn::Right => (-1.0 / (e - x), (e - x) * FRAC_PI_2),
-            Turn::Left => (1.0 / (e + x), (e + x) * FRAC_PI_2),
+            Turn::Left => {
+                // Straight in, a tighter arc, straight out: the front overhang sweeps outside the
+                // arc, and pulling the arc's centre into the junction keeps it off the far curb.
+                let d = LEFT_LEAD * (e + x);
+                let r = e + x - d;
+                return Path::chain(
+                    rotate_pose(Pose::new(x, -e, FRAC_PI_2), a),
+                    &[(0.0, d), (1.0 / r, r * FRAC_PI_2), (0.0, d)],
+                );
+            }
         };
         Path::chain(rotate_pose(Pose::new(x, -e, FRAC_PI_2), a), &[seg])
     }

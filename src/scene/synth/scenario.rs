@@ -2,7 +2,9 @@
 //! Every position and speed here is at the window's start (t = -2 s), in the world frame.
 
 use super::expert::{Expert, RoadPlan, Style};
-use super::junction::{Junction, Turn};
+use std::f64::consts::FRAC_PI_2;
+
+use super::junction::{Junction, Turn, rotate_pose as rotate};
 use super::path::Path;
 use super::road::Road;
 use super::traffic::{Lat, Role, Topology, Vehicle, World};
@@ -244,7 +246,6 @@ fn road(kind: Kind, rng: &mut Rng) -> Scene {
             keep_out.push((0, start - 25.0, s + 10.0));
         }
         Kind::SlowLeader => {
-            let gap = rng.range(20.0, 50.0);
             let (class, l, wd, v, d) = if rng.chance(0.35) {
                 let wd = rng.range(0.6, 0.8);
                 (AgentClass::Cyclist, 1.8, wd, rng.range(3.0, 6.0), road.lanes[ego_lane].d - w / 2.0 + 0.5 + wd / 2.0)
@@ -252,6 +253,9 @@ fn road(kind: Kind, rng: &mut Rng) -> Scene {
                 let (c, l, wd) = car(rng);
                 (c, l, wd, rng.range(2.0, 0.6 * limit), ego_d)
             };
+            // Far enough that comfortable braking closes the speed difference.
+            let closing = (v_ego - v).max(0.0);
+            let gap = rng.range(10.0, 40.0) + closing * closing / 4.0 + v_ego;
             let s = s_ego + ego::REAR_AXLE_TO_FRONT + gap + l / 2.0;
             let mut p = Vehicle::new(0, class, Role::Idm, l, wd, 0, s, v);
             p.lat = Lat::fixed(d);
@@ -262,8 +266,8 @@ fn road(kind: Kind, rng: &mut Rng) -> Scene {
         Kind::CutIn => {
             let other = side_lane.expect("cut-ins have a side lane");
             let (class, l, wd) = car(rng);
-            let v = v_ego * rng.range(0.75, 1.0);
-            let s = s_ego + ego::REAR_AXLE_TO_FRONT + rng.range(8.0, 25.0) + l / 2.0;
+            let v = v_ego * rng.range(0.8, 1.0);
+            let s = s_ego + ego::REAR_AXLE_TO_FRONT + rng.range(8.0, 25.0) + v_ego * 0.8 + l / 2.0;
             let mut p = Vehicle::new(0, class, Role::Idm, l, wd, 0, s, v);
             p.lat = Lat::fixed(road.lanes[other].d);
             p.v0 = v * rng.range(0.95, 1.1);
@@ -447,6 +451,29 @@ fn junction(turn: Turn, rng: &mut Rng) -> Scene {
                 vs.push(veh);
             }
         }
+    }
+    // Pedestrians on the sidewalks along the arms, one per strip, walking out or in.
+    let walkers = if rng.chance(0.5) { 1 + rng.below(3) } else { 0 };
+    let mut strips: Vec<(usize, f64)> = (0..4).flat_map(|a| [(a, 1.0), (a, -1.0)]).collect();
+    for _ in 0..walkers.min(MAX_AGENTS + 1 - vs.len()) {
+        let (a, side) = strips.swap_remove(rng.below(strips.len()));
+        let x = side * (j.half() + rng.range(1.0, 2.5));
+        let len = j.arm - j.entry() - 2.0;
+        let out = Path::chain(rotate(Pose::new(x, -j.entry() - 1.0, -FRAC_PI_2), a), &[(0.0, len)]);
+        let path = if rng.chance(0.5) { out } else { out.reversed() };
+        paths.push(path);
+        let p = Vehicle::new(
+            next_id,
+            AgentClass::Pedestrian,
+            Role::Walker,
+            0.6,
+            0.6,
+            paths.len() - 1,
+            rng.range(1.0, len - 1.0),
+            rng.range(0.8, 1.6),
+        );
+        next_id += 1;
+        vs.push(p);
     }
     let world = World { paths, topology: Topology::Junction };
     for v in vs.iter_mut().filter(|v| v.moves()) {
