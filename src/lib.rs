@@ -8,6 +8,7 @@ pub mod cli;
 pub mod feasibility;
 pub mod geometry;
 pub mod gpu;
+pub mod nn;
 pub mod render;
 pub mod scene;
 pub mod util;

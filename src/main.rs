@@ -16,12 +16,15 @@ struct Cli {
 enum Command {
     /// List the GPU adapters and show the chosen one with its limits.
     Info(cli::info::Args),
+    /// Benchmarks (one JSON line per configuration).
+    Bench(cli::bench::Args),
 }
 
 fn main() {
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Info(a) => cli::info::run(a),
+        Command::Bench(a) => cli::bench::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e}");

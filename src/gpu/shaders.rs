@@ -1,9 +1,33 @@
 //! Every WGSL source of the crate, in one list, so one test can validate them all with naga.
 
 /// (file name under `shaders/`, source).
-pub const ALL: &[(&str, &str)] = &[("clearance.wgsl", CLEARANCE)];
+pub const ALL: &[(&str, &str)] = &[
+    ("clearance.wgsl", CLEARANCE),
+    ("nn/linear.wgsl", NN_LINEAR),
+    ("nn/linear_backward.wgsl", NN_LINEAR_BACKWARD),
+    ("nn/matmul.wgsl", NN_MATMUL),
+    ("nn/loss.wgsl", NN_LOSS),
+    ("nn/reduce.wgsl", NN_REDUCE),
+    ("nn/adamw.wgsl", NN_ADAMW),
+    ("nn/ema.wgsl", NN_EMA),
+    ("nn/scaled_add.wgsl", NN_SCALED_ADD),
+    ("nn/fma_peak.wgsl", NN_FMA_PEAK),
+];
 
 pub const CLEARANCE: &str = include_str!("../../shaders/clearance.wgsl");
+
+// nn: act.wgsl holds the activations shared by the linear kernels, prepended to each.
+pub const NN_LINEAR: &str =
+    concat!(include_str!("../../shaders/nn/act.wgsl"), include_str!("../../shaders/nn/linear.wgsl"));
+pub const NN_LINEAR_BACKWARD: &str =
+    concat!(include_str!("../../shaders/nn/act.wgsl"), include_str!("../../shaders/nn/linear_backward.wgsl"));
+pub const NN_MATMUL: &str = include_str!("../../shaders/nn/matmul.wgsl");
+pub const NN_LOSS: &str = include_str!("../../shaders/nn/loss.wgsl");
+pub const NN_REDUCE: &str = include_str!("../../shaders/nn/reduce.wgsl");
+pub const NN_ADAMW: &str = include_str!("../../shaders/nn/adamw.wgsl");
+pub const NN_EMA: &str = include_str!("../../shaders/nn/ema.wgsl");
+pub const NN_SCALED_ADD: &str = include_str!("../../shaders/nn/scaled_add.wgsl");
+pub const NN_FMA_PEAK: &str = include_str!("../../shaders/nn/fma_peak.wgsl");
 
 /// Parses and validates one WGSL source with naga; the error names the file and the line.
 pub fn validate(name: &str, source: &str) -> Result<naga::Module, String> {

@@ -1,0 +1,249 @@
+//! MeanFlow against flow matching on a 2-D mixture of 8 Gaussians, with the same network and
+//! budget. Reports the energy distance to held-out data of 1-step MeanFlow, 1-step flow matching
+//! and 100-step (Euler) flow matching, and writes a PNG scatter of each over the data.
+//!
+//! Conventions (official MeanFlow code): z_t = (1 - t) x + t e, v = e - x; the network sees
+//! (z, t, t - r); t, r logit-normal (mu -0.4, sigma 1) sorted so r <= t, with r = t for 75 % of
+//! rows; the target u = v - (t - r) du/dt uses the JVP along (v, 0, 1), i.e. input tangent
+//! (v, 1, 1) with zero weight tangents, and is a stop-gradient constant; loss
+//! ||u - target||^2 / (||.||^2 + c)^p with p = 1, c = 1e-3. One step: x = e - u(e, 0, 1).
+//!
+//! Run: `cargo run --release --example meanflow_2d -- [--seed 0] [--steps 4000] [--out DIR]`.
+
+use std::path::{Path, PathBuf};
+
+use feasibleflow::gpu::{AdapterRequest, GpuContext};
+use feasibleflow::nn::{
+    Activation, AdamWConfig, Mlp, MlpTape, Nn, ParamLayout, ParamStore, Program, TargetKind, Tensor, TrainConfig,
+    TrainStep, lr_schedule,
+};
+use feasibleflow::util::{AtomicFile, Rng};
+
+const BATCH: usize = 256;
+const EVAL: usize = 2000;
+const WIDTHS: [usize; 5] = [4, 128, 128, 128, 2];
+const RADIUS: f64 = 2.0;
+const SPREAD: f64 = 0.15;
+/// Share of rows with r != t (the rest train the instantaneous velocity).
+const MEAN_SHARE: f64 = 0.25;
+const PEAK_LR: f64 = 2e-3;
+
+struct Opts {
+    seed: u64,
+    steps: u64,
+    out: PathBuf,
+}
+
+fn opts() -> Result<Opts, String> {
+    let mut o = Opts { seed: 0, steps: 4000, out: PathBuf::from("target/meanflow_2d") };
+    let mut it = std::env::args().skip(1);
+    while let Some(a) = it.next() {
+        let mut val = || it.next().ok_or_else(|| format!("{a} needs a value"));
+        match a.as_str() {
+            "--seed" => o.seed = val()?.parse().map_err(|e| format!("--seed: {e}"))?,
+            "--steps" => o.steps = val()?.parse().map_err(|e| format!("--steps: {e}"))?,
+            "--out" => o.out = PathBuf::from(val()?),
+            _ => return Err(format!("unknown argument {a} (--seed N, --steps N, --out DIR)")),
+        }
+    }
+    Ok(o)
+}
+
+fn data_point(rng: &mut Rng) -> [f64; 2] {
+    let k = rng.below(8) as f64 * std::f64::consts::TAU / 8.0;
+    [RADIUS * k.cos() + SPREAD * rng.normal(), RADIUS * k.sin() + SPREAD * rng.normal()]
+}
+
+fn logit_normal(rng: &mut Rng) -> f64 {
+    1.0 / (1.0 + (-(-0.4 + rng.normal())).exp())
+}
+
+/// One batch: network input (z, t, t - r), input tangent (v, 1, 1), velocity v, and t - r.
+fn batch(rng: &mut Rng, meanflow: bool) -> [Vec<f32>; 4] {
+    let (mut x, mut tx, mut v, mut h) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for _ in 0..BATCH {
+        let d = data_point(rng);
+        let e = [rng.normal(), rng.normal()];
+        let (a, b) = (logit_normal(rng), logit_normal(rng));
+        let (mut t, mut r) = (a.max(b), a.min(b));
+        if !meanflow || !rng.chance(MEAN_SHARE) {
+            r = t;
+            if !meanflow {
+                t = a;
+                r = a;
+            }
+        }
+        let vel = [e[0] - d[0], e[1] - d[1]];
+        let z = [(1.0 - t) * d[0] + t * e[0], (1.0 - t) * d[1] + t * e[1]];
+        x.extend([z[0], z[1], t, t - r].map(|f| f as f32));
+        tx.extend([vel[0], vel[1], 1.0, 1.0].map(|f| f as f32));
+        v.extend(vel.map(|f| f as f32));
+        h.push((t - r) as f32);
+    }
+    [x, tx, v, h]
+}
+
+struct Model {
+    net: Mlp,
+    store: ParamStore,
+    step: TrainStep,
+}
+
+fn train(nn: &Nn, seed: u64, steps: u64, meanflow: bool) -> Result<Model, String> {
+    let mut rng = Rng::new(seed);
+    let mut layout = ParamLayout::new();
+    let net = Mlp::new(&mut layout, "net", &WIDTHS, Activation::Silu, false, &mut rng);
+    let store = ParamStore::upload(&nn.ctx, &layout).map_err(|e| e.to_string())?;
+    let cfg = TrainConfig {
+        target: if meanflow { TargetKind::MeanFlow } else { TargetKind::Given },
+        adaptive_p: if meanflow { 1.0 } else { 0.0 },
+        adaptive_c: 1e-3,
+        adam: AdamWConfig { clip: 1.0, ..Default::default() },
+        history: 500,
+        ema: 0.999,
+        ..Default::default()
+    };
+    let mut step = TrainStep::new(nn, &net, &store, BATCH, cfg).map_err(|e| e.to_string())?;
+    let name = if meanflow { "meanflow" } else { "flow matching" };
+    let started = std::time::Instant::now();
+    for s in 0..steps {
+        let mut r = Rng::stream(seed ^ 0x5eed, s);
+        let [x, tx, v, h] = batch(&mut r, meanflow);
+        let w = |t: &Tensor, d: &[f32]| t.write(&nn.ctx, d).map_err(|e| e.to_string());
+        w(&step.tape.x, &x)?;
+        w(&step.tape.tx, &tx)?;
+        w(&step.v, &v)?;
+        w(&step.h, &h)?;
+        let lr = lr_schedule(s, steps / 20, steps, PEAK_LR, PEAK_LR * 0.01) as f32;
+        step.submit(nn, &store, lr);
+        if (s + 1) % 500 == 0 || s + 1 == steps {
+            let losses = step.read_losses(nn).map_err(|e| format!("{name}: {e}"))?;
+            let recent = &losses[losses.len().saturating_sub(100)..];
+            let mean = recent.iter().map(|l| l.1 as f64).sum::<f64>() / recent.len() as f64;
+            eprintln!("{name}: step {} loss {mean:.4} ({:.1} s)", s + 1, started.elapsed().as_secs_f64());
+        }
+    }
+    Ok(Model { net, store, step })
+}
+
+/// u(z, t, t - r) for a batch of EVAL points with the EMA parameters.
+struct Evaluator {
+    tape: MlpTape,
+    prog: Program,
+}
+
+impl Evaluator {
+    fn new(nn: &Nn, m: &Model) -> Result<Self, String> {
+        let tape = m.net.tape(nn, EVAL);
+        let mut prog = Program::new();
+        let params = m.step.ema.as_ref().unwrap_or(&m.store.params);
+        m.net.record_forward(nn, &mut prog, &tape, params, false).map_err(|e| e.to_string())?;
+        Ok(Self { tape, prog })
+    }
+
+    fn eval(&self, nn: &Nn, z: &[[f64; 2]], t: f64, r: f64) -> Result<Vec<[f64; 2]>, String> {
+        let x: Vec<f32> = z.iter().flat_map(|p| [p[0], p[1], t, t - r].map(|f| f as f32)).collect();
+        self.tape.x.write(&nn.ctx, &x).map_err(|e| e.to_string())?;
+        self.prog.submit(&nn.ctx);
+        let y = self.tape.output().read(&nn.ctx).map_err(|e| e.to_string())?;
+        Ok(y.chunks(2).map(|c| [c[0] as f64, c[1] as f64]).collect())
+    }
+
+    /// Euler from t = 1 to 0 in `steps` steps of the average velocity over each step (MeanFlow)
+    /// or of the instantaneous one (flow matching, r = t).
+    fn sample(&self, nn: &Nn, e: &[[f64; 2]], steps: usize, meanflow: bool) -> Result<Vec<[f64; 2]>, String> {
+        let mut z = e.to_vec();
+        for k in (0..steps).rev() {
+            let (t, r) = ((k + 1) as f64 / steps as f64, k as f64 / steps as f64);
+            let u = self.eval(nn, &z, t, if meanflow { r } else { t })?;
+            for (p, u) in z.iter_mut().zip(&u) {
+                p[0] -= (t - r) * u[0];
+                p[1] -= (t - r) * u[1];
+            }
+        }
+        Ok(z)
+    }
+}
+
+fn dist(a: &[f64; 2], b: &[f64; 2]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+}
+
+fn mean_dist(a: &[[f64; 2]], b: &[[f64; 2]]) -> f64 {
+    a.iter().map(|p| b.iter().map(|q| dist(p, q)).sum::<f64>()).sum::<f64>() / (a.len() * b.len()) as f64
+}
+
+/// Energy distance 2 E|X - Y| - E|X - X'| - E|Y - Y'|.
+fn energy_distance(x: &[[f64; 2]], y: &[[f64; 2]]) -> f64 {
+    2.0 * mean_dist(x, y) - mean_dist(x, x) - mean_dist(y, y)
+}
+
+fn scatter(path: &Path, data: &[[f64; 2]], samples: &[[f64; 2]]) -> Result<(), String> {
+    const SIZE: usize = 400;
+    const HALF: f64 = 3.5;
+    let mut img = vec![255u8; SIZE * SIZE * 3];
+    let mut dot = |p: &[f64; 2], rgb: [u8; 3]| {
+        let px = ((p[0] + HALF) / (2.0 * HALF) * SIZE as f64) as isize;
+        let py = ((HALF - p[1]) / (2.0 * HALF) * SIZE as f64) as isize;
+        for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+            let (x, y) = (px + dx, py + dy);
+            if (0..SIZE as isize).contains(&x) && (0..SIZE as isize).contains(&y) {
+                let i = (y as usize * SIZE + x as usize) * 3;
+                img[i..i + 3].copy_from_slice(&rgb);
+            }
+        }
+    };
+    data.iter().for_each(|p| dot(p, [170, 170, 170]));
+    samples.iter().for_each(|p| dot(p, [200, 30, 30]));
+    let mut f = AtomicFile::create(path).map_err(|e| e.to_string())?;
+    {
+        let mut enc = png::Encoder::new(&mut f, SIZE as u32, SIZE as u32);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        let mut w = enc.write_header().map_err(|e| e.to_string())?;
+        w.write_image_data(&img).map_err(|e| e.to_string())?;
+    }
+    f.commit().map_err(|e| e.to_string())
+}
+
+fn run() -> Result<(), String> {
+    let o = opts()?;
+    let started = std::time::Instant::now();
+    let nn = Nn::new(GpuContext::new(&AdapterRequest::from_cli(None)).map_err(|e| e.to_string())?);
+    eprintln!("adapter: {}", nn.ctx.adapter);
+    std::fs::create_dir_all(&o.out).map_err(|e| format!("{}: {e}", o.out.display()))?;
+    let mf = train(&nn, o.seed, o.steps, true)?;
+    let fm = train(&nn, o.seed, o.steps, false)?;
+    let mut rng = Rng::stream(o.seed ^ 0xe7a1, 0);
+    let held: Vec<[f64; 2]> = (0..EVAL).map(|_| data_point(&mut rng)).collect();
+    let noise: Vec<[f64; 2]> = (0..EVAL).map(|_| [rng.normal(), rng.normal()]).collect();
+    let (emf, efm) = (Evaluator::new(&nn, &mf)?, Evaluator::new(&nn, &fm)?);
+    let results = [
+        ("meanflow_1step", emf.sample(&nn, &noise, 1, true)?),
+        ("flowmatching_1step", efm.sample(&nn, &noise, 1, false)?),
+        ("flowmatching_100step", efm.sample(&nn, &noise, 100, false)?),
+    ];
+    let mut ed = Vec::new();
+    for (name, s) in &results {
+        let d = energy_distance(s, &held);
+        ed.push(d);
+        scatter(&o.out.join(format!("{name}.png")), &held, s)?;
+        println!("{{\"method\":\"{name}\",\"energy_distance\":{d:.5},\"seed\":{},\"steps\":{}}}", o.seed, o.steps);
+    }
+    let ok = ed[0] <= 1.5 * ed[2] && ed[0] <= 0.5 * ed[1];
+    println!(
+        "meanflow 1-step / flow matching 100-step = {:.3} (<= 1.5), / flow matching 1-step = {:.3} (<= 0.5): {}; {:.1} s",
+        ed[0] / ed[2],
+        ed[0] / ed[1],
+        if ok { "pass" } else { "FAIL" },
+        started.elapsed().as_secs_f64()
+    );
+    if ok { Ok(()) } else { Err("acceptance ratios not met".into()) }
+}
+
+fn main() {
+    if let Err(e) = run() {
+        eprintln!("error: {e}");
+        std::process::exit(1);
+    }
+}

@@ -1,0 +1,53 @@
+//! The engine's context: the GPU context plus every nn pipeline, built once.
+
+use crate::gpu::shaders;
+use crate::gpu::{Binding, GpuContext, Kernel};
+
+use Binding::{Read, ReadWrite, Uniform};
+
+pub struct Nn {
+    pub ctx: GpuContext,
+    pub linear_forward: Kernel,
+    pub linear_act_bias: Kernel,
+    pub matmul: Kernel,
+    pub loss: Kernel,
+    pub reduce: Kernel,
+    pub adamw: Kernel,
+    pub ema: Kernel,
+    pub scaled_add: Kernel,
+    pub fma_peak: Kernel,
+    /// Bound where a kernel's optional input is unused.
+    pub dummy: wgpu::Buffer,
+}
+
+impl Nn {
+    pub fn new(ctx: GpuContext) -> Self {
+        let k = |label, src, entry, b: &[Binding]| Kernel::new(&ctx, label, src, entry, b);
+        let linear_forward = k(
+            "nn.linear.forward",
+            shaders::NN_LINEAR,
+            "forward",
+            &[ReadWrite, ReadWrite, ReadWrite, Read, Read, Read, Uniform],
+        );
+        let linear_act_bias = k(
+            "nn.linear.act_bias",
+            shaders::NN_LINEAR_BACKWARD,
+            "act_bias",
+            &[ReadWrite, ReadWrite, Read, Read, Uniform],
+        );
+        let matmul = k("nn.matmul", shaders::NN_MATMUL, "main", &[ReadWrite, Read, Read, Read, Uniform]);
+        let loss = k("nn.loss", shaders::NN_LOSS, "per_row", &[ReadWrite, ReadWrite, Read, Read, Uniform]);
+        let reduce = k("nn.reduce", shaders::NN_REDUCE, "main", &[ReadWrite, Read, Uniform]);
+        let adamw = k("nn.adamw", shaders::NN_ADAMW, "main", &[ReadWrite, ReadWrite, ReadWrite, Read, Read, Uniform]);
+        let ema = k("nn.ema", shaders::NN_EMA, "main", &[ReadWrite, Read, Uniform]);
+        let scaled_add = k("nn.scaled_add", shaders::NN_SCALED_ADD, "main", &[ReadWrite, Read, Read, Read, Uniform]);
+        let fma_peak = k("nn.fma_peak", shaders::NN_FMA_PEAK, "main", &[ReadWrite, Uniform]);
+        let dummy = ctx.storage_buffer::<f32>("nn.dummy", &[0.0; 4], false);
+        Self { ctx, linear_forward, linear_act_bias, matmul, loss, reduce, adamw, ema, scaled_add, fma_peak, dummy }
+    }
+
+    /// A uniform buffer for one recorded dispatch.
+    pub fn uniform<T: bytemuck::Pod>(&self, label: &str, value: &T) -> wgpu::Buffer {
+        self.ctx.uniform_buffer(label, value)
+    }
+}

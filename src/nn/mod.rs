@@ -1,0 +1,56 @@
+//! The neural-network engine on wgpu: device tensors, a flat named parameter store, WGSL kernels
+//! (each with a plain-Rust f64 reference in `ref_cpu`), modules with forward (optionally with JVP
+//! tangents) and backward, AdamW, and safetensors checkpoints.
+//!
+//! Shape letters: B rows (batch), I layer input width, O layer output width. Matrices are
+//! row-major; a weight is [I, O] so that `y = x W + b`. Gradients carry a `d` prefix, tangents a
+//! `t` prefix. Work is recorded into a [`Program`] (one compute pass) and submitted once; nothing
+//! is read back unless asked.
+
+pub mod act;
+pub mod bench;
+pub mod checkpoint;
+pub mod kernels;
+pub mod module;
+pub mod ops;
+pub mod optim;
+pub mod params;
+pub mod program;
+pub mod ref_cpu;
+pub mod tensor;
+pub mod train;
+
+pub use act::Activation;
+pub use kernels::Nn;
+pub use module::{LinearLayer, Mlp, MlpTape};
+pub use optim::{AdamW, AdamWConfig, lr_schedule};
+pub use params::{ParamId, ParamLayout, ParamStore};
+pub use program::Program;
+pub use tensor::Tensor;
+pub use train::{LossKind, TargetKind, TrainConfig, TrainStep};
+
+/// Why an engine call failed; every variant prints as one line.
+#[derive(Debug, thiserror::Error)]
+pub enum NnError {
+    #[error("shape mismatch in {what}: expected {expected}, got {got}")]
+    Shape { what: String, expected: String, got: String },
+    #[error("non-finite {what} at step {step}")]
+    NonFinite { what: &'static str, step: u64 },
+    #[error("checkpoint {path}: {msg}")]
+    Checkpoint { path: String, msg: String },
+    #[error(transparent)]
+    Gpu(#[from] crate::gpu::GpuError),
+}
+
+/// Shape check helper: `Err(Shape)` unless `got == expected`.
+pub fn expect_shape(what: &str, expected: (usize, usize), got: (usize, usize)) -> Result<(), NnError> {
+    if expected == got {
+        Ok(())
+    } else {
+        Err(NnError::Shape {
+            what: what.to_owned(),
+            expected: format!("{}x{}", expected.0, expected.1),
+            got: format!("{}x{}", got.0, got.1),
+        })
+    }
+}

@@ -1,0 +1,93 @@
+//! Regression losses (shaders/nn/loss.wgsl) and the deterministic sum (shaders/nn/reduce.wgsl).
+//! Shapes: y, target, dy [B, D]; row_loss [B]. CPU reference: nn::ref_cpu::regression_loss.
+
+use crate::nn::{Nn, NnError, Program, Tensor, expect_shape};
+
+/// Rows per workgroup of loss.wgsl.
+pub const WG: usize = 64;
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct LossDims {
+    pub rows: u32,
+    pub cols: u32,
+    pub kind: u32,
+    pub pad0: u32,
+    pub p: f32,
+    pub c: f32,
+    pub scale: f32,
+    pub pad1: f32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct ReduceDims {
+    pub n: u32,
+    pub square: u32,
+    pub index: u32,
+    pub pad0: u32,
+}
+
+/// The loss formula of loss.wgsl: `kind` 0 MSE, 1 L1; adaptive weight 1 / (e + c)^p per row.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RegressionLoss {
+    pub l1: bool,
+    pub p: f32,
+    pub c: f32,
+    pub scale: f32,
+}
+
+pub fn record_regression_loss(
+    nn: &Nn,
+    prog: &mut Program,
+    dy: &Tensor,
+    row_loss: &Tensor,
+    y: &Tensor,
+    target: &Tensor,
+    loss: RegressionLoss,
+) -> Result<(), NnError> {
+    let (b, d) = y.shape();
+    expect_shape("loss target", (b, d), target.shape())?;
+    expect_shape("loss gradient", (b, d), dy.shape())?;
+    expect_shape("row losses", (1, b), row_loss.shape())?;
+    let dims = LossDims {
+        rows: b as u32,
+        cols: d as u32,
+        kind: loss.l1 as u32,
+        pad0: 0,
+        p: loss.p,
+        c: loss.c,
+        scale: loss.scale,
+        pad1: 0.0,
+    };
+    let u = nn.uniform("loss dims", &dims);
+    let bind = nn.loss.bind(&nn.ctx, &[&dy.buf, &row_loss.buf, &y.buf, &target.buf, &u]);
+    prog.push(&nn.loss, bind, (b.div_ceil(WG) as u32, 1, 1));
+    Ok(())
+}
+
+/// Records out[index] = sum (or sum of squares) of `inp`; returns the uniform so `index` can be
+/// rewritten before each submit.
+pub fn record_reduce(
+    nn: &Nn,
+    prog: &mut Program,
+    out: &Tensor,
+    inp: &Tensor,
+    square: bool,
+    index: usize,
+) -> Result<wgpu::Buffer, NnError> {
+    if index >= out.len() {
+        return Err(NnError::Shape {
+            what: "reduce output".into(),
+            expected: format!("more than {index} slots"),
+            got: format!("{}", out.len()),
+        });
+    }
+    let u = nn.uniform(
+        "reduce dims",
+        &ReduceDims { n: inp.len() as u32, square: square as u32, index: index as u32, pad0: 0 },
+    );
+    let bind = nn.reduce.bind(&nn.ctx, &[&out.buf, &inp.buf, &u]);
+    prog.push(&nn.reduce, bind, (1, 1, 1));
+    Ok(u)
+}

@@ -1,0 +1,254 @@
+//! The fused linear layer and the MLP: CPU reference against central differences in f64, GPU
+//! against the CPU reference on sizes that are not multiples of the workgroup (64 columns) or the
+//! row block (8), and the adjoint identity <u, J v> = <J^T u, v> per layer and for a residual MLP.
+
+use feasibleflow::gpu::{AdapterRequest, GpuContext};
+use feasibleflow::nn::ops::linear::{BackwardIn, ForwardOut, record_linear_backward, record_linear_forward};
+use feasibleflow::nn::ref_cpu::{self, dot, to_f64};
+use feasibleflow::nn::{Activation, LinearLayer, Mlp, Nn, ParamLayout, ParamStore, Program, Tensor};
+use feasibleflow::util::Rng;
+
+/// Central-difference step in f64: truncation error ~1e-12, rounding ~1e-16 / 1e-6.
+const FD_STEP: f64 = 1e-6;
+/// FD agreement in f64 (relative to the magnitude of the derivative).
+const FD_TOL: f64 = 1e-6;
+/// f32 GPU against f64 CPU: sums of up to ~100 products of O(1) terms lose ~1e-5 relative.
+const GPU_TOL: f64 = 2e-4;
+/// Adjoint identity in f64: only rounding separates the two sides.
+const ADJ_TOL_F64: f64 = 1e-10;
+/// Adjoint identity in f32 on the GPU: two long reductions computed differently.
+const ADJ_TOL_F32: f64 = 1e-4;
+
+const B: usize = 37;
+const I: usize = 19;
+const O: usize = 71;
+
+fn randn(rng: &mut Rng, n: usize) -> Vec<f64> {
+    (0..n).map(|_| rng.normal()).collect()
+}
+
+fn f32v(v: &[f64]) -> Vec<f32> {
+    v.iter().map(|&x| x as f32).collect()
+}
+
+fn layer(layout: &mut ParamLayout, act: Activation, residual: bool, i: usize, o: usize, rng: &mut Rng) -> LinearLayer {
+    let l = LinearLayer::new(layout, "l", i, o, act, residual, 1.0, rng);
+    // Non-zero biases so the bias path is exercised.
+    for v in &mut layout.values[l.b.offset..l.b.offset + o] {
+        *v = rng.normal_f32() * 0.3;
+    }
+    l
+}
+
+fn close(what: &str, got: &[f64], want: &[f64], tol: f64) {
+    assert_eq!(got.len(), want.len(), "{what}: lengths");
+    let scale = want.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+    let (mut worst, mut at) = (0.0, 0);
+    for (i, (g, w)) in got.iter().zip(want).enumerate() {
+        let d = (g - w).abs() / scale;
+        if d > worst {
+            (worst, at) = (d, i);
+        }
+    }
+    assert!(worst <= tol, "{what}: index {at}: got {} want {} (relative diff {worst:e} > {tol:e})", got[at], want[at]);
+}
+
+fn relative(a: f64, b: f64) -> f64 {
+    (a - b).abs() / a.abs().max(b.abs()).max(1e-12)
+}
+
+#[test]
+fn cpu_linear_tangent_and_backward_match_central_differences() {
+    let mut rng = Rng::new(11);
+    let (b, i, o) = (5, 7, 6);
+    for act in Activation::ALL {
+        for residual in [false, true] {
+            let o = if residual { i } else { o };
+            let mut layout = ParamLayout::new();
+            let l = layer(&mut layout, act, residual, i, o, &mut rng);
+            let p = to_f64(&layout.values);
+            let x = randn(&mut rng, b * i);
+            let tx = randn(&mut rng, b * i);
+            let u = randn(&mut rng, b * o);
+            let (_, z, ty) = ref_cpu::linear_forward(&l, &p, &x, Some(&tx), b);
+            // Tangent: d/de f(x + e tx).
+            let shifted = |e: f64| {
+                let xs: Vec<f64> = x.iter().zip(&tx).map(|(a, t)| a + e * t).collect();
+                ref_cpu::linear_forward(&l, &p, &xs, None, b).0
+            };
+            let (yp, ym) = (shifted(FD_STEP), shifted(-FD_STEP));
+            let fd: Vec<f64> = yp.iter().zip(&ym).map(|(a, c)| (a - c) / (2.0 * FD_STEP)).collect();
+            close(&format!("{act:?} residual={residual} tangent"), &ty, &fd, FD_TOL);
+            // Backward of L = <u, y> against differences in every input and parameter.
+            let mut grads = vec![0.0; p.len()];
+            let dx = ref_cpu::linear_backward(&l, &p, &mut grads, &u, &x, &z, b);
+            let loss = |p: &[f64], x: &[f64]| dot(&u, &ref_cpu::linear_forward(&l, p, x, None, b).0);
+            for k in 0..x.len() {
+                let (mut a, mut c) = (x.clone(), x.clone());
+                a[k] += FD_STEP;
+                c[k] -= FD_STEP;
+                let fd = (loss(&p, &a) - loss(&p, &c)) / (2.0 * FD_STEP);
+                assert!((dx[k] - fd).abs() <= FD_TOL * fd.abs().max(1.0), "{act:?} dx[{k}] {} vs {fd}", dx[k]);
+            }
+            for k in 0..p.len() {
+                let (mut a, mut c) = (p.clone(), p.clone());
+                a[k] += FD_STEP;
+                c[k] -= FD_STEP;
+                let fd = (loss(&a, &x) - loss(&c, &x)) / (2.0 * FD_STEP);
+                assert!(
+                    (grads[k] - fd).abs() <= FD_TOL * fd.abs().max(1.0),
+                    "{act:?} dparam[{k}] {} vs {fd}",
+                    grads[k]
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn cpu_adjoint_identity_per_layer_and_residual_mlp() {
+    let mut rng = Rng::new(12);
+    let b = 9;
+    for act in Activation::ALL {
+        let mut layout = ParamLayout::new();
+        let net = Mlp::new(&mut layout, "m", &[5, 13, 13, 13, 3], act, true, &mut rng);
+        assert!(net.layers[1].residual && net.layers[2].residual);
+        let p = to_f64(&layout.values);
+        let v = randn(&mut rng, b * 5);
+        let x = randn(&mut rng, b * 5);
+        let u = randn(&mut rng, b * 3);
+        let tape = ref_cpu::mlp_forward(&net, &p, &x, Some(&v), b);
+        let mut grads = vec![0.0; p.len()];
+        let jtu = ref_cpu::mlp_backward(&net, &p, &mut grads, &tape, &u, b);
+        let (lhs, rhs) = (dot(&u, &tape.ty), dot(&jtu, &v));
+        assert!(relative(lhs, rhs) < ADJ_TOL_F64, "{act:?} MLP: <u,Jv> {lhs} vs <J^T u,v> {rhs}");
+        for (l, layer) in net.layers.iter().enumerate() {
+            let (x, tx) = (&tape.xs[l], &tape.txs[l]);
+            let (y, z, ty) = ref_cpu::linear_forward(layer, &p, x, Some(tx), b);
+            let ul = randn(&mut rng, y.len());
+            let mut g = vec![0.0; p.len()];
+            let jt = ref_cpu::linear_backward(layer, &p, &mut g, &ul, x, &z, b);
+            let (lhs, rhs) = (dot(&ul, &ty), dot(&jt, tx));
+            assert!(relative(lhs, rhs) < ADJ_TOL_F64, "{act:?} layer {l}: {lhs} vs {rhs}");
+        }
+    }
+}
+
+fn nn() -> Nn {
+    Nn::new(GpuContext::new(&AdapterRequest::default()).expect("a GPU or software adapter"))
+}
+
+fn read(nn: &Nn, t: &Tensor) -> Vec<f64> {
+    to_f64(&t.read(&nn.ctx).unwrap())
+}
+
+#[test]
+fn gpu_linear_forward_tangent_backward_match_cpu() {
+    let nn = nn();
+    let ctx = &nn.ctx;
+    let mut rng = Rng::new(13);
+    for act in Activation::ALL {
+        for residual in [false, true] {
+            let o = if residual { I } else { O };
+            let mut layout = ParamLayout::new();
+            let l = layer(&mut layout, act, residual, I, o, &mut rng);
+            let store = ParamStore::upload(ctx, &layout).unwrap();
+            let p = to_f64(&layout.values);
+            let (x, tx, dy) = (randn(&mut rng, B * I), randn(&mut rng, B * I), randn(&mut rng, B * o));
+            let t = |n, r, c, v: &[f64]| Tensor::from_host(ctx, n, r, c, &f32v(v)).unwrap();
+            let (gx, gtx, gdy) = (t("x", B, I, &x), t("tx", B, I, &tx), t("dy", B, o, &dy));
+            let (y, z, ty, dz, dx) = (
+                Tensor::zeros(ctx, "y", B, o),
+                Tensor::zeros(ctx, "z", B, o),
+                Tensor::zeros(ctx, "ty", B, o),
+                Tensor::zeros(ctx, "dz", B, o),
+                Tensor::zeros(ctx, "dx", B, I),
+            );
+            let mut prog = Program::new();
+            record_linear_forward(
+                &nn,
+                &mut prog,
+                ForwardOut { y: &y, z: &z, ty: &ty },
+                &gx,
+                Some(&gtx),
+                &store.params,
+                &l,
+            )
+            .unwrap();
+            let inp = BackwardIn { dy: &gdy, x: &gx, z: &z };
+            record_linear_backward(&nn, &mut prog, Some(&dx), &store.grads, &dz, inp, &store.params, &l).unwrap();
+            // Run twice: gradients accumulate, so the second run holds twice the first.
+            prog.submit(ctx);
+            prog.submit(ctx);
+            let (ry, rz, rty) = ref_cpu::linear_forward(&l, &p, &x, Some(&tx), B);
+            let mut grads = vec![0.0; p.len()];
+            let rdx = ref_cpu::linear_backward(&l, &p, &mut grads, &dy, &x, &rz, B);
+            let grads2: Vec<f64> = grads.iter().map(|g| 2.0 * g).collect();
+            let what = format!("{act:?} residual={residual}");
+            close(&format!("{what} y"), &read(&nn, &y), &ry, GPU_TOL);
+            close(&format!("{what} z"), &read(&nn, &z), &rz, GPU_TOL);
+            close(&format!("{what} ty"), &read(&nn, &ty), &rty, GPU_TOL);
+            close(&format!("{what} dx"), &read(&nn, &dx), &rdx, GPU_TOL);
+            close(&format!("{what} grads"), &read(&nn, &store.grads), &grads2, GPU_TOL);
+        }
+    }
+}
+
+#[test]
+fn gpu_forward_without_tangent_matches_and_rejects_wrong_shapes() {
+    let nn = nn();
+    let ctx = &nn.ctx;
+    let mut rng = Rng::new(14);
+    let mut layout = ParamLayout::new();
+    let l = layer(&mut layout, Activation::Gelu, false, I, O, &mut rng);
+    let store = ParamStore::upload(ctx, &layout).unwrap();
+    let x = randn(&mut rng, B * I);
+    let gx = Tensor::from_host(ctx, "x", B, I, &f32v(&x)).unwrap();
+    let (y, z, ty) = (Tensor::zeros(ctx, "y", B, O), Tensor::zeros(ctx, "z", B, O), Tensor::zeros(ctx, "ty", 1, 1));
+    let mut prog = Program::new();
+    record_linear_forward(&nn, &mut prog, ForwardOut { y: &y, z: &z, ty: &ty }, &gx, None, &store.params, &l).unwrap();
+    prog.submit(ctx);
+    let (ry, _, _) = ref_cpu::linear_forward(&l, &to_f64(&layout.values), &x, None, B);
+    close("forward without tangent", &read(&nn, &y), &ry, GPU_TOL);
+    let bad = Tensor::zeros(ctx, "bad", B, I + 1);
+    let e = record_linear_forward(&nn, &mut prog, ForwardOut { y: &y, z: &z, ty: &ty }, &bad, None, &store.params, &l)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("shape mismatch in linear input") && e.contains("37x19"), "{e}");
+}
+
+#[test]
+fn gpu_residual_mlp_matches_cpu_and_satisfies_adjoint_identity() {
+    let nn = nn();
+    let ctx = &nn.ctx;
+    let mut rng = Rng::new(15);
+    let rows = 21;
+    let widths = [3, 70, 70, 70, 2];
+    let mut layout = ParamLayout::new();
+    let net = Mlp::new(&mut layout, "m", &widths, Activation::Silu, true, &mut rng);
+    let store = ParamStore::upload(ctx, &layout).unwrap();
+    let p = to_f64(&layout.values);
+    let tape = net.tape(&nn, rows);
+    let (x, v, u) = (randn(&mut rng, rows * 3), randn(&mut rng, rows * 3), randn(&mut rng, rows * 2));
+    tape.x.write(ctx, &f32v(&x)).unwrap();
+    tape.tx.write(ctx, &f32v(&v)).unwrap();
+    tape.doutput().write(ctx, &f32v(&u)).unwrap();
+    let mut fwd = Program::new();
+    net.record_forward(&nn, &mut fwd, &tape, &store.params, true).unwrap();
+    fwd.submit(ctx);
+    let (y, ty) = (read(&nn, tape.output()), read(&nn, tape.toutput()));
+    // The output gradient is written again after the forward (the forward does not touch it).
+    let mut bwd = Program::new();
+    net.record_backward(&nn, &mut bwd, &tape, &store.params, &store.grads, true).unwrap();
+    bwd.submit(ctx);
+    let jtu = read(&nn, &tape.dx);
+    let rt = ref_cpu::mlp_forward(&net, &p, &x, Some(&v), rows);
+    let mut grads = vec![0.0; p.len()];
+    let rjtu = ref_cpu::mlp_backward(&net, &p, &mut grads, &rt, &u, rows);
+    close("mlp y", &y, &rt.y, GPU_TOL);
+    close("mlp ty", &ty, &rt.ty, GPU_TOL);
+    close("mlp dx", &jtu, &rjtu, GPU_TOL);
+    close("mlp grads", &read(&nn, &store.grads), &grads, GPU_TOL);
+    let (lhs, rhs) = (dot(&u, &ty), dot(&jtu, &v));
+    assert!(relative(lhs, rhs) < ADJ_TOL_F32, "GPU residual MLP: <u,Jv> {lhs} vs <J^T u,v> {rhs}");
+}
