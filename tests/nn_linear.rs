@@ -3,7 +3,7 @@
 //! row block (8), and the adjoint identity <u, J v> = <J^T u, v> per layer and for a residual MLP.
 
 use feasibleflow::gpu::{AdapterRequest, GpuContext};
-use feasibleflow::nn::ops::linear::{BackwardIn, ForwardOut, record_linear_backward, record_linear_forward};
+use feasibleflow::nn::ops::linear::{BackwardIn, ForwardOut, record_linear_backward, record_linear_forward, vec4_path};
 use feasibleflow::nn::ref_cpu::{self, dot, to_f64};
 use feasibleflow::nn::{Activation, LinearLayer, Mlp, Nn, ParamLayout, ParamStore, Program, Tensor};
 use feasibleflow::util::Rng;
@@ -22,6 +22,9 @@ const ADJ_TOL_F32: f64 = 1e-4;
 const B: usize = 37;
 const I: usize = 19;
 const O: usize = 71;
+/// Widths that take the vec4 kernels (multiples of 4, not of the 64-column workgroup).
+const I4: usize = 20;
+const O4: usize = 68;
 
 fn randn(rng: &mut Rng, n: usize) -> Vec<f64> {
     (0..n).map(|_| rng.normal()).collect()
@@ -147,22 +150,24 @@ fn gpu_linear_forward_tangent_backward_match_cpu() {
     let nn = nn();
     let ctx = &nn.ctx;
     let mut rng = Rng::new(13);
-    for act in Activation::ALL {
+    for (act, (ni, no)) in Activation::ALL.iter().flat_map(|&a| [(a, (I, O)), (a, (I4, O4))]) {
         for residual in [false, true] {
-            let o = if residual { I } else { O };
+            let (ni, o) = (ni, if residual { ni } else { no });
             let mut layout = ParamLayout::new();
-            let l = layer(&mut layout, act, residual, I, o, &mut rng);
+            let _pad = layout.add("pad", &[3], vec![0.0; 3]);
+            let l = layer(&mut layout, act, residual, ni, o, &mut rng);
+            assert_eq!(vec4_path(&l), ni % 4 == 0 && o % 4 == 0, "both kernel paths are tested");
             let store = ParamStore::upload(ctx, &layout).unwrap();
             let p = to_f64(&layout.values);
-            let (x, tx, dy) = (randn(&mut rng, B * I), randn(&mut rng, B * I), randn(&mut rng, B * o));
+            let (x, tx, dy) = (randn(&mut rng, B * ni), randn(&mut rng, B * ni), randn(&mut rng, B * o));
             let t = |n, r, c, v: &[f64]| Tensor::from_host(ctx, n, r, c, &f32v(v)).unwrap();
-            let (gx, gtx, gdy) = (t("x", B, I, &x), t("tx", B, I, &tx), t("dy", B, o, &dy));
+            let (gx, gtx, gdy) = (t("x", B, ni, &x), t("tx", B, ni, &tx), t("dy", B, o, &dy));
             let (y, z, ty, dz, dx) = (
                 Tensor::zeros(ctx, "y", B, o),
                 Tensor::zeros(ctx, "z", B, o),
                 Tensor::zeros(ctx, "ty", B, o),
                 Tensor::zeros(ctx, "dz", B, o),
-                Tensor::zeros(ctx, "dx", B, I),
+                Tensor::zeros(ctx, "dx", B, ni),
             );
             let mut prog = Program::new();
             record_linear_forward(
@@ -184,7 +189,7 @@ fn gpu_linear_forward_tangent_backward_match_cpu() {
             let mut grads = vec![0.0; p.len()];
             let rdx = ref_cpu::linear_backward(&l, &p, &mut grads, &dy, &x, &rz, B);
             let grads2: Vec<f64> = grads.iter().map(|g| 2.0 * g).collect();
-            let what = format!("{act:?} residual={residual}");
+            let what = format!("{act:?} {ni}->{o} residual={residual}");
             close(&format!("{what} y"), &read(&nn, &y), &ry, GPU_TOL);
             close(&format!("{what} z"), &read(&nn, &z), &rz, GPU_TOL);
             close(&format!("{what} ty"), &read(&nn, &ty), &rty, GPU_TOL);
@@ -220,35 +225,42 @@ fn gpu_forward_without_tangent_matches_and_rejects_wrong_shapes() {
 #[test]
 fn gpu_residual_mlp_matches_cpu_and_satisfies_adjoint_identity() {
     let nn = nn();
-    let ctx = &nn.ctx;
     let mut rng = Rng::new(15);
     let rows = 21;
-    let widths = [3, 70, 70, 70, 2];
+    for widths in [[3, 70, 70, 70, 2], [4, 68, 68, 68, 2]] {
+        residual_mlp(&nn, &mut rng, rows, &widths);
+    }
+}
+
+fn residual_mlp(nn: &Nn, rng: &mut Rng, rows: usize, widths: &[usize]) {
+    let ctx = &nn.ctx;
+    let (ni, no) = (widths[0], *widths.last().unwrap());
     let mut layout = ParamLayout::new();
-    let net = Mlp::new(&mut layout, "m", &widths, Activation::Silu, true, &mut rng);
+    let net = Mlp::new(&mut layout, "m", &widths, Activation::Silu, true, rng);
+    assert!(net.layers[1].residual);
     let store = ParamStore::upload(ctx, &layout).unwrap();
     let p = to_f64(&layout.values);
-    let tape = net.tape(&nn, rows);
-    let (x, v, u) = (randn(&mut rng, rows * 3), randn(&mut rng, rows * 3), randn(&mut rng, rows * 2));
+    let tape = net.tape(nn, rows);
+    let (x, v, u) = (randn(rng, rows * ni), randn(rng, rows * ni), randn(rng, rows * no));
     tape.x.write(ctx, &f32v(&x)).unwrap();
     tape.tx.write(ctx, &f32v(&v)).unwrap();
     tape.doutput().write(ctx, &f32v(&u)).unwrap();
     let mut fwd = Program::new();
-    net.record_forward(&nn, &mut fwd, &tape, &store.params, true).unwrap();
+    net.record_forward(nn, &mut fwd, &tape, &store.params, true).unwrap();
     fwd.submit(ctx);
-    let (y, ty) = (read(&nn, tape.output()), read(&nn, tape.toutput()));
+    let (y, ty) = (read(nn, tape.output()), read(nn, tape.toutput()));
     // The output gradient is written again after the forward (the forward does not touch it).
     let mut bwd = Program::new();
-    net.record_backward(&nn, &mut bwd, &tape, &store.params, &store.grads, true).unwrap();
+    net.record_backward(nn, &mut bwd, &tape, &store.params, &store.grads, true).unwrap();
     bwd.submit(ctx);
-    let jtu = read(&nn, &tape.dx);
+    let jtu = read(nn, &tape.dx);
     let rt = ref_cpu::mlp_forward(&net, &p, &x, Some(&v), rows);
     let mut grads = vec![0.0; p.len()];
     let rjtu = ref_cpu::mlp_backward(&net, &p, &mut grads, &rt, &u, rows);
     close("mlp y", &y, &rt.y, GPU_TOL);
     close("mlp ty", &ty, &rt.ty, GPU_TOL);
     close("mlp dx", &jtu, &rjtu, GPU_TOL);
-    close("mlp grads", &read(&nn, &store.grads), &grads, GPU_TOL);
+    close("mlp grads", &read(nn, &store.grads), &grads, GPU_TOL);
     let (lhs, rhs) = (dot(&u, &ty), dot(&jtu, &v));
-    assert!(relative(lhs, rhs) < ADJ_TOL_F32, "GPU residual MLP: <u,Jv> {lhs} vs <J^T u,v> {rhs}");
+    assert!(relative(lhs, rhs) < ADJ_TOL_F32, "GPU residual MLP {widths:?}: <u,Jv> {lhs} vs <J^T u,v> {rhs}");
 }

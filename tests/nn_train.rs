@@ -39,8 +39,10 @@ fn uniform_structs_match_their_wgsl_twins_and_all_shaders_validate() {
     for (name, src) in shaders::ALL {
         shaders::validate(name, src).unwrap();
     }
-    let cases: [(&str, &str, usize); 9] = [
+    let cases: [(&str, &str, usize); 11] = [
         (shaders::NN_LINEAR, "LinearDims", size_of::<LinearDims>()),
+        (shaders::NN_LINEAR4, "LinearDims", size_of::<LinearDims>()),
+        (shaders::NN_MATMUL4, "MatmulDims", size_of::<MatmulDims>()),
         (shaders::NN_LINEAR_BACKWARD, "ActGradDims", size_of::<ActGradDims>()),
         (shaders::NN_MATMUL, "MatmulDims", size_of::<MatmulDims>()),
         (shaders::NN_LOSS, "LossDims", size_of::<LossDims>()),

@@ -5,7 +5,9 @@ pub const ALL: &[(&str, &str)] = &[
     ("clearance.wgsl", CLEARANCE),
     ("nn/linear.wgsl", NN_LINEAR),
     ("nn/linear_backward.wgsl", NN_LINEAR_BACKWARD),
+    ("nn/linear4.wgsl", NN_LINEAR4),
     ("nn/matmul.wgsl", NN_MATMUL),
+    ("nn/matmul4.wgsl", NN_MATMUL4),
     ("nn/loss.wgsl", NN_LOSS),
     ("nn/reduce.wgsl", NN_REDUCE),
     ("nn/adamw.wgsl", NN_ADAMW),
@@ -21,7 +23,10 @@ pub const NN_LINEAR: &str =
     concat!(include_str!("../../shaders/nn/act.wgsl"), include_str!("../../shaders/nn/linear.wgsl"));
 pub const NN_LINEAR_BACKWARD: &str =
     concat!(include_str!("../../shaders/nn/act.wgsl"), include_str!("../../shaders/nn/linear_backward.wgsl"));
+pub const NN_LINEAR4: &str =
+    concat!(include_str!("../../shaders/nn/act.wgsl"), include_str!("../../shaders/nn/linear4.wgsl"));
 pub const NN_MATMUL: &str = include_str!("../../shaders/nn/matmul.wgsl");
+pub const NN_MATMUL4: &str = include_str!("../../shaders/nn/matmul4.wgsl");
 pub const NN_LOSS: &str = include_str!("../../shaders/nn/loss.wgsl");
 pub const NN_REDUCE: &str = include_str!("../../shaders/nn/reduce.wgsl");
 pub const NN_ADAMW: &str = include_str!("../../shaders/nn/adamw.wgsl");

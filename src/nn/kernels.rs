@@ -8,6 +8,9 @@ use Binding::{Read, ReadWrite, Uniform};
 pub struct Nn {
     pub ctx: GpuContext,
     pub linear_forward: Kernel,
+    pub linear_forward4: Kernel,
+    pub matmul_dw4: Kernel,
+    pub matmul_dx4: Kernel,
     pub linear_act_bias: Kernel,
     pub matmul: Kernel,
     pub loss: Kernel,
@@ -29,6 +32,15 @@ impl Nn {
             "forward",
             &[ReadWrite, ReadWrite, ReadWrite, Read, Read, Read, Uniform],
         );
+        let linear_forward4 = k(
+            "nn.linear4.forward",
+            shaders::NN_LINEAR4,
+            "forward",
+            &[ReadWrite, ReadWrite, ReadWrite, Read, Read, Read, Uniform],
+        );
+        let mm4 = [ReadWrite, Read, Read, Read, Uniform];
+        let matmul_dw4 = k("nn.matmul4.dw", shaders::NN_MATMUL4, "dw", &mm4);
+        let matmul_dx4 = k("nn.matmul4.dx", shaders::NN_MATMUL4, "dx", &mm4);
         let linear_act_bias = k(
             "nn.linear.act_bias",
             shaders::NN_LINEAR_BACKWARD,
@@ -43,7 +55,22 @@ impl Nn {
         let scaled_add = k("nn.scaled_add", shaders::NN_SCALED_ADD, "main", &[ReadWrite, Read, Read, Read, Uniform]);
         let fma_peak = k("nn.fma_peak", shaders::NN_FMA_PEAK, "main", &[ReadWrite, Uniform]);
         let dummy = ctx.storage_buffer::<f32>("nn.dummy", &[0.0; 4], false);
-        Self { ctx, linear_forward, linear_act_bias, matmul, loss, reduce, adamw, ema, scaled_add, fma_peak, dummy }
+        Self {
+            ctx,
+            linear_forward,
+            linear_forward4,
+            matmul_dw4,
+            matmul_dx4,
+            linear_act_bias,
+            matmul,
+            loss,
+            reduce,
+            adamw,
+            ema,
+            scaled_add,
+            fma_peak,
+            dummy,
+        }
     }
 
     /// A uniform buffer for one recorded dispatch.

@@ -36,6 +36,8 @@ impl ParamLayout {
     pub fn add(&mut self, name: &str, shape: &[usize], values: Vec<f32>) -> ParamId {
         assert_eq!(values.len(), shape.iter().product::<usize>(), "initial values of {name} match its shape");
         assert!(self.specs.iter().all(|s| s.name != name), "parameter name {name} is unique");
+        // Offsets are multiples of 4 so the vec4 kernels can read any tensor; the gaps stay zero.
+        self.values.resize(self.values.len().next_multiple_of(4), 0.0);
         let id = ParamId { offset: self.values.len(), len: values.len() };
         self.values.extend(values);
         self.specs.push(ParamSpec { name: name.to_owned(), shape: shape.to_vec(), id });

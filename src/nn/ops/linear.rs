@@ -1,7 +1,8 @@
 //! Fused linear + bias + activation (shaders/nn/linear.wgsl), its backward
 //! (shaders/nn/linear_backward.wgsl for dz and db, shaders/nn/matmul.wgsl for dW and dx).
 //! Shapes: x, tx [B, I]; W [I, O]; b [O]; y, z, ty, dy, dz [B, O]. CPU reference:
-//! nn::ref_cpu::{linear_forward, linear_backward}.
+//! nn::ref_cpu::{linear_forward, linear_backward}. Widths that are multiples of 4 take the
+//! register-blocked vec4 kernels (linear4.wgsl, matmul4.wgsl); other widths the scalar ones.
 
 use crate::nn::{LinearLayer, Nn, NnError, Program, Tensor, expect_shape};
 
@@ -49,8 +50,22 @@ pub struct MatmulDims {
     pub add: u32,
 }
 
+/// Workgroup shape of the vec4 kernels (linear4.wgsl, matmul4.wgsl): WG4_X column quads by
+/// WG4_Y row quads.
+pub const WG4_X: usize = 16;
+pub const WG4_Y: usize = 4;
+
 fn groups(cols: usize, rows: usize) -> (u32, u32, u32) {
     (cols.div_ceil(WG) as u32, rows.div_ceil(ROWS) as u32, 1)
+}
+
+fn groups4(cols: usize, rows: usize) -> (u32, u32, u32) {
+    (cols.div_ceil(4).div_ceil(WG4_X) as u32, rows.div_ceil(4).div_ceil(WG4_Y) as u32, 1)
+}
+
+/// Whether the vec4 kernels apply: widths and parameter offsets multiples of 4.
+pub fn vec4_path(layer: &LinearLayer) -> bool {
+    layer.inp % 4 == 0 && layer.out % 4 == 0 && layer.w.offset % 4 == 0 && layer.b.offset % 4 == 0
 }
 
 /// Outputs of a forward: values, pre-activations, tangents (`ty` unused without tangents).
@@ -97,11 +112,16 @@ pub fn record_linear_forward(
     };
     let u = nn.uniform("linear dims", &dims);
     // Without tangents `ty` is bound but never written.
-    let bind = nn.linear_forward.bind(
+    let (kernel, grid) = if vec4_path(layer) {
+        (&nn.linear_forward4, groups4(layer.out, b))
+    } else {
+        (&nn.linear_forward, groups(layer.out, b))
+    };
+    let bind = kernel.bind(
         &nn.ctx,
         &[&out.y.buf, &out.z.buf, &out.ty.buf, &x.buf, tx.map_or(&nn.dummy, |t| &t.buf), &params.buf, &u],
     );
-    prog.push(&nn.linear_forward, bind, groups(layer.out, b));
+    prog.push(kernel, bind, grid);
     Ok(())
 }
 
@@ -152,8 +172,10 @@ pub fn record_linear_backward(
         add: 0,
     };
     let u = nn.uniform("dW dims", &dw);
-    let bind = nn.matmul.bind(&nn.ctx, &[&grads.buf, &inp.x.buf, &dz.buf, &nn.dummy, &u]);
-    prog.push(&nn.matmul, bind, groups(o, i));
+    let fast = vec4_path(layer);
+    let (kernel, grid) = if fast { (&nn.matmul_dw4, groups4(o, i)) } else { (&nn.matmul, groups(o, i)) };
+    let bind = kernel.bind(&nn.ctx, &[&grads.buf, &inp.x.buf, &dz.buf, &nn.dummy, &u]);
+    prog.push(kernel, bind, grid);
     if let Some(dx) = dx {
         expect_shape("linear backward dx", (b, i), dx.shape())?;
         // dx[b, i] = sum_o dz[b, o] W[i, o] (+ dy[b, i])
@@ -173,8 +195,9 @@ pub fn record_linear_backward(
         };
         let u = nn.uniform("dx dims", &d);
         let add = if layer.residual { &inp.dy.buf } else { &nn.dummy };
-        let bind = nn.matmul.bind(&nn.ctx, &[&dx.buf, &dz.buf, &params.buf, add, &u]);
-        prog.push(&nn.matmul, bind, groups(i, b));
+        let (kernel, grid) = if fast { (&nn.matmul_dx4, groups4(i, b)) } else { (&nn.matmul, groups(i, b)) };
+        let bind = kernel.bind(&nn.ctx, &[&dx.buf, &dz.buf, &params.buf, add, &u]);
+        prog.push(kernel, bind, grid);
     }
     Ok(())
 }
