@@ -24,18 +24,22 @@ const EVAL: usize = 2000;
 const WIDTHS: [usize; 5] = [4, 128, 128, 128, 2];
 const RADIUS: f64 = 2.0;
 const SPREAD: f64 = 0.15;
-/// Share of rows with r != t (the rest train the instantaneous velocity).
-const MEAN_SHARE: f64 = 0.25;
 const PEAK_LR: f64 = 2e-3;
+/// About a 200-step horizon: long enough to smooth, short enough to forget the initialisation.
+const EMA_DECAY: f32 = 0.995;
 
 struct Opts {
     seed: u64,
     steps: u64,
     out: PathBuf,
+    /// Share of rows with r != t (the rest train the instantaneous velocity).
+    mean_share: f64,
+    /// Adaptive loss weight exponent p of MeanFlow.
+    p: f32,
 }
 
 fn opts() -> Result<Opts, String> {
-    let mut o = Opts { seed: 0, steps: 4000, out: PathBuf::from("target/meanflow_2d") };
+    let mut o = Opts { seed: 0, steps: 4000, out: PathBuf::from("target/meanflow_2d"), mean_share: 0.25, p: 1.0 };
     let mut it = std::env::args().skip(1);
     while let Some(a) = it.next() {
         let mut val = || it.next().ok_or_else(|| format!("{a} needs a value"));
@@ -43,7 +47,9 @@ fn opts() -> Result<Opts, String> {
             "--seed" => o.seed = val()?.parse().map_err(|e| format!("--seed: {e}"))?,
             "--steps" => o.steps = val()?.parse().map_err(|e| format!("--steps: {e}"))?,
             "--out" => o.out = PathBuf::from(val()?),
-            _ => return Err(format!("unknown argument {a} (--seed N, --steps N, --out DIR)")),
+            "--mean-share" => o.mean_share = val()?.parse().map_err(|e| format!("--mean-share: {e}"))?,
+            "--p" => o.p = val()?.parse().map_err(|e| format!("--p: {e}"))?,
+            _ => return Err(format!("unknown argument {a} (--seed N, --steps N, --out DIR, --mean-share F, --p F)")),
         }
     }
     Ok(o)
@@ -59,14 +65,14 @@ fn logit_normal(rng: &mut Rng) -> f64 {
 }
 
 /// One batch: network input (z, t, t - r), input tangent (v, 1, 1), velocity v, and t - r.
-fn batch(rng: &mut Rng, meanflow: bool) -> [Vec<f32>; 4] {
+fn batch(rng: &mut Rng, meanflow: bool, mean_share: f64) -> [Vec<f32>; 4] {
     let (mut x, mut tx, mut v, mut h) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for _ in 0..BATCH {
         let d = data_point(rng);
         let e = [rng.normal(), rng.normal()];
         let (a, b) = (logit_normal(rng), logit_normal(rng));
         let (mut t, mut r) = (a.max(b), a.min(b));
-        if !meanflow || !rng.chance(MEAN_SHARE) {
+        if !meanflow || !rng.chance(mean_share) {
             r = t;
             if !meanflow {
                 t = a;
@@ -89,18 +95,19 @@ struct Model {
     step: TrainStep,
 }
 
-fn train(nn: &Nn, seed: u64, steps: u64, meanflow: bool) -> Result<Model, String> {
+fn train(nn: &Nn, o: &Opts, meanflow: bool) -> Result<Model, String> {
+    let (seed, steps) = (o.seed, o.steps);
     let mut rng = Rng::new(seed);
     let mut layout = ParamLayout::new();
     let net = Mlp::new(&mut layout, "net", &WIDTHS, Activation::Silu, false, &mut rng);
     let store = ParamStore::upload(&nn.ctx, &layout).map_err(|e| e.to_string())?;
     let cfg = TrainConfig {
         target: if meanflow { TargetKind::MeanFlow } else { TargetKind::Given },
-        adaptive_p: if meanflow { 1.0 } else { 0.0 },
+        adaptive_p: if meanflow { o.p } else { 0.0 },
         adaptive_c: 1e-3,
         adam: AdamWConfig { clip: 1.0, ..Default::default() },
         history: 500,
-        ema: 0.999,
+        ema: EMA_DECAY,
         ..Default::default()
     };
     let mut step = TrainStep::new(nn, &net, &store, BATCH, cfg).map_err(|e| e.to_string())?;
@@ -108,7 +115,7 @@ fn train(nn: &Nn, seed: u64, steps: u64, meanflow: bool) -> Result<Model, String
     let started = std::time::Instant::now();
     for s in 0..steps {
         let mut r = Rng::stream(seed ^ 0x5eed, s);
-        let [x, tx, v, h] = batch(&mut r, meanflow);
+        let [x, tx, v, h] = batch(&mut r, meanflow, o.mean_share);
         let w = |t: &Tensor, d: &[f32]| t.write(&nn.ctx, d).map_err(|e| e.to_string());
         w(&step.tape.x, &x)?;
         w(&step.tape.tx, &tx)?;
@@ -212,8 +219,8 @@ fn run() -> Result<(), String> {
     let nn = Nn::new(GpuContext::new(&AdapterRequest::from_cli(None)).map_err(|e| e.to_string())?);
     eprintln!("adapter: {}", nn.ctx.adapter);
     std::fs::create_dir_all(&o.out).map_err(|e| format!("{}: {e}", o.out.display()))?;
-    let mf = train(&nn, o.seed, o.steps, true)?;
-    let fm = train(&nn, o.seed, o.steps, false)?;
+    let mf = train(&nn, &o, true)?;
+    let fm = train(&nn, &o, false)?;
     let mut rng = Rng::stream(o.seed ^ 0xe7a1, 0);
     let held: Vec<[f64; 2]> = (0..EVAL).map(|_| data_point(&mut rng)).collect();
     let noise: Vec<[f64; 2]> = (0..EVAL).map(|_| [rng.normal(), rng.normal()]).collect();

@@ -39,7 +39,16 @@ fn uniform_structs_match_their_wgsl_twins_and_all_shaders_validate() {
     for (name, src) in shaders::ALL {
         shaders::validate(name, src).unwrap();
     }
-    let cases: [(&str, &str, usize); 11] = [
+    use feasibleflow::nn::ops::{classify, embed, norm, pool};
+    let cases: [(&str, &str, usize); 19] = [
+        (shaders::NN_EMBED, "EmbedDims", size_of::<embed::EmbedDims>()),
+        (shaders::NN_EMBED_BACKWARD, "EmbedDims", size_of::<embed::EmbedDims>()),
+        (shaders::NN_LAYERNORM, "NormDims", size_of::<norm::NormDims>()),
+        (shaders::NN_LAYERNORM_BACKWARD, "NormDims", size_of::<norm::NormDims>()),
+        (shaders::NN_POOL, "PoolDims", size_of::<pool::PoolDims>()),
+        (shaders::NN_POOL_BACKWARD, "PoolDims", size_of::<pool::PoolDims>()),
+        (shaders::NN_CLASSIFY, "ClassifyDims", size_of::<classify::ClassifyDims>()),
+        (shaders::NN_RANK, "RankDims", size_of::<classify::RankDims>()),
         (shaders::NN_LINEAR, "LinearDims", size_of::<LinearDims>()),
         (shaders::NN_LINEAR4, "LinearDims", size_of::<LinearDims>()),
         (shaders::NN_MATMUL4, "MatmulDims", size_of::<MatmulDims>()),

@@ -14,6 +14,14 @@ pub const ALL: &[(&str, &str)] = &[
     ("nn/ema.wgsl", NN_EMA),
     ("nn/scaled_add.wgsl", NN_SCALED_ADD),
     ("nn/fma_peak.wgsl", NN_FMA_PEAK),
+    ("nn/embed.wgsl", NN_EMBED),
+    ("nn/embed_backward.wgsl", NN_EMBED_BACKWARD),
+    ("nn/layernorm.wgsl", NN_LAYERNORM),
+    ("nn/layernorm_backward.wgsl", NN_LAYERNORM_BACKWARD),
+    ("nn/pool.wgsl", NN_POOL),
+    ("nn/pool_backward.wgsl", NN_POOL_BACKWARD),
+    ("nn/classify.wgsl", NN_CLASSIFY),
+    ("nn/rank.wgsl", NN_RANK),
 ];
 
 pub const CLEARANCE: &str = include_str!("../../shaders/clearance.wgsl");
@@ -33,6 +41,14 @@ pub const NN_ADAMW: &str = include_str!("../../shaders/nn/adamw.wgsl");
 pub const NN_EMA: &str = include_str!("../../shaders/nn/ema.wgsl");
 pub const NN_SCALED_ADD: &str = include_str!("../../shaders/nn/scaled_add.wgsl");
 pub const NN_FMA_PEAK: &str = include_str!("../../shaders/nn/fma_peak.wgsl");
+pub const NN_EMBED: &str = include_str!("../../shaders/nn/embed.wgsl");
+pub const NN_EMBED_BACKWARD: &str = include_str!("../../shaders/nn/embed_backward.wgsl");
+pub const NN_LAYERNORM: &str = include_str!("../../shaders/nn/layernorm.wgsl");
+pub const NN_LAYERNORM_BACKWARD: &str = include_str!("../../shaders/nn/layernorm_backward.wgsl");
+pub const NN_POOL: &str = include_str!("../../shaders/nn/pool.wgsl");
+pub const NN_POOL_BACKWARD: &str = include_str!("../../shaders/nn/pool_backward.wgsl");
+pub const NN_CLASSIFY: &str = include_str!("../../shaders/nn/classify.wgsl");
+pub const NN_RANK: &str = include_str!("../../shaders/nn/rank.wgsl");
 
 /// Parses and validates one WGSL source with naga; the error names the file and the line.
 pub fn validate(name: &str, source: &str) -> Result<naga::Module, String> {

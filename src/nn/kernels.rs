@@ -19,6 +19,16 @@ pub struct Nn {
     pub ema: Kernel,
     pub scaled_add: Kernel,
     pub fma_peak: Kernel,
+    pub embed: Kernel,
+    pub embed_backward: Kernel,
+    pub layernorm: Kernel,
+    pub layernorm_dx: Kernel,
+    pub layernorm_dparams: Kernel,
+    pub pool: Kernel,
+    pub pool_backward: Kernel,
+    pub cross_entropy: Kernel,
+    pub focal: Kernel,
+    pub rank: Kernel,
     /// Bound where a kernel's optional input is unused.
     pub dummy: wgpu::Buffer,
 }
@@ -54,6 +64,21 @@ impl Nn {
         let ema = k("nn.ema", shaders::NN_EMA, "main", &[ReadWrite, Read, Uniform]);
         let scaled_add = k("nn.scaled_add", shaders::NN_SCALED_ADD, "main", &[ReadWrite, Read, Read, Read, Uniform]);
         let fma_peak = k("nn.fma_peak", shaders::NN_FMA_PEAK, "main", &[ReadWrite, Uniform]);
+        let fwd7 = [ReadWrite, ReadWrite, ReadWrite, Read, Read, Read, Uniform];
+        let embed = k("nn.embed", shaders::NN_EMBED, "forward", &[ReadWrite, ReadWrite, Read, Read, Uniform]);
+        let embed_backward =
+            k("nn.embed.backward", shaders::NN_EMBED_BACKWARD, "backward", &[ReadWrite, Read, Read, Uniform]);
+        let layernorm = k("nn.layernorm", shaders::NN_LAYERNORM, "forward", &fwd7);
+        let lnb = [ReadWrite, Read, Read, Read, Read, Uniform];
+        let layernorm_dx = k("nn.layernorm.dx", shaders::NN_LAYERNORM_BACKWARD, "dx", &lnb);
+        let layernorm_dparams = k("nn.layernorm.dparams", shaders::NN_LAYERNORM_BACKWARD, "dparams", &lnb);
+        let pool = k("nn.pool", shaders::NN_POOL, "forward", &fwd7);
+        let pool_backward =
+            k("nn.pool.backward", shaders::NN_POOL_BACKWARD, "backward", &[ReadWrite, Read, Read, Read, Uniform]);
+        let cls = [ReadWrite, ReadWrite, Read, Read, Uniform];
+        let cross_entropy = k("nn.cross_entropy", shaders::NN_CLASSIFY, "cross_entropy", &cls);
+        let focal = k("nn.focal", shaders::NN_CLASSIFY, "focal", &cls);
+        let rank = k("nn.rank", shaders::NN_RANK, "main", &[ReadWrite, ReadWrite, Read, Read, Read, Uniform]);
         let dummy = ctx.storage_buffer::<f32>("nn.dummy", &[0.0; 4], false);
         Self {
             ctx,
@@ -69,6 +94,16 @@ impl Nn {
             ema,
             scaled_add,
             fma_peak,
+            embed,
+            embed_backward,
+            layernorm,
+            layernorm_dx,
+            layernorm_dparams,
+            pool,
+            pool_backward,
+            cross_entropy,
+            focal,
+            rank,
             dummy,
         }
     }

@@ -17,6 +17,7 @@ pub mod optim;
 pub mod params;
 pub mod program;
 pub mod ref_cpu;
+pub mod ref_cpu_ops;
 pub mod tensor;
 pub mod train;
 

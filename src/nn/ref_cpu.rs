@@ -172,3 +172,5 @@ pub fn to_f64(v: &[f32]) -> Vec<f64> {
 pub fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
+
+pub use super::ref_cpu_ops::*;

@@ -1,0 +1,121 @@
+//! Classification and ranking losses (shaders/nn/classify.wgsl, shaders/nn/rank.wgsl): per-item
+//! losses and logit gradients; sum the items with ops::loss::record_reduce. CPU reference:
+//! nn::ref_cpu::{cross_entropy, focal_bce, rank_loss}.
+
+use crate::nn::{Nn, NnError, Program, Tensor, expect_shape};
+
+pub const WG: usize = 64;
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct ClassifyDims {
+    pub rows: u32,
+    pub cols: u32,
+    pub pad0: u32,
+    pub pad1: u32,
+    pub alpha: f32,
+    pub gamma: f32,
+    pub scale: f32,
+    pub pad2: f32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct RankDims {
+    pub sets: u32,
+    pub n: u32,
+    pub gated: u32,
+    pub pad0: u32,
+    pub scale: f32,
+    pub pad1: f32,
+    pub pad2: f32,
+    pub pad3: f32,
+}
+
+/// Mean cross-entropy over rows (divided by ln K when `per_ln_k`); labels [B, 1] hold class
+/// indices as f32; item_loss [B, 1].
+#[allow(clippy::too_many_arguments)]
+pub fn record_cross_entropy(
+    nn: &Nn,
+    prog: &mut Program,
+    dz: &Tensor,
+    item_loss: &Tensor,
+    z: &Tensor,
+    labels: &Tensor,
+    per_ln_k: bool,
+) -> Result<(), NnError> {
+    let (b, k) = z.shape();
+    expect_shape("cross-entropy labels", (b, 1), labels.shape())?;
+    expect_shape("cross-entropy gradient", (b, k), dz.shape())?;
+    expect_shape("cross-entropy item losses", (b, 1), item_loss.shape())?;
+    let mut scale = 1.0 / b as f32;
+    if per_ln_k {
+        scale /= (k as f32).ln();
+    }
+    let d = ClassifyDims { rows: b as u32, cols: k as u32, pad0: 0, pad1: 0, alpha: 0.0, gamma: 0.0, scale, pad2: 0.0 };
+    let u = nn.uniform("ce dims", &d);
+    let bind = nn.cross_entropy.bind(&nn.ctx, &[&dz.buf, &item_loss.buf, &z.buf, &labels.buf, &u]);
+    prog.push(&nn.cross_entropy, bind, (b.div_ceil(WG) as u32, 1, 1));
+    Ok(())
+}
+
+/// Mean focal binary cross-entropy over all elements; labels in {0, 1}, same shape as z.
+#[allow(clippy::too_many_arguments)]
+pub fn record_focal_bce(
+    nn: &Nn,
+    prog: &mut Program,
+    dz: &Tensor,
+    item_loss: &Tensor,
+    z: &Tensor,
+    labels: &Tensor,
+    alpha: f32,
+    gamma: f32,
+) -> Result<(), NnError> {
+    let (b, c) = z.shape();
+    expect_shape("focal labels", (b, c), labels.shape())?;
+    expect_shape("focal gradient", (b, c), dz.shape())?;
+    expect_shape("focal item losses", (b, c), item_loss.shape())?;
+    let scale = 1.0 / (b * c) as f32;
+    let d = ClassifyDims { rows: b as u32, cols: c as u32, pad0: 0, pad1: 0, alpha, gamma, scale, pad2: 0.0 };
+    let u = nn.uniform("focal dims", &d);
+    let bind = nn.focal.bind(&nn.ctx, &[&dz.buf, &item_loss.buf, &z.buf, &labels.buf, &u]);
+    prog.push(&nn.focal, bind, ((b * c).div_ceil(WG) as u32, 1, 1));
+    Ok(())
+}
+
+/// Mean over sets of the weighted pairwise logistic ranking loss; `gate` [S, N] multiplies the
+/// pair weights by min(g_i, g_j) when given.
+#[allow(clippy::too_many_arguments)]
+pub fn record_rank_loss(
+    nn: &Nn,
+    prog: &mut Program,
+    dgamma: &Tensor,
+    set_loss: &Tensor,
+    gamma: &Tensor,
+    s: &Tensor,
+    gate: Option<&Tensor>,
+) -> Result<(), NnError> {
+    let (sets, n) = gamma.shape();
+    expect_shape("rank evaluations", (sets, n), s.shape())?;
+    expect_shape("rank gradient", (sets, n), dgamma.shape())?;
+    expect_shape("rank set losses", (sets, 1), set_loss.shape())?;
+    if let Some(g) = gate {
+        expect_shape("rank gate", (sets, n), g.shape())?;
+    }
+    let d = RankDims {
+        sets: sets as u32,
+        n: n as u32,
+        gated: gate.is_some() as u32,
+        pad0: 0,
+        scale: 1.0 / sets as f32,
+        pad1: 0.0,
+        pad2: 0.0,
+        pad3: 0.0,
+    };
+    let u = nn.uniform("rank dims", &d);
+    let bind = nn
+        .rank
+        .bind(&nn.ctx, &[&dgamma.buf, &set_loss.buf, &gamma.buf, &s.buf, gate.map_or(&nn.dummy, |g| &g.buf), &u]);
+    prog.push(&nn.rank, bind, (sets.div_ceil(WG) as u32, 1, 1));
+    Ok(())
+}

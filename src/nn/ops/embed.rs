@@ -1,0 +1,83 @@
+//! Sinusoidal time embedding with tangent (shaders/nn/embed.wgsl) and its backward
+//! (shaders/nn/embed_backward.wgsl). Shapes: s, ts, ds [B, 1]; e, te, de [B, 2 half].
+//! CPU reference: nn::ref_cpu::{embed_forward, embed_backward}.
+
+use crate::nn::{Nn, NnError, Program, Tensor, expect_shape};
+
+pub const WG: usize = 64;
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct EmbedDims {
+    pub rows: u32,
+    pub half: u32,
+    pub tangent: u32,
+    pub pad0: u32,
+    pub max_period: f32,
+    pub scale: f32,
+    pub pad1: f32,
+    pub pad2: f32,
+}
+
+/// Frequencies `scale max_period^(-j / half)`, j < half.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Embedding {
+    pub half: usize,
+    pub max_period: f32,
+    pub scale: f32,
+}
+
+impl Embedding {
+    fn dims(&self, rows: usize, tangent: bool) -> EmbedDims {
+        EmbedDims {
+            rows: rows as u32,
+            half: self.half as u32,
+            tangent: tangent as u32,
+            pad0: 0,
+            max_period: self.max_period,
+            scale: self.scale,
+            pad1: 0.0,
+            pad2: 0.0,
+        }
+    }
+}
+
+pub fn record_embed_forward(
+    nn: &Nn,
+    prog: &mut Program,
+    e: &Tensor,
+    te: &Tensor,
+    s: &Tensor,
+    ts: Option<&Tensor>,
+    emb: Embedding,
+) -> Result<(), NnError> {
+    let rows = s.rows;
+    expect_shape("embedding input", (rows, 1), s.shape())?;
+    expect_shape("embedding output", (rows, 2 * emb.half), e.shape())?;
+    if let Some(t) = ts {
+        expect_shape("embedding input tangent", (rows, 1), t.shape())?;
+        expect_shape("embedding output tangent", (rows, 2 * emb.half), te.shape())?;
+    }
+    let u = nn.uniform("embed dims", &emb.dims(rows, ts.is_some()));
+    let bind = nn.embed.bind(&nn.ctx, &[&e.buf, &te.buf, &s.buf, ts.map_or(&nn.dummy, |t| &t.buf), &u]);
+    prog.push(&nn.embed, bind, (rows.div_ceil(WG) as u32, 1, 1));
+    Ok(())
+}
+
+pub fn record_embed_backward(
+    nn: &Nn,
+    prog: &mut Program,
+    ds: &Tensor,
+    de: &Tensor,
+    s: &Tensor,
+    emb: Embedding,
+) -> Result<(), NnError> {
+    let rows = s.rows;
+    expect_shape("embedding input", (rows, 1), s.shape())?;
+    expect_shape("embedding input gradient", (rows, 1), ds.shape())?;
+    expect_shape("embedding output gradient", (rows, 2 * emb.half), de.shape())?;
+    let u = nn.uniform("embed dims", &emb.dims(rows, false));
+    let bind = nn.embed_backward.bind(&nn.ctx, &[&ds.buf, &de.buf, &s.buf, &u]);
+    prog.push(&nn.embed_backward, bind, (rows.div_ceil(WG) as u32, 1, 1));
+    Ok(())
+}

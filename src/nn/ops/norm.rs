@@ -1,0 +1,106 @@
+//! LayerNorm with tangent (shaders/nn/layernorm.wgsl) and its backward
+//! (shaders/nn/layernorm_backward.wgsl). Shapes: x, tx, y, ty, dy, dx [B, C]; stats [B, 2];
+//! gain and bias [C] in the parameter store. CPU reference:
+//! nn::ref_cpu::{layernorm_forward, layernorm_backward}.
+
+use crate::nn::{Nn, NnError, ParamId, Program, Tensor, expect_shape};
+
+pub const WG: usize = 64;
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct NormDims {
+    pub rows: u32,
+    pub cols: u32,
+    pub g_off: u32,
+    pub b_off: u32,
+    pub tangent: u32,
+    pub eps: f32,
+    pub pad0: u32,
+    pub pad1: u32,
+}
+
+/// A LayerNorm's parameters.
+#[derive(Clone, Copy, Debug)]
+pub struct LayerNorm {
+    pub cols: usize,
+    pub gain: ParamId,
+    pub bias: ParamId,
+    pub eps: f32,
+}
+
+impl LayerNorm {
+    /// Adds `name.gain` (ones) and `name.bias` (zeros).
+    pub fn new(layout: &mut crate::nn::ParamLayout, name: &str, cols: usize) -> Self {
+        let gain = layout.add(&format!("{name}.gain"), &[cols], vec![1.0; cols]);
+        let bias = layout.add(&format!("{name}.bias"), &[cols], vec![0.0; cols]);
+        Self { cols, gain, bias, eps: 1e-5 }
+    }
+
+    fn dims(&self, rows: usize, tangent: bool) -> NormDims {
+        NormDims {
+            rows: rows as u32,
+            cols: self.cols as u32,
+            g_off: self.gain.offset as u32,
+            b_off: self.bias.offset as u32,
+            tangent: tangent as u32,
+            eps: self.eps,
+            pad0: 0,
+            pad1: 0,
+        }
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+pub fn record_layernorm_forward(
+    nn: &Nn,
+    prog: &mut Program,
+    y: &Tensor,
+    ty: &Tensor,
+    stats: &Tensor,
+    x: &Tensor,
+    tx: Option<&Tensor>,
+    params: &Tensor,
+    ln: &LayerNorm,
+) -> Result<(), NnError> {
+    let rows = x.rows;
+    expect_shape("layernorm input", (rows, ln.cols), x.shape())?;
+    expect_shape("layernorm output", (rows, ln.cols), y.shape())?;
+    expect_shape("layernorm stats", (rows, 2), stats.shape())?;
+    if let Some(t) = tx {
+        expect_shape("layernorm input tangent", (rows, ln.cols), t.shape())?;
+        expect_shape("layernorm output tangent", (rows, ln.cols), ty.shape())?;
+    }
+    let u = nn.uniform("layernorm dims", &ln.dims(rows, tx.is_some()));
+    let bind = nn
+        .layernorm
+        .bind(&nn.ctx, &[&y.buf, &ty.buf, &stats.buf, &x.buf, tx.map_or(&nn.dummy, |t| &t.buf), &params.buf, &u]);
+    prog.push(&nn.layernorm, bind, (rows.div_ceil(WG) as u32, 1, 1));
+    Ok(())
+}
+
+/// dx (written) and gain/bias gradients (accumulated into `grads`).
+#[allow(clippy::too_many_arguments)]
+pub fn record_layernorm_backward(
+    nn: &Nn,
+    prog: &mut Program,
+    dx: &Tensor,
+    grads: &Tensor,
+    dy: &Tensor,
+    x: &Tensor,
+    stats: &Tensor,
+    params: &Tensor,
+    ln: &LayerNorm,
+) -> Result<(), NnError> {
+    let rows = x.rows;
+    expect_shape("layernorm input", (rows, ln.cols), x.shape())?;
+    expect_shape("layernorm output gradient", (rows, ln.cols), dy.shape())?;
+    expect_shape("layernorm input gradient", (rows, ln.cols), dx.shape())?;
+    expect_shape("layernorm stats", (rows, 2), stats.shape())?;
+    let u = nn.uniform("layernorm dims", &ln.dims(rows, false));
+    let bind = nn.layernorm_dx.bind(&nn.ctx, &[&dx.buf, &dy.buf, &x.buf, &stats.buf, &params.buf, &u]);
+    prog.push(&nn.layernorm_dx, bind, (rows.div_ceil(WG) as u32, 1, 1));
+    let bind = nn.layernorm_dparams.bind(&nn.ctx, &[&grads.buf, &dy.buf, &x.buf, &stats.buf, &params.buf, &u]);
+    prog.push(&nn.layernorm_dparams, bind, (ln.cols.div_ceil(WG) as u32, 1, 1));
+    Ok(())
+}
