@@ -18,6 +18,7 @@ pub mod params;
 pub mod program;
 pub mod ref_cpu;
 pub mod ref_cpu_ops;
+pub mod set_encoder;
 pub mod tensor;
 pub mod train;
 
@@ -27,6 +28,7 @@ pub use module::{LinearLayer, Mlp, MlpTape};
 pub use optim::{AdamW, AdamWConfig, lr_schedule};
 pub use params::{ParamId, ParamLayout, ParamStore};
 pub use program::Program;
+pub use set_encoder::{SetEncoder, SetTape};
 pub use tensor::Tensor;
 pub use train::{LossKind, TargetKind, TrainConfig, TrainStep};
 
