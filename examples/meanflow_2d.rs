@@ -21,10 +21,8 @@ use feasibleflow::util::{AtomicFile, Rng};
 
 const BATCH: usize = 256;
 const EVAL: usize = 2000;
-const WIDTHS: [usize; 5] = [4, 128, 128, 128, 2];
 const RADIUS: f64 = 2.0;
 const SPREAD: f64 = 0.15;
-const PEAK_LR: f64 = 2e-3;
 /// About a 200-step horizon: long enough to smooth, short enough to forget the initialisation.
 const EMA_DECAY: f32 = 0.995;
 
@@ -36,10 +34,31 @@ struct Opts {
     mean_share: f64,
     /// Adaptive loss weight exponent p of MeanFlow.
     p: f32,
+    peak_lr: f64,
+    /// Hidden width and number of hidden layers of the MLP.
+    width: usize,
+    hidden: usize,
+    /// Logit-normal (mean, std) of t and r.
+    time_mean: f64,
+    time_std: f64,
+    /// Train and report MeanFlow alone (for tuning).
+    only_meanflow: bool,
 }
 
 fn opts() -> Result<Opts, String> {
-    let mut o = Opts { seed: 0, steps: 4000, out: PathBuf::from("target/meanflow_2d"), mean_share: 0.25, p: 1.0 };
+    let mut o = Opts {
+        seed: 0,
+        steps: 4000,
+        out: PathBuf::from("target/meanflow_2d"),
+        mean_share: 0.25,
+        p: 1.0,
+        peak_lr: 2e-3,
+        width: 128,
+        hidden: 3,
+        time_mean: -0.4,
+        time_std: 1.0,
+        only_meanflow: false,
+    };
     let mut it = std::env::args().skip(1);
     while let Some(a) = it.next() {
         let mut val = || it.next().ok_or_else(|| format!("{a} needs a value"));
@@ -49,7 +68,17 @@ fn opts() -> Result<Opts, String> {
             "--out" => o.out = PathBuf::from(val()?),
             "--mean-share" => o.mean_share = val()?.parse().map_err(|e| format!("--mean-share: {e}"))?,
             "--p" => o.p = val()?.parse().map_err(|e| format!("--p: {e}"))?,
-            _ => return Err(format!("unknown argument {a} (--seed N, --steps N, --out DIR, --mean-share F, --p F)")),
+            "--lr" => o.peak_lr = val()?.parse().map_err(|e| format!("--lr: {e}"))?,
+            "--only-meanflow" => o.only_meanflow = true,
+            "--time-mean" => o.time_mean = val()?.parse().map_err(|e| format!("--time-mean: {e}"))?,
+            "--time-std" => o.time_std = val()?.parse().map_err(|e| format!("--time-std: {e}"))?,
+            "--width" => o.width = val()?.parse().map_err(|e| format!("--width: {e}"))?,
+            "--hidden" => o.hidden = val()?.parse().map_err(|e| format!("--hidden: {e}"))?,
+            _ => {
+                return Err(format!(
+                    "unknown argument {a} (--seed N, --steps N, --out DIR, --mean-share F, --p F, --lr F, --width N, --hidden N, --time-mean F, --time-std F, --only-meanflow)"
+                ));
+            }
         }
     }
     Ok(o)
@@ -60,19 +89,19 @@ fn data_point(rng: &mut Rng) -> [f64; 2] {
     [RADIUS * k.cos() + SPREAD * rng.normal(), RADIUS * k.sin() + SPREAD * rng.normal()]
 }
 
-fn logit_normal(rng: &mut Rng) -> f64 {
-    1.0 / (1.0 + (-(-0.4 + rng.normal())).exp())
+fn logit_normal(rng: &mut Rng, mean: f64, std: f64) -> f64 {
+    1.0 / (1.0 + (-(mean + std * rng.normal())).exp())
 }
 
 /// One batch: network input (z, t, t - r), input tangent (v, 1, 1), velocity v, and t - r.
-fn batch(rng: &mut Rng, meanflow: bool, mean_share: f64) -> [Vec<f32>; 4] {
+fn batch(rng: &mut Rng, meanflow: bool, o: &Opts) -> [Vec<f32>; 4] {
     let (mut x, mut tx, mut v, mut h) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for _ in 0..BATCH {
         let d = data_point(rng);
         let e = [rng.normal(), rng.normal()];
-        let (a, b) = (logit_normal(rng), logit_normal(rng));
+        let (a, b) = (logit_normal(rng, o.time_mean, o.time_std), logit_normal(rng, o.time_mean, o.time_std));
         let (mut t, mut r) = (a.max(b), a.min(b));
-        if !meanflow || !rng.chance(mean_share) {
+        if !meanflow || !rng.chance(o.mean_share) {
             r = t;
             if !meanflow {
                 t = a;
@@ -99,7 +128,10 @@ fn train(nn: &Nn, o: &Opts, meanflow: bool) -> Result<Model, String> {
     let (seed, steps) = (o.seed, o.steps);
     let mut rng = Rng::new(seed);
     let mut layout = ParamLayout::new();
-    let net = Mlp::new(&mut layout, "net", &WIDTHS, Activation::Silu, false, &mut rng);
+    let mut widths = vec![4];
+    widths.extend(std::iter::repeat_n(o.width, o.hidden));
+    widths.push(2);
+    let net = Mlp::new(&mut layout, "net", &widths, Activation::Silu, false, &mut rng);
     let store = ParamStore::upload(&nn.ctx, &layout).map_err(|e| e.to_string())?;
     let cfg = TrainConfig {
         target: if meanflow { TargetKind::MeanFlow } else { TargetKind::Given },
@@ -115,13 +147,13 @@ fn train(nn: &Nn, o: &Opts, meanflow: bool) -> Result<Model, String> {
     let started = std::time::Instant::now();
     for s in 0..steps {
         let mut r = Rng::stream(seed ^ 0x5eed, s);
-        let [x, tx, v, h] = batch(&mut r, meanflow, o.mean_share);
+        let [x, tx, v, h] = batch(&mut r, meanflow, o);
         let w = |t: &Tensor, d: &[f32]| t.write(&nn.ctx, d).map_err(|e| e.to_string());
         w(&step.tape.x, &x)?;
         w(&step.tape.tx, &tx)?;
         w(&step.v, &v)?;
         w(&step.h, &h)?;
-        let lr = lr_schedule(s, steps / 20, steps, PEAK_LR, PEAK_LR * 0.01) as f32;
+        let lr = lr_schedule(s, steps / 20, steps, o.peak_lr, o.peak_lr * 0.01) as f32;
         step.submit(nn, &store, lr);
         if (s + 1) % 500 == 0 || s + 1 == steps {
             let losses = step.read_losses(nn).map_err(|e| format!("{name}: {e}"))?;
@@ -180,9 +212,15 @@ fn mean_dist(a: &[[f64; 2]], b: &[[f64; 2]]) -> f64 {
     a.iter().map(|p| b.iter().map(|q| dist(p, q)).sum::<f64>()).sum::<f64>() / (a.len() * b.len()) as f64
 }
 
-/// Energy distance 2 E|X - Y| - E|X - X'| - E|Y - Y'|.
+/// E|X - X'| over distinct pairs (the zero diagonal would bias the distance upwards by ~E|X-X'|/n).
+fn mean_dist_within(a: &[[f64; 2]]) -> f64 {
+    let n = a.len() as f64;
+    mean_dist(a, a) * n / (n - 1.0)
+}
+
+/// Energy distance 2 E|X - Y| - E|X - X'| - E|Y - Y'| (unbiased within-sample terms).
 fn energy_distance(x: &[[f64; 2]], y: &[[f64; 2]]) -> f64 {
-    2.0 * mean_dist(x, y) - mean_dist(x, x) - mean_dist(y, y)
+    2.0 * mean_dist(x, y) - mean_dist_within(x) - mean_dist_within(y)
 }
 
 fn scatter(path: &Path, data: &[[f64; 2]], samples: &[[f64; 2]]) -> Result<(), String> {
@@ -219,11 +257,17 @@ fn run() -> Result<(), String> {
     let nn = Nn::new(GpuContext::new(&AdapterRequest::from_cli(None)).map_err(|e| e.to_string())?);
     eprintln!("adapter: {}", nn.ctx.adapter);
     std::fs::create_dir_all(&o.out).map_err(|e| format!("{}: {e}", o.out.display()))?;
-    let mf = train(&nn, &o, true)?;
-    let fm = train(&nn, &o, false)?;
     let mut rng = Rng::stream(o.seed ^ 0xe7a1, 0);
     let held: Vec<[f64; 2]> = (0..EVAL).map(|_| data_point(&mut rng)).collect();
     let noise: Vec<[f64; 2]> = (0..EVAL).map(|_| [rng.normal(), rng.normal()]).collect();
+    let mf = train(&nn, &o, true)?;
+    if o.only_meanflow {
+        let s = Evaluator::new(&nn, &mf)?.sample(&nn, &noise, 1, true)?;
+        scatter(&o.out.join("meanflow_1step.png"), &held, &s)?;
+        println!("{{\"method\":\"meanflow_1step\",\"energy_distance\":{:.5}}}", energy_distance(&s, &held));
+        return Ok(());
+    }
+    let fm = train(&nn, &o, false)?;
     let (emf, efm) = (Evaluator::new(&nn, &mf)?, Evaluator::new(&nn, &fm)?);
     let results = [
         ("meanflow_1step", emf.sample(&nn, &noise, 1, true)?),

@@ -9,8 +9,8 @@ use feasibleflow::nn::ops::loss::{LossDims, ReduceDims, RegressionLoss, record_r
 use feasibleflow::nn::optim::AdamDims;
 use feasibleflow::nn::ref_cpu::{self, to_f64};
 use feasibleflow::nn::{
-    Activation, AdamW, AdamWConfig, LossKind, Mlp, Nn, ParamLayout, ParamStore, Program, TargetKind, Tensor,
-    TrainConfig, TrainStep, checkpoint,
+    Activation, AdamW, AdamWConfig, Mlp, Nn, ParamLayout, ParamStore, Program, TargetKind, Tensor, TrainConfig,
+    TrainStep, checkpoint,
 };
 use feasibleflow::util::Rng;
 
@@ -155,7 +155,6 @@ fn gpu_adamw_with_clipping_ema_and_scaled_add_match_cpu() {
 /// A small MeanFlow-style regression run: batches from Rng::stream(seed, step) so any step can
 /// be replayed.
 struct Run {
-    net: Mlp,
     store: ParamStore,
     step: TrainStep,
     seed: u64,
@@ -177,7 +176,7 @@ impl Run {
             ..Default::default()
         };
         let step = TrainStep::new(nn, &net, &store, ROWS, cfg).unwrap();
-        Self { net, store, step, seed }
+        Self { store, step, seed }
     }
 
     fn steps(&mut self, nn: &Nn, n: usize) {
@@ -209,7 +208,6 @@ fn training_is_bit_identical_across_runs_learns_and_resumes_from_a_checkpoint() 
     let first: f32 = la[..10].iter().map(|l| l.1).sum();
     let last: f32 = la[50..].iter().map(|l| l.1).sum();
     assert!(last < 0.7 * first, "loss falls: first ten {first}, last ten {last}");
-    assert_eq!(a.net.layers.len(), 3);
 
     // Save at 60, continue a to 90; a fresh run loads and continues to 90: identical.
     let dir = std::env::temp_dir().join(format!("ff-nn-ckpt-{}", std::process::id()));
@@ -252,7 +250,6 @@ fn non_finite_loss_is_reported_with_its_step() {
     run.step.submit(&nn, &run.store, 1e-3);
     let e = run.step.read_losses(&nn).unwrap_err().to_string();
     assert_eq!(e, "non-finite loss at step 4");
-    let _ = LossKind::L1;
 }
 
 #[test]

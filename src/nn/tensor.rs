@@ -1,6 +1,6 @@
 //! A device f32 matrix [rows, cols] (row-major); host copies only through `write` and `read`.
 
-use super::{NnError, expect_shape};
+use super::NnError;
 use crate::gpu::GpuContext;
 
 pub struct Tensor {
@@ -16,7 +16,6 @@ impl Tensor {
     }
 
     pub fn from_host(ctx: &GpuContext, label: &str, rows: usize, cols: usize, data: &[f32]) -> Result<Self, NnError> {
-        expect_shape(label, (rows, cols), (data.len() / cols.max(1), cols))?;
         if data.len() != rows * cols {
             return Err(NnError::Shape {
                 what: label.to_owned(),
