@@ -3,12 +3,18 @@
 //! and 100-step (Euler) flow matching, and writes a PNG scatter of each over the data.
 //!
 //! Conventions (official MeanFlow code): z_t = (1 - t) x + t e, v = e - x; the network sees
-//! (z, t, t - r); t, r logit-normal (mu -0.4, sigma 1) sorted so r <= t, with r = t for 75 % of
-//! rows; the target u = v - (t - r) du/dt uses the JVP along (v, 0, 1), i.e. input tangent
-//! (v, 1, 1) with zero weight tangents, and is a stop-gradient constant; loss
-//! ||u - target||^2 / (||.||^2 + c)^p with p = 1, c = 1e-3. One step: x = e - u(e, 0, 1).
+//! (z, t, t - r); t, r logit-normal, sorted so r <= t, with r = t for a share of rows; the target
+//! u = v - (t - r) du/dt uses the JVP along (v, 0, 1), i.e. input tangent (v, 1, 1) with zero
+//! weight tangents (the fused forward kernels), and is a stop-gradient constant; loss
+//! ||u - target||^2 / (||.||^2 + c)^p, c = 1e-3. One step: x = e - u(e, 0, 1). Flow matching
+//! uses the same network with r = t, target v, plain MSE.
 //!
-//! Run: `cargo run --release --example meanflow_2d -- [--seed 0] [--steps 4000] [--out DIR]`.
+//! Defaults (tuned on seed 0 at 3000-8000 steps; all are flags): MLP 4 -> 3 x 64 SiLU -> 2,
+//! batch 256, 12000 steps, AdamW peak lr 1e-3 (5 % warm-up, cosine to 1 %), clip 1, EMA 0.995,
+//! p = 0.5, r != t for 75 % of rows, logit-normal (mean -0.4, std 2.0): the official std 1.0
+//! almost never samples t near 1 and r near 0, where one-step sampling evaluates the network.
+//!
+//! Run: `cargo run --release --example meanflow_2d -- [--seed 0] [--steps N] [--out DIR]`.
 
 use std::path::{Path, PathBuf};
 
@@ -48,15 +54,15 @@ struct Opts {
 fn opts() -> Result<Opts, String> {
     let mut o = Opts {
         seed: 0,
-        steps: 4000,
+        steps: 12000,
         out: PathBuf::from("target/meanflow_2d"),
-        mean_share: 0.25,
-        p: 1.0,
-        peak_lr: 2e-3,
-        width: 128,
+        mean_share: 0.75,
+        p: 0.5,
+        peak_lr: 1e-3,
+        width: 64,
         hidden: 3,
         time_mean: -0.4,
-        time_std: 1.0,
+        time_std: 2.0,
         only_meanflow: false,
     };
     let mut it = std::env::args().skip(1);
@@ -277,9 +283,14 @@ fn run() -> Result<(), String> {
     let mut ed = Vec::new();
     for (name, s) in &results {
         let d = energy_distance(s, &held);
+        // The all-pairs (V-statistic) form some libraries report, biased up by ~E|X-X'|/n.
+        let dv = 2.0 * mean_dist(s, &held) - mean_dist(s, s) - mean_dist(&held, &held);
         ed.push(d);
         scatter(&o.out.join(format!("{name}.png")), &held, s)?;
-        println!("{{\"method\":\"{name}\",\"energy_distance\":{d:.5},\"seed\":{},\"steps\":{}}}", o.seed, o.steps);
+        println!(
+            "{{\"method\":\"{name}\",\"energy_distance\":{d:.5},\"energy_distance_vstat\":{dv:.5},\"seed\":{},\"steps\":{}}}",
+            o.seed, o.steps
+        );
     }
     let ok = ed[0] <= 1.5 * ed[2] && ed[0] <= 0.5 * ed[1];
     println!(
