@@ -16,6 +16,9 @@ pub enum Which {
     Render(super::bench_render::Args),
     /// Evaluator throughput: PDM-Closed builds/s and plans/s once built.
     Score(super::bench_score::Args),
+    /// MLP forward, forward + tangent and training step (widths 128/256/512, batch 64/256,
+    /// depth 4) plus the adapter's peak FMA rate.
+    Mlp(super::bench_mlp::Args),
 }
 
 pub fn run(args: &Args) -> CliResult {
@@ -23,6 +26,7 @@ pub fn run(args: &Args) -> CliResult {
         Which::Clearance(a) => super::bench_clearance::run(a),
         Which::Render(a) => super::bench_render::run(a),
         Which::Score(a) => super::bench_score::run(a),
+        Which::Mlp(a) => super::bench_mlp::run(a),
     }
 }
 

@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod bench_clearance;
+pub mod bench_mlp;
 pub mod bench_render;
 pub mod bench_score;
 pub mod demo;

@@ -1,0 +1,115 @@
+//! The engine's context: the GPU context plus every nn pipeline, built once.
+
+use crate::gpu::shaders;
+use crate::gpu::{Binding, GpuContext, Kernel};
+
+use Binding::{Read, ReadWrite, Uniform};
+
+pub struct Nn {
+    pub ctx: GpuContext,
+    pub linear_forward: Kernel,
+    pub linear_forward4: Kernel,
+    pub matmul_dw4: Kernel,
+    pub matmul_dx4: Kernel,
+    pub linear_act_bias: Kernel,
+    pub matmul: Kernel,
+    pub loss: Kernel,
+    pub reduce: Kernel,
+    pub adamw: Kernel,
+    pub ema: Kernel,
+    pub scaled_add: Kernel,
+    pub fma_peak: Kernel,
+    pub embed: Kernel,
+    pub embed_backward: Kernel,
+    pub layernorm: Kernel,
+    pub layernorm_dx: Kernel,
+    pub layernorm_dparams: Kernel,
+    pub pool: Kernel,
+    pub pool_backward: Kernel,
+    pub cross_entropy: Kernel,
+    pub focal: Kernel,
+    pub rank: Kernel,
+    /// Bound where a kernel's optional input is unused.
+    pub dummy: wgpu::Buffer,
+}
+
+impl Nn {
+    pub fn new(ctx: GpuContext) -> Self {
+        let k = |label, src, entry, b: &[Binding]| Kernel::new(&ctx, label, src, entry, b);
+        let linear_forward = k(
+            "nn.linear.forward",
+            shaders::NN_LINEAR,
+            "forward",
+            &[ReadWrite, ReadWrite, ReadWrite, Read, Read, Read, Uniform],
+        );
+        let linear_forward4 = k(
+            "nn.linear4.forward",
+            shaders::NN_LINEAR4,
+            "forward",
+            &[ReadWrite, ReadWrite, ReadWrite, Read, Read, Read, Uniform],
+        );
+        let mm4 = [ReadWrite, Read, Read, Read, Uniform];
+        let matmul_dw4 = k("nn.matmul4.dw", shaders::NN_MATMUL4, "dw", &mm4);
+        let matmul_dx4 = k("nn.matmul4.dx", shaders::NN_MATMUL4, "dx", &mm4);
+        let linear_act_bias = k(
+            "nn.linear.act_bias",
+            shaders::NN_LINEAR_BACKWARD,
+            "act_bias",
+            &[ReadWrite, ReadWrite, Read, Read, Uniform],
+        );
+        let matmul = k("nn.matmul", shaders::NN_MATMUL, "main", &[ReadWrite, Read, Read, Read, Uniform]);
+        let loss = k("nn.loss", shaders::NN_LOSS, "per_row", &[ReadWrite, ReadWrite, Read, Read, Uniform]);
+        let reduce = k("nn.reduce", shaders::NN_REDUCE, "main", &[ReadWrite, Read, Uniform]);
+        let adamw = k("nn.adamw", shaders::NN_ADAMW, "main", &[ReadWrite, ReadWrite, ReadWrite, Read, Read, Uniform]);
+        let ema = k("nn.ema", shaders::NN_EMA, "main", &[ReadWrite, Read, Uniform]);
+        let scaled_add = k("nn.scaled_add", shaders::NN_SCALED_ADD, "main", &[ReadWrite, Read, Read, Read, Uniform]);
+        let fma_peak = k("nn.fma_peak", shaders::NN_FMA_PEAK, "main", &[ReadWrite, Uniform]);
+        let fwd7 = [ReadWrite, ReadWrite, ReadWrite, Read, Read, Read, Uniform];
+        let embed = k("nn.embed", shaders::NN_EMBED, "forward", &[ReadWrite, ReadWrite, Read, Read, Uniform]);
+        let embed_backward =
+            k("nn.embed.backward", shaders::NN_EMBED_BACKWARD, "backward", &[ReadWrite, Read, Read, Uniform]);
+        let layernorm = k("nn.layernorm", shaders::NN_LAYERNORM, "forward", &fwd7);
+        let lnb = [ReadWrite, Read, Read, Read, Read, Uniform];
+        let layernorm_dx = k("nn.layernorm.dx", shaders::NN_LAYERNORM_BACKWARD, "dx", &lnb);
+        let layernorm_dparams = k("nn.layernorm.dparams", shaders::NN_LAYERNORM_BACKWARD, "dparams", &lnb);
+        let pool = k("nn.pool", shaders::NN_POOL, "forward", &fwd7);
+        let pool_backward =
+            k("nn.pool.backward", shaders::NN_POOL_BACKWARD, "backward", &[ReadWrite, Read, Read, Read, Uniform]);
+        let cls = [ReadWrite, ReadWrite, Read, Read, Uniform];
+        let cross_entropy = k("nn.cross_entropy", shaders::NN_CLASSIFY, "cross_entropy", &cls);
+        let focal = k("nn.focal", shaders::NN_CLASSIFY, "focal", &cls);
+        let rank = k("nn.rank", shaders::NN_RANK, "main", &[ReadWrite, ReadWrite, Read, Read, Read, Uniform]);
+        let dummy = ctx.storage_buffer::<f32>("nn.dummy", &[0.0; 4], false);
+        Self {
+            ctx,
+            linear_forward,
+            linear_forward4,
+            matmul_dw4,
+            matmul_dx4,
+            linear_act_bias,
+            matmul,
+            loss,
+            reduce,
+            adamw,
+            ema,
+            scaled_add,
+            fma_peak,
+            embed,
+            embed_backward,
+            layernorm,
+            layernorm_dx,
+            layernorm_dparams,
+            pool,
+            pool_backward,
+            cross_entropy,
+            focal,
+            rank,
+            dummy,
+        }
+    }
+
+    /// A uniform buffer for one recorded dispatch.
+    pub fn uniform<T: bytemuck::Pod>(&self, label: &str, value: &T) -> wgpu::Buffer {
+        self.ctx.uniform_buffer(label, value)
+    }
+}
