@@ -120,40 +120,28 @@ fn to_local(p: vec2<f32>, c: vec2<f32>, cs: vec2<f32>) -> vec2<f32> {
     return vec2<f32>(cs.x * d.x + cs.y * d.y, -cs.y * d.x + cs.x * d.y);
 }
 
-fn corner(c: vec2<f32>, cs: vec2<f32>, u: f32, v: f32) -> vec2<f32> {
-    return c + vec2<f32>(cs.x * u - cs.y * v, cs.y * u + cs.x * v);
-}
-
-// True when the boxes (centre, cos/sin, half extents) overlap or touch: no separating axis
-// among the four edge normals.
-fn overlap_obb_obb(ca: vec2<f32>, csa: vec2<f32>, ha: vec2<f32>, cb: vec2<f32>, csb: vec2<f32>, hb: vec2<f32>) -> bool {
-    let d = cb - ca;
-    let ua = vec2<f32>(csa.x, csa.y);
-    let va = vec2<f32>(-csa.y, csa.x);
-    let ub = vec2<f32>(csb.x, csb.y);
-    let vb = vec2<f32>(-csb.y, csb.x);
-    let c = abs(dot(ua, ub));
-    let s = abs(dot(ua, vb));
-    // |dot| of the axes of A with those of B: (ua·ub, ua·vb) and (va·ub, va·vb) = (s, c).
-    if (abs(dot(d, ua)) > ha.x + hb.x * c + hb.y * s) { return false; }
-    if (abs(dot(d, va)) > ha.y + hb.x * s + hb.y * c) { return false; }
-    if (abs(dot(d, ub)) > hb.x + ha.x * c + ha.y * s) { return false; }
-    if (abs(dot(d, vb)) > hb.y + ha.x * s + ha.y * c) { return false; }
-    return true;
-}
-
-// Distance between two solid oriented boxes (0 on contact or overlap). Separated convex
-// polygons are nearest at a vertex of one of them, so eight point-box distances suffice.
+// Distance between two solid oriented boxes (0 on contact or overlap), worked in A's frame:
+// they meet unless one of the four edge normals separates them, and apart they are nearest at a
+// vertex of one of them, so eight point-box distances suffice.
 fn distance_obb_obb(ca: vec2<f32>, csa: vec2<f32>, ha: vec2<f32>, cb: vec2<f32>, csb: vec2<f32>, hb: vec2<f32>) -> f32 {
-    if (overlap_obb_obb(ca, csa, ha, cb, csb, hb)) {
+    // B's centre and axes in A's frame.
+    let t = to_local(cb, ca, csa);
+    let u = vec2<f32>(csa.x * csb.x + csa.y * csb.y, csa.x * csb.y - csa.y * csb.x);
+    let v = vec2<f32>(-u.y, u.x);
+    // Half extents of B on A's axes, and of A on B's axes.
+    let eb = hb.x * abs(u) + hb.y * abs(v);
+    let ea = vec2<f32>(dot(ha, abs(u)), dot(ha, abs(v)));
+    let tb = vec2<f32>(dot(t, u), dot(t, v));
+    if (all(abs(t) <= ha + eb) && all(abs(tb) <= hb + ea)) {
         return 0.0;
     }
     var d = 1e30;
     for (var i = 0u; i < 4u; i++) {
         let sx = select(-1.0, 1.0, i == 0u || i == 3u);
         let sy = select(-1.0, 1.0, i < 2u);
-        d = min(d, distance_point_aabb(to_local(corner(cb, csb, sx * hb.x, sy * hb.y), ca, csa), ha));
-        d = min(d, distance_point_aabb(to_local(corner(ca, csa, sx * ha.x, sy * ha.y), cb, csb), hb));
+        d = min(d, distance_point_aabb(t + sx * hb.x * u + sy * hb.y * v, ha));
+        let p = vec2<f32>(sx * ha.x, sy * ha.y) - t;
+        d = min(d, distance_point_aabb(vec2<f32>(dot(p, u), dot(p, v)), hb));
     }
     return d;
 }
@@ -217,13 +205,15 @@ fn clearance_of(k: u32, step: u32, x: f32, y: f32, heading: f32) -> f32 {
             let cell = cells[scene.cell_base + u32(cy) * scene.nx + u32(cx)];
             for (var i = 0u; i < cell.y; i++) {
                 let s = cell_segments[cell.x + i];
-                // The footprint lies within `radius` of its centre: a segment whose bounding
-                // box is farther than radius + d along an axis cannot improve on d.
-                let r = params.radius + d;
-                if (min(s.x, s.z) > c.x + r || max(s.x, s.z) < c.x - r || min(s.y, s.w) > c.y + r || max(s.y, s.w) < c.y - r) {
+                // In the footprint's frame, a segment whose bounding box lies outside the
+                // footprint grown by d cannot be nearer than d.
+                let a = to_local(s.xy, c, cs);
+                let b = to_local(s.zw, c, cs);
+                let r = h + d;
+                if (any(min(a, b) > r) || any(max(a, b) < -r)) {
                     continue;
                 }
-                d = min(d, distance_aabb_segment(to_local(s.xy, c, cs), to_local(s.zw, c, cs), h));
+                d = min(d, distance_aabb_segment(a, b, h));
             }
         }
     }
