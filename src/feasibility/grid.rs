@@ -125,11 +125,13 @@ impl PackedScenes {
                 }
             }
         }
-        let cell_base = self.cells.len() as u32;
+        // Each cell's reference point: the first offset well clear of the cell's segments, else
+        // the clearest one.
+        let mut refs: Vec<(u32, Point)> = Vec::with_capacity(nx * ny);
         for cy in 0..ny {
             for cx in 0..nx {
                 let bin = &bins[cy * nx + cx];
-                let clear_of = |off: &[f64; 2]| {
+                let candidate = |off: &[f64; 2]| {
                     let p = [origin[0] + cell * (cx as f64 + off[0]), origin[1] + cell * (cy as f64 + off[1])];
                     let d = bin
                         .iter()
@@ -140,28 +142,31 @@ impl PackedScenes {
                         .fold(f64::INFINITY, f64::min);
                     (p, d)
                 };
-                // The first offset well clear of the cell's segments, else the clearest one.
-                let (choice, p) = REF_OFFSETS
+                let (choice, (p, _)) = REF_OFFSETS
                     .iter()
                     .enumerate()
-                    .map(|(i, off)| (i, clear_of(off)))
+                    .map(|(i, off)| (i, candidate(off)))
                     .find(|(_, (_, d))| *d >= REF_MIN_CLEARANCE)
-                    .or_else(|| {
+                    .unwrap_or_else(|| {
                         REF_OFFSETS
                             .iter()
                             .enumerate()
-                            .map(|(i, off)| (i, clear_of(off)))
+                            .map(|(i, off)| (i, candidate(off)))
                             .max_by(|a, b| a.1.1.total_cmp(&b.1.1))
-                    })
-                    .map(|(i, (p, _))| (i as u32, p))
-                    .expect("eight candidates");
-                let inside = geom.region.contains(p) as u32;
-                self.cells.push([self.cell_segments.len() as u32, bin.len() as u32, choice << 1 | inside, 0]);
-                self.cell_segments.extend(bin.iter().map(|&s| {
-                    let (a, b) = segs[s as usize];
-                    [a[0] as f32, a[1] as f32, b[0] as f32, b[1] as f32]
-                }));
+                            .expect("eight candidates")
+                    });
+                refs.push((choice as u32, p));
             }
+        }
+        let points: Vec<Point> = refs.iter().map(|r| r.1).collect();
+        let inside = geom.region.contains_many(&points);
+        let cell_base = self.cells.len() as u32;
+        for (i, bin) in bins.iter().enumerate() {
+            self.cells.push([self.cell_segments.len() as u32, bin.len() as u32, refs[i].0 << 1 | inside[i] as u32, 0]);
+            self.cell_segments.extend(bin.iter().map(|&s| {
+                let (a, b) = segs[s as usize];
+                [a[0] as f32, a[1] as f32, b[0] as f32, b[1] as f32]
+            }));
         }
         SceneHeader {
             origin: [origin[0] as f32, origin[1] as f32],

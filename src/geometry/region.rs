@@ -71,6 +71,33 @@ impl Region {
         inside
     }
 
+    /// `contains` for many points at once: crossings are found once per distinct y and
+    /// counted by binary search, with `contains`' own arithmetic, so the answers are the same.
+    pub fn contains_many(&self, points: &[Point]) -> Vec<bool> {
+        let mut order: Vec<usize> = (0..points.len()).collect();
+        order.sort_by(|&a, &b| points[a][1].total_cmp(&points[b][1]));
+        let mut out = vec![false; points.len()];
+        let mut xs: Vec<f64> = Vec::new();
+        let mut current_y = f64::NAN;
+        for &i in &order {
+            let p = points[i];
+            if p[1] != current_y {
+                current_y = p[1];
+                xs.clear();
+                for (a, b) in self.segments() {
+                    if (a[1] > p[1]) != (b[1] > p[1]) {
+                        xs.push(a[0] + (p[1] - a[1]) / (b[1] - a[1]) * (b[0] - a[0]));
+                    }
+                }
+                xs.sort_by(f64::total_cmp);
+            }
+            // Crossings strictly right of p: those with p.x < x.
+            let right = xs.len() - xs.partition_point(|&x| x <= p[0]);
+            out[i] = right % 2 == 1;
+        }
+        out
+    }
+
     /// Axis-aligned bounds (min, max), or `None` for an empty region.
     pub fn bounds(&self) -> Option<(Point, Point)> {
         let mut it = self.rings.iter().flatten();
@@ -102,5 +129,9 @@ mod tests {
         assert!(!r.contains([0.0, 0.0]));
         assert!(!r.contains([6.0, 0.0]));
         assert_eq!(r.num_segments(), 8);
+        let pts: Vec<Point> = (0..400).map(|i| [(i % 20) as f64 * 0.6 - 6.0, (i / 20) as f64 * 0.6 - 6.0]).collect();
+        let many = r.contains_many(&pts);
+        assert!(pts.iter().zip(&many).all(|(p, &m)| r.contains(*p) == m));
+        assert!(many.iter().any(|&m| m) && many.iter().any(|&m| !m));
     }
 }
