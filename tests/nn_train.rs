@@ -1,6 +1,6 @@
 //! Losses, reduction, AdamW, EMA, scaled add against the CPU reference; the one-command-buffer
 //! training step (determinism, learning, non-finite detection); checkpoints and resume; the
-//! uniform structs against their WGSL twins; the FMA microbenchmark's stored values.
+//! uniform structs (residual add and column blocks included) against their WGSL twins; the FMA microbenchmark's stored values.
 
 use feasibleflow::gpu::{AdapterRequest, GpuContext, shaders};
 use feasibleflow::nn::ops::elementwise::{EmaDims, ScaledAddDims, record_ema, record_scaled_add};
@@ -39,8 +39,10 @@ fn uniform_structs_match_their_wgsl_twins_and_all_shaders_validate() {
     for (name, src) in shaders::ALL {
         shaders::validate(name, src).unwrap();
     }
-    use feasibleflow::nn::ops::{classify, embed, norm, pool};
-    let cases: [(&str, &str, usize); 19] = [
+    use feasibleflow::nn::ops::{classify, embed, join, norm, pool};
+    let cases: [(&str, &str, usize); 21] = [
+        (shaders::NN_ADD, "AddDims", size_of::<join::AddDims>()),
+        (shaders::NN_COLUMNS, "ColumnDims", size_of::<join::ColumnDims>()),
         (shaders::NN_EMBED, "EmbedDims", size_of::<embed::EmbedDims>()),
         (shaders::NN_EMBED_BACKWARD, "EmbedDims", size_of::<embed::EmbedDims>()),
         (shaders::NN_LAYERNORM, "NormDims", size_of::<norm::NormDims>()),

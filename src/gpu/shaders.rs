@@ -22,6 +22,8 @@ pub const ALL: &[(&str, &str)] = &[
     ("nn/pool_backward.wgsl", NN_POOL_BACKWARD),
     ("nn/classify.wgsl", NN_CLASSIFY),
     ("nn/rank.wgsl", NN_RANK),
+    ("nn/add.wgsl", NN_ADD),
+    ("nn/columns.wgsl", NN_COLUMNS),
 ];
 
 pub const CLEARANCE: &str = include_str!("../../shaders/clearance.wgsl");
@@ -49,6 +51,8 @@ pub const NN_POOL: &str = include_str!("../../shaders/nn/pool.wgsl");
 pub const NN_POOL_BACKWARD: &str = include_str!("../../shaders/nn/pool_backward.wgsl");
 pub const NN_CLASSIFY: &str = include_str!("../../shaders/nn/classify.wgsl");
 pub const NN_RANK: &str = include_str!("../../shaders/nn/rank.wgsl");
+pub const NN_ADD: &str = include_str!("../../shaders/nn/add.wgsl");
+pub const NN_COLUMNS: &str = include_str!("../../shaders/nn/columns.wgsl");
 
 /// Parses and validates one WGSL source with naga; the error names the file and the line.
 pub fn validate(name: &str, source: &str) -> Result<naga::Module, String> {

@@ -29,6 +29,8 @@ pub struct Nn {
     pub cross_entropy: Kernel,
     pub focal: Kernel,
     pub rank: Kernel,
+    pub add: Kernel,
+    pub columns: Kernel,
     /// Bound where a kernel's optional input is unused.
     pub dummy: wgpu::Buffer,
 }
@@ -79,6 +81,8 @@ impl Nn {
         let cross_entropy = k("nn.cross_entropy", shaders::NN_CLASSIFY, "cross_entropy", &cls);
         let focal = k("nn.focal", shaders::NN_CLASSIFY, "focal", &cls);
         let rank = k("nn.rank", shaders::NN_RANK, "main", &[ReadWrite, ReadWrite, Read, Read, Read, Uniform]);
+        let add = k("nn.add", shaders::NN_ADD, "main", &[ReadWrite, Read, Read, Uniform]);
+        let columns = k("nn.columns", shaders::NN_COLUMNS, "main", &[ReadWrite, Read, Uniform]);
         let dummy = ctx.storage_buffer::<f32>("nn.dummy", &[0.0; 4], false);
         Self {
             ctx,
@@ -104,6 +108,8 @@ impl Nn {
             cross_entropy,
             focal,
             rank,
+            add,
+            columns,
             dummy,
         }
     }

@@ -211,3 +211,58 @@ pub fn rank_loss(gamma: &[f64], s: &[f64], gate: Option<&[f64]>, n: usize) -> (f
     }
     (total, dg)
 }
+
+/// y = a + b (residual add); its tangent is `add(ta, tb)`.
+pub fn add(a: &[f64], b: &[f64]) -> Vec<f64> {
+    a.iter().zip(b).map(|(x, y)| x + y).collect()
+}
+
+/// (da, db) of the residual add: both are dy.
+pub fn add_backward(dy: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    (dy.to_vec(), dy.to_vec())
+}
+
+/// `dst[:, dst_off..dst_off + width]` = (or += with `accumulate`) `src[:, src_off..]`, row by row.
+#[allow(clippy::too_many_arguments)]
+pub fn columns(
+    dst: &mut [f64],
+    dst_cols: usize,
+    dst_off: usize,
+    src: &[f64],
+    src_cols: usize,
+    src_off: usize,
+    width: usize,
+    accumulate: bool,
+) {
+    let rows = if src_cols == 0 { 0 } else { src.len() / src_cols };
+    for r in 0..rows {
+        for j in 0..width {
+            let v = src[r * src_cols + src_off + j];
+            let o = &mut dst[r * dst_cols + dst_off + j];
+            *o = if accumulate { *o + v } else { v };
+        }
+    }
+}
+
+/// y = [a | b] along features: a [B, f1], b [B, f2], y [B, f1 + f2]. Its tangent is
+/// `concat(ta, tb)` and its backward `split(dy)`.
+pub fn concat(a: &[f64], b: &[f64], f1: usize, f2: usize) -> Vec<f64> {
+    let rows = if f1 > 0 { a.len() / f1 } else { b.len() / f2.max(1) };
+    let mut y = vec![0.0; rows * (f1 + f2)];
+    for r in 0..rows {
+        y[r * (f1 + f2)..r * (f1 + f2) + f1].copy_from_slice(&a[r * f1..(r + 1) * f1]);
+        y[r * (f1 + f2) + f1..(r + 1) * (f1 + f2)].copy_from_slice(&b[r * f2..(r + 1) * f2]);
+    }
+    y
+}
+
+/// (a, b) with [a | b] = x [B, f1 + f2]. Its tangent is `split(tx)` and its backward
+/// `concat(da, db)`.
+pub fn split(x: &[f64], f1: usize, f2: usize) -> (Vec<f64>, Vec<f64>) {
+    let (mut a, mut b) = (Vec::new(), Vec::new());
+    for row in x.chunks(f1 + f2) {
+        a.extend_from_slice(&row[..f1]);
+        b.extend_from_slice(&row[f1..]);
+    }
+    (a, b)
+}

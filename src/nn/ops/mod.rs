@@ -4,6 +4,7 @@
 pub mod classify;
 pub mod elementwise;
 pub mod embed;
+pub mod join;
 pub mod linear;
 pub mod loss;
 pub mod norm;

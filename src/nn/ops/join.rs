@@ -1,0 +1,265 @@
+//! Residual add (shaders/nn/add.wgsl) and concatenation / split along features
+//! (shaders/nn/columns.wgsl), each with its tangent and backward. Shapes: add's y, a, b [B, F];
+//! concat joins a [B, F1] and b [B, F2] into y [B, F1 + F2], split takes them apart.
+//! All three are linear, so a tangent is the same op applied to the tangents, and the backward
+//! is the transpose: add's is dy copied into both inputs, concat's is split and split's is
+//! concat. Backwards accumulate (`+=`) like every other gradient in the engine, so several
+//! consumers of one tensor may add into its gradient. CPU reference:
+//! nn::ref_cpu::{add, add_backward, concat, split, columns}.
+
+use crate::gpu::grid_2d;
+use crate::nn::{Nn, NnError, Program, Tensor, expect_shape};
+
+/// Invocations per workgroup of add.wgsl and columns.wgsl.
+pub const WG: usize = 256;
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct AddDims {
+    pub n: u32,
+    pub pad0: u32,
+    pub pad1: u32,
+    pub pad2: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct ColumnDims {
+    pub rows: u32,
+    pub width: u32,
+    pub src_cols: u32,
+    pub src_off: u32,
+    pub dst_cols: u32,
+    pub dst_off: u32,
+    pub accumulate: u32,
+    pub pad0: u32,
+}
+
+fn groups(n: usize) -> (u32, u32, u32) {
+    grid_2d(n.div_ceil(WG) as u32)
+}
+
+/// y = a + b with one dispatch; no shape checks (callers check).
+fn push_add(nn: &Nn, prog: &mut Program, y: &Tensor, a: &Tensor, b: &Tensor) {
+    if y.is_empty() {
+        return;
+    }
+    let u = nn.uniform("add dims", &AddDims { n: y.len() as u32, pad0: 0, pad1: 0, pad2: 0 });
+    let bind = nn.add.bind(&nn.ctx, &[&y.buf, &a.buf, &b.buf, &u]);
+    prog.push(&nn.add, bind, groups(y.len()));
+}
+
+/// y = a + b and, with `t = Some((ta, tb))`, ty = ta + tb.
+pub fn record_add_forward(
+    nn: &Nn,
+    prog: &mut Program,
+    y: &Tensor,
+    ty: &Tensor,
+    a: &Tensor,
+    b: &Tensor,
+    t: Option<(&Tensor, &Tensor)>,
+) -> Result<(), NnError> {
+    let shape = a.shape();
+    expect_shape("add b", shape, b.shape())?;
+    expect_shape("add output", shape, y.shape())?;
+    if let Some((ta, tb)) = t {
+        expect_shape("add a tangent", shape, ta.shape())?;
+        expect_shape("add b tangent", shape, tb.shape())?;
+        expect_shape("add output tangent", shape, ty.shape())?;
+    }
+    push_add(nn, prog, y, a, b);
+    if let Some((ta, tb)) = t {
+        push_add(nn, prog, ty, ta, tb);
+    }
+    Ok(())
+}
+
+/// da += dy and db += dy; `None` skips an input that needs no gradient. `da` and `db` may be the
+/// same tensor (y = x + x): the two accumulates are separate dispatches.
+pub fn record_add_backward(
+    nn: &Nn,
+    prog: &mut Program,
+    da: Option<&Tensor>,
+    db: Option<&Tensor>,
+    dy: &Tensor,
+) -> Result<(), NnError> {
+    let cols = dy.cols;
+    for (what, d) in [("add a gradient", da), ("add b gradient", db)] {
+        if let Some(d) = d {
+            expect_shape(what, dy.shape(), d.shape())?;
+            record_columns(nn, prog, d, 0, dy, 0, cols, true)?;
+        }
+    }
+    Ok(())
+}
+
+/// The column block `src[:, src_off..src_off + width]` copied (or, with `accumulate`, added)
+/// into `dst[:, dst_off..dst_off + width]`.
+#[allow(clippy::too_many_arguments)]
+pub fn record_columns(
+    nn: &Nn,
+    prog: &mut Program,
+    dst: &Tensor,
+    dst_off: usize,
+    src: &Tensor,
+    src_off: usize,
+    width: usize,
+    accumulate: bool,
+) -> Result<(), NnError> {
+    if src.rows != dst.rows {
+        return Err(NnError::Shape {
+            what: "column block target".to_owned(),
+            expected: format!("{} rows", src.rows),
+            got: format!("{} rows", dst.rows),
+        });
+    }
+    for (what, off, cols) in [("column block source", src_off, src.cols), ("column block target", dst_off, dst.cols)] {
+        if off + width > cols {
+            return Err(NnError::Shape {
+                what: what.to_owned(),
+                expected: format!("columns {off}..{} within the matrix", off + width),
+                got: format!("{cols} columns"),
+            });
+        }
+    }
+    if width == 0 || src.rows == 0 {
+        return Ok(());
+    }
+    let dims = ColumnDims {
+        rows: src.rows as u32,
+        width: width as u32,
+        src_cols: src.cols as u32,
+        src_off: src_off as u32,
+        dst_cols: dst.cols as u32,
+        dst_off: dst_off as u32,
+        accumulate: accumulate as u32,
+        pad0: 0,
+    };
+    let u = nn.uniform("column dims", &dims);
+    let bind = nn.columns.bind(&nn.ctx, &[&dst.buf, &src.buf, &u]);
+    prog.push(&nn.columns, bind, groups(src.rows * width));
+    Ok(())
+}
+
+/// Checks that `wide` is [B, F1 + F2] for parts `a` [B, F1] and `b` [B, F2].
+fn expect_join(what: &str, wide: &Tensor, a: &Tensor, b: &Tensor) -> Result<(), NnError> {
+    expect_shape(&format!("{what} second part rows"), (a.rows, b.cols), b.shape())?;
+    expect_shape(&format!("{what} wide matrix"), (a.rows, a.cols + b.cols), wide.shape())
+}
+
+/// wide = [a | b] (or wide += [a | b]).
+fn join(nn: &Nn, prog: &mut Program, wide: &Tensor, a: &Tensor, b: &Tensor, acc: bool) -> Result<(), NnError> {
+    record_columns(nn, prog, wide, 0, a, 0, a.cols, acc)?;
+    record_columns(nn, prog, wide, a.cols, b, 0, b.cols, acc)
+}
+
+/// [a | b] = wide (or a += wide[:, ..F1], b += wide[:, F1..]).
+fn part(
+    nn: &Nn,
+    prog: &mut Program,
+    a: Option<&Tensor>,
+    b: Option<&Tensor>,
+    wide: &Tensor,
+    acc: bool,
+    f1: usize,
+) -> Result<(), NnError> {
+    if let Some(a) = a {
+        record_columns(nn, prog, a, 0, wide, 0, f1, acc)?;
+    }
+    if let Some(b) = b {
+        record_columns(nn, prog, b, 0, wide, f1, wide.cols - f1, acc)?;
+    }
+    Ok(())
+}
+
+/// y = [a | b] along features and, with `t = Some((ta, tb))`, ty = [ta | tb].
+pub fn record_concat_forward(
+    nn: &Nn,
+    prog: &mut Program,
+    y: &Tensor,
+    ty: &Tensor,
+    a: &Tensor,
+    b: &Tensor,
+    t: Option<(&Tensor, &Tensor)>,
+) -> Result<(), NnError> {
+    expect_join("concat", y, a, b)?;
+    if let Some((ta, tb)) = t {
+        expect_shape("concat a tangent", a.shape(), ta.shape())?;
+        expect_shape("concat b tangent", b.shape(), tb.shape())?;
+        expect_shape("concat output tangent", y.shape(), ty.shape())?;
+    }
+    join(nn, prog, y, a, b, false)?;
+    if let Some((ta, tb)) = t {
+        join(nn, prog, ty, ta, tb, false)?;
+    }
+    Ok(())
+}
+
+/// The backward of concat is a split: da += dy[:, ..F1], db += dy[:, F1..]. `f1` is a's width;
+/// `None` skips an input that needs no gradient.
+pub fn record_concat_backward(
+    nn: &Nn,
+    prog: &mut Program,
+    da: Option<&Tensor>,
+    db: Option<&Tensor>,
+    dy: &Tensor,
+    f1: usize,
+) -> Result<(), NnError> {
+    check_parts("concat", da, db, dy, f1)?;
+    part(nn, prog, da, db, dy, true, f1)
+}
+
+/// [a | b] = x along features (F1 = a's width) and, with `tx`, [ta | tb] = tx.
+#[allow(clippy::too_many_arguments)]
+pub fn record_split_forward(
+    nn: &Nn,
+    prog: &mut Program,
+    a: &Tensor,
+    b: &Tensor,
+    ta: &Tensor,
+    tb: &Tensor,
+    x: &Tensor,
+    tx: Option<&Tensor>,
+) -> Result<(), NnError> {
+    expect_join("split", x, a, b)?;
+    if let Some(tx) = tx {
+        expect_shape("split input tangent", x.shape(), tx.shape())?;
+        expect_shape("split a tangent", a.shape(), ta.shape())?;
+        expect_shape("split b tangent", b.shape(), tb.shape())?;
+    }
+    part(nn, prog, Some(a), Some(b), x, false, a.cols)?;
+    if let Some(tx) = tx {
+        part(nn, prog, Some(ta), Some(tb), tx, false, a.cols)?;
+    }
+    Ok(())
+}
+
+/// The backward of split is a concat: dx += [da | db].
+pub fn record_split_backward(
+    nn: &Nn,
+    prog: &mut Program,
+    dx: &Tensor,
+    da: &Tensor,
+    db: &Tensor,
+) -> Result<(), NnError> {
+    expect_join("split backward", dx, da, db)?;
+    join(nn, prog, dx, da, db, true)
+}
+
+/// Checks the optional parts of a wide gradient `dy` split at `f1`.
+fn check_parts(what: &str, da: Option<&Tensor>, db: Option<&Tensor>, dy: &Tensor, f1: usize) -> Result<(), NnError> {
+    if f1 > dy.cols {
+        return Err(NnError::Shape {
+            what: format!("{what} split point"),
+            expected: format!("at most {} columns", dy.cols),
+            got: format!("{f1}"),
+        });
+    }
+    if let Some(da) = da {
+        expect_shape(&format!("{what} a gradient"), (dy.rows, f1), da.shape())?;
+    }
+    if let Some(db) = db {
+        expect_shape(&format!("{what} b gradient"), (dy.rows, dy.cols - f1), db.shape())?;
+    }
+    Ok(())
+}
