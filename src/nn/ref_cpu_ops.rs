@@ -260,6 +260,9 @@ pub fn concat(a: &[f64], b: &[f64], f1: usize, f2: usize) -> Vec<f64> {
 /// `concat(da, db)`.
 pub fn split(x: &[f64], f1: usize, f2: usize) -> (Vec<f64>, Vec<f64>) {
     let (mut a, mut b) = (Vec::new(), Vec::new());
+    if f1 + f2 == 0 {
+        return (a, b);
+    }
     for row in x.chunks(f1 + f2) {
         a.extend_from_slice(&row[..f1]);
         b.extend_from_slice(&row[f1..]);
