@@ -1,6 +1,6 @@
 // Row-scaled add: out[r, j] = a[r, j] + alpha s[r] b[r, j].
 // Shapes: out, a, b [rows, cols]; s [rows]. Entry point: main. Used for the stop-gradient
-// MeanFlow target u = v - (t - r) du/dt, and as a residual add (s = 1). CPU reference:
+// MeanFlow target u = v - (t - r) du/dt (a plain residual add is add.wgsl). CPU reference:
 // nn::ref_cpu::scaled_add.
 
 struct ScaledAddDims {

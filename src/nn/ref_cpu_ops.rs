@@ -234,7 +234,7 @@ pub fn columns(
     width: usize,
     accumulate: bool,
 ) {
-    let rows = if src_cols == 0 { 0 } else { src.len() / src_cols };
+    let rows = src.len().checked_div(src_cols).unwrap_or(0);
     for r in 0..rows {
         for j in 0..width {
             let v = src[r * src_cols + src_off + j];
@@ -247,7 +247,7 @@ pub fn columns(
 /// y = [a | b] along features: a [B, f1], b [B, f2], y [B, f1 + f2]. Its tangent is
 /// `concat(ta, tb)` and its backward `split(dy)`.
 pub fn concat(a: &[f64], b: &[f64], f1: usize, f2: usize) -> Vec<f64> {
-    let rows = if f1 > 0 { a.len() / f1 } else { b.len() / f2.max(1) };
+    let rows = a.len().checked_div(f1).or(b.len().checked_div(f2)).unwrap_or(0);
     let mut y = vec![0.0; rows * (f1 + f2)];
     for r in 0..rows {
         y[r * (f1 + f2)..r * (f1 + f2) + f1].copy_from_slice(&a[r * f1..(r + 1) * f1]);
