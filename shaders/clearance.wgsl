@@ -196,8 +196,8 @@ fn clearance_of(k: u32, step: u32, x: f32, y: f32, heading: f32) -> f32 {
     }
 
     var d = cap;
-    // Boundary segments in the cells that the search disc (footprint radius + cap) touches.
-    let reach = params.radius + cap;
+    // Boundary segments in the cells that the footprint's bounding box grown by cap touches.
+    let reach = abs(cs.x) * h + abs(cs.y) * h.yx + cap;
     let lo = max(vec2<i32>(floor((c - reach - scene.origin) / scene.cell_size)), vec2<i32>(0));
     let hi = min(vec2<i32>(floor((c + reach - scene.origin) / scene.cell_size)), vec2<i32>(i32(scene.nx) - 1, i32(scene.ny) - 1));
     for (var cy = lo.y; cy <= hi.y; cy++) {
