@@ -205,12 +205,12 @@ fn clearance_of(k: u32, step: u32, x: f32, y: f32, heading: f32) -> f32 {
             let cell = cells[scene.cell_base + u32(cy) * scene.nx + u32(cx)];
             for (var i = 0u; i < cell.y; i++) {
                 let s = cell_segments[cell.x + i];
-                // In the footprint's frame, a segment whose bounding box lies outside the
-                // footprint grown by d cannot be nearer than d.
+                // In the footprint's frame, a segment whose bounding box is d or farther from
+                // the footprint cannot be nearer than d.
                 let a = to_local(s.xy, c, cs);
                 let b = to_local(s.zw, c, cs);
-                let r = h + d;
-                if (any(min(a, b) > r) || any(max(a, b) < -r)) {
+                let gap = max(max(min(a, b) - h, -h - max(a, b)), vec2<f32>(0.0));
+                if (dot(gap, gap) >= d * d) {
                     continue;
                 }
                 d = min(d, distance_aabb_segment(a, b, h));
@@ -224,7 +224,10 @@ fn clearance_of(k: u32, step: u32, x: f32, y: f32, heading: f32) -> f32 {
     let range = step_boxes[k * LABEL_STEPS + step];
     for (var i = 0u; i < range.y; i++) {
         let b = boxes[range.x + i];
-        if (length(b.pose.xy - c) - params.radius - b.size.z >= d) {
+        // Bounding circles d or more apart: the boxes are too.
+        let apart = b.pose.xy - c;
+        let reach_b = params.radius + b.size.z + d;
+        if (dot(apart, apart) >= reach_b * reach_b) {
             continue;
         }
         d = min(d, distance_obb_obb(c, cs, h, b.pose.xy, b.pose.zw, b.size.xy));
