@@ -68,6 +68,28 @@ fn distance_point_segment(p: Point, a: Point, b: Point) -> f64 {
     (p[0] - a[0] - t * abx).hypot(p[1] - a[1] - t * aby)
 }
 
+/// The part of segment a-b inside the box [lo, hi] (Liang-Barsky), if any.
+fn clip_segment(a: Point, b: Point, lo: Point, hi: Point) -> Option<(Point, Point)> {
+    let d = [b[0] - a[0], b[1] - a[1]];
+    let (mut t0, mut t1) = (0.0f64, 1.0f64);
+    for k in 0..2 {
+        if d[k] == 0.0 {
+            if a[k] < lo[k] || a[k] > hi[k] {
+                return None;
+            }
+        } else {
+            let (ta, tb) = ((lo[k] - a[k]) / d[k], (hi[k] - a[k]) / d[k]);
+            t0 = t0.max(ta.min(tb));
+            t1 = t1.min(ta.max(tb));
+            if t0 > t1 {
+                return None;
+            }
+        }
+    }
+    let at = |t: f64| if t == 0.0 { a } else if t == 1.0 { b } else { [a[0] + t * d[0], a[1] + t * d[1]] };
+    Some((at(t0), at(t1)))
+}
+
 impl PackedScenes {
     pub fn len(&self) -> usize {
         self.scenes.len()
@@ -110,18 +132,24 @@ impl PackedScenes {
         let nx = ((hi[0] - origin[0]) / cell).floor() as usize + 1;
         let ny = ((hi[1] - origin[1]) / cell).floor() as usize + 1;
         let segs: Vec<(Point, Point)> = geom.region.segments().collect();
-        // Bin each segment into every cell its (slightly grown) bounding box overlaps.
-        let mut bins: Vec<Vec<u32>> = vec![Vec::new(); nx * ny];
+        // Each cell holds the pieces of the segments that cross it (clipped to the cell grown by
+        // `grow`): the kernel's bounding-box reject is then tight for long straight edges, and
+        // the pieces a query visits cover every boundary point within its reach.
+        let mut bins: Vec<Vec<(Point, Point)>> = vec![Vec::new(); nx * ny];
         let grow = 1e-3 * cell;
         let to_cell = |v: f64, o: f64, n: usize| (((v - o) / cell).floor().max(0.0) as usize).min(n - 1);
-        for (i, (a, b)) in segs.iter().enumerate() {
+        for (a, b) in &segs {
             let (x0, x1) =
                 (to_cell(a[0].min(b[0]) - grow, origin[0], nx), to_cell(a[0].max(b[0]) + grow, origin[0], nx));
             let (y0, y1) =
                 (to_cell(a[1].min(b[1]) - grow, origin[1], ny), to_cell(a[1].max(b[1]) + grow, origin[1], ny));
             for cy in y0..=y1 {
                 for cx in x0..=x1 {
-                    bins[cy * nx + cx].push(i as u32);
+                    let lo = [origin[0] + cell * cx as f64 - grow, origin[1] + cell * cy as f64 - grow];
+                    let hi = [lo[0] + cell + 2.0 * grow, lo[1] + cell + 2.0 * grow];
+                    if let Some(piece) = clip_segment(*a, *b, lo, hi) {
+                        bins[cy * nx + cx].push(piece);
+                    }
                 }
             }
         }
@@ -133,13 +161,7 @@ impl PackedScenes {
                 let bin = &bins[cy * nx + cx];
                 let candidate = |off: &[f64; 2]| {
                     let p = [origin[0] + cell * (cx as f64 + off[0]), origin[1] + cell * (cy as f64 + off[1])];
-                    let d = bin
-                        .iter()
-                        .map(|&s| {
-                            let (a, b) = segs[s as usize];
-                            distance_point_segment(p, a, b)
-                        })
-                        .fold(f64::INFINITY, f64::min);
+                    let d = bin.iter().map(|&(a, b)| distance_point_segment(p, a, b)).fold(f64::INFINITY, f64::min);
                     (p, d)
                 };
                 let (choice, (p, _)) = REF_OFFSETS
@@ -163,10 +185,7 @@ impl PackedScenes {
         let cell_base = self.cells.len() as u32;
         for (i, bin) in bins.iter().enumerate() {
             self.cells.push([self.cell_segments.len() as u32, bin.len() as u32, refs[i].0 << 1 | inside[i] as u32, 0]);
-            self.cell_segments.extend(bin.iter().map(|&s| {
-                let (a, b) = segs[s as usize];
-                [a[0] as f32, a[1] as f32, b[0] as f32, b[1] as f32]
-            }));
+            self.cell_segments.extend(bin.iter().map(|(a, b)| [a[0] as f32, a[1] as f32, b[0] as f32, b[1] as f32]));
         }
         SceneHeader {
             origin: [origin[0] as f32, origin[1] as f32],
