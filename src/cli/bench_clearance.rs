@@ -70,12 +70,13 @@ pub fn run(args: &Args) -> CliResult {
     let kernel = ClearanceKernel::new(&ctx);
 
     let geoms: Vec<SceneGeometry> = samples.iter().map(SceneGeometry::new).collect();
-    // Warm-up: pipeline compilation and first-use allocation are not what is measured.
+    // Warm-up: pipeline compilation and first-use allocation are not what is measured (the
+    // kernel keeps its buffers, as it does from batch to batch in `label` and `render`).
     let mut packed = PackedScenes::default();
     for g in &geoms {
         packed.push(g);
     }
-    kernel.clearances(&ctx, &packed, &queries[..queries.len().min(4096)], CLEARANCE_CAP)?;
+    kernel.clearances(&ctx, &packed, &queries, CLEARANCE_CAP)?;
 
     let cpu0 = super::bench::process_cpu_seconds();
     let t = Instant::now();

@@ -5,7 +5,7 @@ use bytemuck::{Pod, Zeroable};
 
 use super::Query;
 use super::grid::PackedScenes;
-use crate::gpu::{Binding, GpuContext, GpuError, Kernel, grid_2d, shaders};
+use crate::gpu::{Binding, GpuContext, GpuError, Kernel, Reusable, grid_2d, read_back, shaders};
 use crate::scene::model::ego;
 
 /// Threads per workgroup; `WG` in the shader.
@@ -74,6 +74,7 @@ pub struct Window {
 pub struct ClearanceKernel {
     queries: Kernel,
     field: Kernel,
+    buffers: Buffers,
 }
 
 const BINDINGS: [Binding; 9] = [
@@ -91,35 +92,52 @@ const BINDINGS: [Binding; 9] = [
 /// Binding index of the clearance output.
 const OUTPUT: usize = 7;
 
-struct Uploaded {
-    buffers: Vec<wgpu::Buffer>,
+/// The kernel's buffers, reused from call to call.
+struct Buffers {
+    slots: [Reusable; 9],
+    staging: Reusable,
 }
 
-impl Uploaded {
-    fn new(
+impl Buffers {
+    fn new() -> Self {
+        let storage = Reusable::storage;
+        Self {
+            slots: [
+                Reusable::new("params", wgpu::BufferUsages::UNIFORM),
+                storage("scenes"),
+                storage("step_boxes"),
+                storage("boxes"),
+                storage("cells"),
+                storage("cell_segments"),
+                storage("queries"),
+                Reusable::new("clearance", wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC),
+                storage("pixel_headings"),
+            ],
+            staging: Reusable::new("clearance readback", wgpu::BufferUsages::MAP_READ),
+        }
+    }
+
+    fn upload(
+        &self,
         ctx: &GpuContext,
         packed: &PackedScenes,
         params: &Params,
         queries: &[GpuQuery],
         headings: &[f32],
         out_len: usize,
-    ) -> Self {
-        let buffers = vec![
-            ctx.uniform_buffer("params", params),
-            ctx.storage_buffer("scenes", &packed.scenes, false),
-            ctx.storage_buffer("step_boxes", &packed.step_boxes, false),
-            ctx.storage_buffer("boxes", &packed.boxes, false),
-            ctx.storage_buffer("cells", &packed.cells, false),
-            ctx.storage_buffer("cell_segments", &packed.cell_segments, false),
-            ctx.storage_buffer("queries", queries, false),
-            ctx.output_buffer::<f32>("clearance", out_len),
-            ctx.storage_buffer("pixel_headings", headings, false),
-        ];
-        Self { buffers }
-    }
-
-    fn refs(&self) -> Vec<&wgpu::Buffer> {
-        self.buffers.iter().collect()
+    ) -> Vec<wgpu::Buffer> {
+        let s = &self.slots;
+        vec![
+            s[0].upload(ctx, std::slice::from_ref(params)),
+            s[1].upload(ctx, &packed.scenes),
+            s[2].upload(ctx, &packed.step_boxes),
+            s[3].upload(ctx, &packed.boxes),
+            s[4].upload(ctx, &packed.cells),
+            s[5].upload(ctx, &packed.cell_segments),
+            s[6].upload(ctx, queries),
+            s[7].get(ctx, (out_len * size_of::<f32>()) as u64),
+            s[8].upload(ctx, headings),
+        ]
     }
 }
 
@@ -128,15 +146,23 @@ impl ClearanceKernel {
         Self {
             queries: Kernel::new(ctx, "clearance", shaders::CLEARANCE, "clearance", &BINDINGS),
             field: Kernel::new(ctx, "field", shaders::CLEARANCE, "field", &BINDINGS),
+            buffers: Buffers::new(),
         }
     }
 
-    fn run(&self, ctx: &GpuContext, kernel: &Kernel, up: &Uploaded, threads: usize) -> Result<Vec<f32>, GpuError> {
-        let bind = kernel.bind(ctx, &up.refs());
+    fn run(
+        &self,
+        ctx: &GpuContext,
+        kernel: &Kernel,
+        bufs: &[wgpu::Buffer],
+        threads: usize,
+    ) -> Result<Vec<f32>, GpuError> {
+        let refs: Vec<&wgpu::Buffer> = bufs.iter().collect();
+        let bind = kernel.bind(ctx, &refs);
         let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(kernel.label) });
         kernel.dispatch(&mut enc, &bind, grid_2d((threads as u32).div_ceil(WG)));
         ctx.queue.submit([enc.finish()]);
-        ctx.read_buffer::<f32>(&up.buffers[OUTPUT], threads)
+        read_back::<f32>(ctx, &bufs[OUTPUT], threads, &self.buffers.staging)
     }
 
     /// Clearance of every query (scene indices into `packed`), saturating at `cap`.
@@ -152,8 +178,8 @@ impl ClearanceKernel {
         }
         let gq: Vec<GpuQuery> = queries.iter().map(GpuQuery::from).collect();
         let params = Params::new(gq.len() as u32, cap);
-        let up = Uploaded::new(ctx, packed, &params, &gq, &[0.0], gq.len());
-        self.run(ctx, &self.queries, &up, gq.len())
+        let bufs = self.buffers.upload(ctx, packed, &params, &gq, &[0.0], gq.len());
+        self.run(ctx, &self.queries, &bufs, gq.len())
     }
 
     /// Clearance fields: for each (scene, step) of `images`, `resolution`² pixels in row-major
@@ -183,7 +209,7 @@ impl ClearanceKernel {
         params.window_y0 = window.y0;
         params.pixel_size = window.pixel_size;
         params.lane_heading = headings.is_some() as u32;
-        let up = Uploaded::new(ctx, packed, &params, &gq, headings.unwrap_or(&[0.0]), threads);
-        self.run(ctx, &self.field, &up, threads)
+        let bufs = self.buffers.upload(ctx, packed, &params, &gq, headings.unwrap_or(&[0.0]), threads);
+        self.run(ctx, &self.field, &bufs, threads)
     }
 }

@@ -86,7 +86,15 @@ fn clip_segment(a: Point, b: Point, lo: Point, hi: Point) -> Option<(Point, Poin
             }
         }
     }
-    let at = |t: f64| if t == 0.0 { a } else if t == 1.0 { b } else { [a[0] + t * d[0], a[1] + t * d[1]] };
+    let at = |t: f64| {
+        if t == 0.0 {
+            a
+        } else if t == 1.0 {
+            b
+        } else {
+            [a[0] + t * d[0], a[1] + t * d[1]]
+        }
+    };
     Some((at(t0), at(t1)))
 }
 

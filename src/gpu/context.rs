@@ -237,11 +237,17 @@ impl GpuContext {
         let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("readback") });
         enc.copy_buffer_to_buffer(src, 0, &staging, 0, size);
         self.queue.submit([enc.finish()]);
-        self.map_and_read(&staging, len)
+        self.map_and_read(&staging, size, len)
     }
 
-    fn map_and_read<T: bytemuck::Pod>(&self, staging: &wgpu::Buffer, len: usize) -> Result<Vec<T>, GpuError> {
-        let slice = staging.slice(..);
+    /// Maps the first `size` bytes of `staging` and copies out `len` elements.
+    pub(crate) fn map_and_read<T: bytemuck::Pod>(
+        &self,
+        staging: &wgpu::Buffer,
+        size: u64,
+        len: usize,
+    ) -> Result<Vec<T>, GpuError> {
+        let slice = staging.slice(..size);
         let (tx, rx) = std::sync::mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
