@@ -53,12 +53,6 @@ struct SceneHeader {
     _pad: u32,
 };
 
-struct Box {
-    // centre x, centre y, cos heading, sin heading
-    pose: vec4<f32>,
-    // half length, half width, bounding radius, unused
-    size: vec4<f32>,
-};
 
 struct Query {
     x: f32,
@@ -71,7 +65,7 @@ struct Query {
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> scenes: array<SceneHeader>;
 @group(0) @binding(2) var<storage, read> step_boxes: array<vec2<u32>>;
-@group(0) @binding(3) var<storage, read> boxes: array<Box>;
+@group(0) @binding(3) var<storage, read> boxes: array<vec4<f32>>;
 @group(0) @binding(4) var<storage, read> cells: array<vec4<u32>>;
 // Boundary segments (ax, ay, bx, by) of every cell, cell by cell: a segment spanning several
 // cells is stored in each, which saves an indirection per segment visited.
@@ -223,14 +217,17 @@ fn clearance_of(k: u32, step: u32, x: f32, y: f32, heading: f32) -> f32 {
 
     let range = step_boxes[k * LABEL_STEPS + step];
     for (var i = 0u; i < range.y; i++) {
-        let b = boxes[range.x + i];
+        // Each box is two vec4s: (centre x, centre y, bounding radius, 0) and
+        // (cos heading, sin heading, half length, half width).
+        let disc = boxes[2u * (range.x + i)];
         // Bounding circles d or more apart: the boxes are too.
-        let apart = b.pose.xy - c;
-        let reach_b = params.radius + b.size.z + d;
+        let apart = disc.xy - c;
+        let reach_b = params.radius + disc.z + d;
         if (dot(apart, apart) >= reach_b * reach_b) {
             continue;
         }
-        d = min(d, distance_obb_obb(c, cs, h, b.pose.xy, b.pose.zw, b.size.xy));
+        let frame = boxes[2u * (range.x + i) + 1u];
+        d = min(d, distance_obb_obb(c, cs, h, disc.xy, frame.xy, frame.zw));
     }
     return max(d, 0.0);
 }

@@ -43,10 +43,10 @@ pub struct SceneHeader {
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, Pod, Zeroable, PartialEq)]
 pub struct GpuBox {
-    /// centre x, centre y, cos heading, sin heading
-    pub pose: [f32; 4],
-    /// half length, half width, bounding radius, 0
-    pub size: [f32; 4],
+    /// centre x, centre y, bounding radius, 0: all the culling test reads
+    pub disc: [f32; 4],
+    /// cos heading, sin heading, half length, half width
+    pub frame: [f32; 4],
 }
 
 /// The flat buffers of a batch of scenes; scene `k` is the k-th `push`.
@@ -119,8 +119,8 @@ impl PackedScenes {
             self.boxes.extend(geom.boxes[step].iter().map(|b| {
                 let (s, c) = b.heading.sin_cos();
                 GpuBox {
-                    pose: [b.cx as f32, b.cy as f32, c as f32, s as f32],
-                    size: [b.half_length as f32, b.half_width as f32, b.radius() as f32, 0.0],
+                    disc: [b.cx as f32, b.cy as f32, b.radius() as f32, 0.0],
+                    frame: [c as f32, s as f32, b.half_length as f32, b.half_width as f32],
                 }
             }));
             self.step_boxes.push([start, geom.boxes[step].len() as u32]);
