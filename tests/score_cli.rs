@@ -51,11 +51,11 @@ fn planners_score_every_scene_and_write_rows() {
         assert!(table.contains("PDMS") && table.contains("3 scenes"), "{table}");
         let rows = std::fs::read_to_string(&out).unwrap();
         assert_eq!(rows.lines().count(), 4, "{rows}");
-        assert!(rows.lines().nth(1).unwrap().starts_with("scene-0,"));
+        assert!(rows.lines().nth(1).unwrap().starts_with("0,scene-0,"));
     }
     // Constant velocity runs into the slow leader: scene-1 gets NC 0.
     let cv = std::fs::read_to_string(dir.join("constant-velocity.csv")).unwrap();
-    assert!(cv.lines().nth(2).unwrap().starts_with("scene-1,0,"), "{cv}");
+    assert!(cv.lines().nth(2).unwrap().starts_with("1,scene-1,0,"), "{cv}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -63,15 +63,15 @@ fn planners_score_every_scene_and_write_rows() {
 fn bad_trajectory_files_name_their_line_and_write_nothing() {
     let dir = workdir("bad");
     let set = write_set(&dir);
-    let good: String = (0..3).map(|i| csv_rows(&format!("scene-{i}"), 10.0, None)).collect();
+    let good: String = (0..3).map(|i| csv_rows(&i.to_string(), 10.0, None)).collect();
     let cases = [
-        ("missing", format!("{TRAJECTORY_HEADER}\n{}{}", good, csv_rows("scene-9", 1.0, Some(5))), "line 26"),
+        ("missing", format!("{TRAJECTORY_HEADER}\n{}{}", good, csv_rows("9", 1.0, Some(5))), "missing.csv:26:"),
         (
             "number",
-            format!("{TRAJECTORY_HEADER}\n{}scene-0,1,1e,0,0\n", good.replacen("scene-0,1,5,0,0\n", "", 1)),
-            "line 25",
+            format!("{TRAJECTORY_HEADER}\n{}0,1,1e,0,0\n", good.replacen("0,1,5,0,0\n", "", 1)),
+            "number.csv:25:",
         ),
-        ("unknown", format!("{TRAJECTORY_HEADER}\n{}{}", good, csv_rows("nowhere", 1.0, None)), "line 26"),
+        ("unknown", format!("{TRAJECTORY_HEADER}\n{}{}", good, csv_rows("3", 1.0, None)), "unknown.csv:26:"),
     ];
     for (name, text, line) in cases {
         let t = dir.join(format!("{name}.csv"));

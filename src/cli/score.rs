@@ -1,8 +1,7 @@
 //! `feasibleflow score`: the PDM score (NAVSIM v1) of a planner's plans on a scene set.
 //! Prints the summary table (×100, mean over scenes); `--out` gets one row per scene.
 
-use std::collections::{BTreeMap, HashSet};
-use std::io::BufReader;
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use super::CliResult;
@@ -28,7 +27,8 @@ pub struct Args {
     /// Scene set (MCAP).
     #[arg(long, value_name = "SET.mcap")]
     pub scenes: PathBuf,
-    /// Plans to score: CSV with header `scene,step,x,y,heading`, steps 1..8, ego frame.
+    /// Plans to score: CSV with header `scene,step,x,y,heading` (scene = 0-based index in the
+    /// set, as for `label`), steps 1..8 for every scene, rear-axle poses in the ego frame.
     #[arg(long, value_name = "T.csv", required_unless_present = "planner", conflicts_with = "planner")]
     pub trajectories: Option<PathBuf>,
     /// A built-in planner instead of a CSV.
@@ -46,12 +46,8 @@ pub struct Args {
 const BATCH: usize = 256;
 
 pub fn run(args: &Args) -> CliResult {
-    let plans: Option<(String, BTreeMap<String, CsvPlan>)> = match &args.trajectories {
-        Some(p) => {
-            let name = p.display().to_string();
-            let f = std::fs::File::open(p).map_err(|e| fail!("{name}: {e}"))?;
-            Some((name.clone(), read_trajectories(&name, BufReader::new(f))?))
-        }
+    let plans: Option<(String, BTreeMap<u32, CsvPlan>)> = match &args.trajectories {
+        Some(p) => Some((p.display().to_string(), read_trajectories(p)?)),
         None => None,
     };
     let source = match args.planner {
@@ -65,14 +61,22 @@ pub fn run(args: &Args) -> CliResult {
     let mut tokens: Vec<String> = Vec::new();
     let mut scores: Vec<PlanScore> = Vec::new();
     while reader.peek().is_some() {
+        let first = tokens.len();
         let batch: Vec<_> = reader.by_ref().take(BATCH).collect::<Result<_, _>>()?;
         if let Some((name, plans)) = &plans {
-            if let Some(s) = batch.iter().find(|s| !plans.contains_key(&s.token)) {
-                return Err(fail!("{name}: no plan for scene '{}' of {}", s.token, args.scenes.display()));
+            if let Some(k) = (first..first + batch.len()).find(|k| !plans.contains_key(&(*k as u32))) {
+                return Err(fail!(
+                    "{name}: no plan for scene {k} ('{}') of {}",
+                    batch[k - first].token,
+                    args.scenes.display()
+                ));
             }
         }
+        // Plans are looked up by set index; `score_samples` hands back the sample it scores.
+        let index_of: std::collections::HashMap<&str, u32> =
+            batch.iter().enumerate().map(|(i, s)| (s.token.as_str(), (first + i) as u32)).collect();
         let scored = score_samples(&batch, args.threads, |sample, scene, reference| match (&plans, source) {
-            (Some((_, plans)), _) => plans[&sample.token].plan,
+            (Some((_, plans)), _) => plans[&index_of[sample.token.as_str()]].plan,
             (None, Some(src)) => plan_of(src, sample, scene, reference),
             (None, None) => unreachable!("clap requires --trajectories or --planner"),
         })?;
@@ -82,8 +86,7 @@ pub fn run(args: &Args) -> CliResult {
     }
     pb.finish_and_clear();
     if let Some((name, plans)) = &plans {
-        let known: HashSet<String> = tokens.iter().cloned().collect();
-        check_scenes_known(name, plans, &known)?;
+        check_scenes_known(name, plans, tokens.len())?;
     }
     if scores.is_empty() {
         return Err(fail!("{}: no scenes to score", args.scenes.display()));
@@ -96,7 +99,7 @@ pub fn run(args: &Args) -> CliResult {
     print_summary(&what, &scores);
     if let Some(out) = &args.out {
         let mut f = AtomicFile::create(out)?;
-        write_scores(&mut f, tokens.iter().map(String::as_str).zip(scores.iter()))?;
+        write_scores(&mut f, tokens.iter().enumerate().zip(&scores).map(|((i, t), s)| (i, t.as_str(), s)))?;
         f.commit().map_err(|e| fail!("{}: {e}", out.display()))?;
         eprintln!("wrote {} rows to {}", scores.len(), out.display());
     }

@@ -1,26 +1,21 @@
-//! Plans in, scores out. `t.csv`: header `scene,step,x,y,heading`, one row per plan pose,
-//! steps 1..=8 per scene, ego frame. Every error names the line it was found on.
+//! Plans in, scores out. `t.csv` is the pose table of `util::csv` (header
+//! `scene,step,x,y,heading`, scene = 0-based sample index in the set, as for `label`), with
+//! steps 1..=8 once each per scene. Every error names its file and line.
 //! Scores: one row per scene with every sub-score, CIS, TIS and raw progress.
 
 use std::collections::BTreeMap;
-use std::io::{BufRead, Write};
+use std::io::Write;
+use std::path::Path;
 
 use super::score::PlanScore;
 use crate::scene::model::{PLAN_STEPS, Pose};
+pub use crate::util::csv::{CsvError, POSE_HEADER as TRAJECTORY_HEADER};
+use crate::util::csv::{PoseRow, parse_pose_rows};
 
-pub const TRAJECTORY_HEADER: &str = "scene,step,x,y,heading";
 /// Plan coordinates beyond this many metres from the ego are rejected as malformed: a 4 s plan
 /// cannot reach them, and the tracker's fits are only well conditioned on sane inputs.
 pub const MAX_ABS_COORDINATE: f64 = 1000.0;
-pub const SCORE_HEADER: &str = "scene,nc,dac,ttc,comfort,ep,pdms,cis,tis,progress";
-
-#[derive(Debug, thiserror::Error, PartialEq)]
-#[error("{path}: line {line}: {msg}")]
-pub struct CsvError {
-    pub path: String,
-    pub line: usize,
-    pub msg: String,
-}
+pub const SCORE_HEADER: &str = "scene,token,nc,dac,ttc,comfort,ep,pdms,cis,tis,progress";
 
 /// One scene's plan and the line where its first row is.
 #[derive(Clone, Debug, PartialEq)]
@@ -29,91 +24,64 @@ pub struct CsvPlan {
     pub line: usize,
 }
 
-/// Parses plans keyed by scene token.
-pub fn read_trajectories(path: &str, input: impl BufRead) -> Result<BTreeMap<String, CsvPlan>, CsvError> {
-    let err = |line: usize, msg: String| CsvError { path: path.to_owned(), line, msg };
-    let mut partial: BTreeMap<String, (usize, [Option<Pose>; PLAN_STEPS])> = BTreeMap::new();
-    let mut last_line = 0;
-    for (i, text) in input.lines().enumerate() {
-        let line = i + 1;
-        last_line = line;
-        let text = text.map_err(|e| err(line, e.to_string()))?;
-        let text = text.trim_end_matches('\r');
-        if line == 1 {
-            if text.trim() != TRAJECTORY_HEADER {
-                return Err(err(line, format!("expected header '{TRAJECTORY_HEADER}', found '{text}'")));
-            }
-            continue;
+/// Reads a trajectory table into plans keyed by scene index.
+pub fn read_trajectories(path: &Path) -> Result<BTreeMap<u32, CsvPlan>, CsvError> {
+    let file = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|e| CsvError {
+        file: file.clone(),
+        line: 0,
+        msg: format!("cannot read: {e}"),
+    })?;
+    parse_trajectories(&file, &text)
+}
+
+/// `read_trajectories` on the text of a file named `file`.
+pub fn parse_trajectories(file: &str, text: &str) -> Result<BTreeMap<u32, CsvPlan>, CsvError> {
+    let err = |line: usize, msg: String| CsvError { file: file.to_owned(), line, msg };
+    let rows: Vec<PoseRow> = parse_pose_rows(text, 1..=PLAN_STEPS as u8).map_err(|(line, msg)| err(line, msg))?;
+    let mut partial: BTreeMap<u32, (usize, [Option<Pose>; PLAN_STEPS])> = BTreeMap::new();
+    for r in &rows {
+        if r.x.abs().max(r.y.abs()) > MAX_ABS_COORDINATE {
+            return Err(err(r.line, format!("({}, {}) is more than {MAX_ABS_COORDINATE} m from the ego", r.x, r.y)));
         }
-        if text.trim().is_empty() {
-            continue;
+        let entry = partial.entry(r.scene).or_insert((r.line, [None; PLAN_STEPS]));
+        if entry.1[r.step as usize - 1].replace(Pose::new(r.x, r.y, r.heading)).is_some() {
+            return Err(err(r.line, format!("scene {} has step {} twice", r.scene, r.step)));
         }
-        let fields: Vec<&str> = text.split(',').map(str::trim).collect();
-        if fields.len() != 5 {
-            return Err(err(line, format!("expected 5 fields, found {}", fields.len())));
-        }
-        let step: usize =
-            fields[1].parse().map_err(|_| err(line, format!("step '{}' is not an integer", fields[1])))?;
-        if !(1..=PLAN_STEPS).contains(&step) {
-            return Err(err(line, format!("step {step} is outside 1..={PLAN_STEPS}")));
-        }
-        let num = |k: usize, name: &str| -> Result<f64, CsvError> {
-            let v: f64 = fields[k].parse().map_err(|_| err(line, format!("{name} '{}' is not a number", fields[k])))?;
-            if v.is_finite() { Ok(v) } else { Err(err(line, format!("{name} '{}' is not finite", fields[k]))) }
-        };
-        let (x, y) = (num(2, "x")?, num(3, "y")?);
-        if x.abs().max(y.abs()) > MAX_ABS_COORDINATE {
-            return Err(err(line, format!("({x}, {y}) is more than {MAX_ABS_COORDINATE} m from the ego")));
-        }
-        let pose = Pose::new(x, y, num(4, "heading")?);
-        let entry = partial.entry(fields[0].to_owned()).or_insert((line, [None; PLAN_STEPS]));
-        if entry.1[step - 1].replace(pose).is_some() {
-            return Err(err(line, format!("scene '{}' has step {step} twice", fields[0])));
-        }
-    }
-    if last_line == 0 {
-        return Err(err(1, format!("empty file, expected header '{TRAJECTORY_HEADER}'")));
     }
     partial
         .into_iter()
         .map(|(scene, (line, steps))| {
             if let Some(missing) = steps.iter().position(Option::is_none) {
-                return Err(err(line, format!("scene '{scene}' (first row here) has no step {}", missing + 1)));
+                return Err(err(line, format!("scene {scene} (first row here) has no step {}", missing + 1)));
             }
-            let plan = std::array::from_fn(|i| steps[i].expect("checked above"));
-            Ok((scene, CsvPlan { plan, line }))
+            Ok((scene, CsvPlan { plan: std::array::from_fn(|i| steps[i].expect("checked above")), line }))
         })
         .collect()
 }
 
-/// Fails on the first plan (in line order) whose scene is not in `known`.
-pub fn check_scenes_known(
-    path: &str,
-    plans: &BTreeMap<String, CsvPlan>,
-    known: &std::collections::HashSet<String>,
-) -> Result<(), CsvError> {
-    let mut unknown: Vec<(&String, &CsvPlan)> = plans.iter().filter(|(k, _)| !known.contains(*k)).collect();
-    unknown.sort_by_key(|(_, p)| p.line);
-    match unknown.first() {
+/// Fails on the first plan (in line order) whose scene index is not below `count`.
+pub fn check_scenes_known(file: &str, plans: &BTreeMap<u32, CsvPlan>, count: usize) -> Result<(), CsvError> {
+    match plans.iter().filter(|(k, _)| **k as usize >= count).min_by_key(|(_, p)| p.line) {
         Some((scene, p)) => Err(CsvError {
-            path: path.to_owned(),
+            file: file.to_owned(),
             line: p.line,
-            msg: format!("scene '{scene}' is not in the scene set"),
+            msg: format!("scene {scene} is out of range: the scene set has {count} scenes"),
         }),
         None => Ok(()),
     }
 }
 
-/// Writes the per-scene score rows.
+/// Writes the per-scene score rows: (scene index, token, score).
 pub fn write_scores<'a>(
     out: &mut impl Write,
-    rows: impl IntoIterator<Item = (&'a str, &'a PlanScore)>,
+    rows: impl IntoIterator<Item = (usize, &'a str, &'a PlanScore)>,
 ) -> std::io::Result<()> {
     writeln!(out, "{SCORE_HEADER}")?;
-    for (scene, s) in rows {
+    for (index, token, s) in rows {
         writeln!(
             out,
-            "{scene},{},{},{},{},{:.6},{:.6},{:.4},{:.4},{:.4}",
+            "{index},{token},{},{},{},{},{:.6},{:.6},{:.4},{:.4},{:.4}",
             s.nc, s.dac, s.ttc, s.comfort, s.ep, s.pdms, s.cis, s.tis, s.progress
         )?;
     }
@@ -124,55 +92,55 @@ pub fn write_scores<'a>(
 mod tests {
     use super::*;
 
-    fn rows(scene: &str, skip: Option<usize>) -> String {
+    fn rows(scene: u32, skip: Option<usize>) -> String {
         (1..=PLAN_STEPS).filter(|s| Some(*s) != skip).map(|s| format!("{scene},{s},{}.0,0.0,0.0\n", 5 * s)).collect()
     }
 
-    fn parse(text: &str) -> Result<BTreeMap<String, CsvPlan>, CsvError> {
-        read_trajectories("t.csv", std::io::Cursor::new(text))
+    fn parse(text: &str) -> Result<BTreeMap<u32, CsvPlan>, CsvError> {
+        parse_trajectories("t.csv", text)
     }
 
     #[test]
     fn reads_plans_in_any_row_order() {
         let mut text = format!("{TRAJECTORY_HEADER}\n");
-        let b = rows("b", None);
+        let b = rows(1, None);
         let mut lines: Vec<&str> = b.lines().collect();
         lines.reverse();
         text += &lines.join("\n");
         text += "\n";
-        text += &rows("a", None);
+        text += &rows(0, None);
         let plans = parse(&text).unwrap();
         assert_eq!(plans.len(), 2);
-        assert_eq!(plans["b"].plan[7], Pose::new(40.0, 0.0, 0.0));
-        assert_eq!(plans["a"].line, 10);
+        assert_eq!(plans[&1].plan[7], Pose::new(40.0, 0.0, 0.0));
+        assert_eq!(plans[&0].line, 10);
     }
 
     #[test]
     fn unknown_scene_names_its_first_line() {
-        let text = format!("{TRAJECTORY_HEADER}\n{}{}", rows("a", None), rows("zz", None));
+        let text = format!("{TRAJECTORY_HEADER}\n{}{}", rows(0, None), rows(7, None));
         let plans = parse(&text).unwrap();
-        let known = ["a".to_string()].into_iter().collect();
-        let e = check_scenes_known("t.csv", &plans, &known).unwrap_err();
-        assert_eq!(e.to_string(), "t.csv: line 10: scene 'zz' is not in the scene set");
-        let both = ["a".to_string(), "zz".to_string()].into_iter().collect();
-        assert!(check_scenes_known("t.csv", &plans, &both).is_ok());
+        let e = check_scenes_known("t.csv", &plans, 1).unwrap_err();
+        assert_eq!(e.to_string(), "t.csv:10: scene 7 is out of range: the scene set has 1 scenes");
+        assert!(check_scenes_known("t.csv", &plans, 8).is_ok());
     }
 
     #[test]
     fn missing_step_bad_number_and_bad_header_name_their_line() {
-        let text = format!("{TRAJECTORY_HEADER}\n{}{}", rows("a", None), rows("b", Some(4)));
+        let text = format!("{TRAJECTORY_HEADER}\n{}{}", rows(0, None), rows(1, Some(4)));
         let e = parse(&text).unwrap_err();
         assert_eq!((e.line, e.msg.contains("no step 4")), (10, true), "{e}");
-        let text = format!("{TRAJECTORY_HEADER}\n{}b,1,1.0,zero,0.0\n", rows("a", None));
+        let text = format!("{TRAJECTORY_HEADER}\n{}1,1,1.0,zero,0.0\n", rows(0, None));
         let e = parse(&text).unwrap_err();
         assert_eq!(e.line, 10);
-        assert!(e.to_string().starts_with("t.csv: line 10: y 'zero' is not a number"), "{e}");
-        let e = parse(&format!("{TRAJECTORY_HEADER}\na,1,NaN,0,0\n")).unwrap_err();
+        assert!(e.to_string().starts_with("t.csv:10: y 'zero' is not a number"), "{e}");
+        let e = parse(&format!("{TRAJECTORY_HEADER}\n0,1,NaN,0,0\n")).unwrap_err();
         assert_eq!(e.line, 2);
         assert_eq!(parse("scene,x\n").unwrap_err().line, 1);
-        let e = parse(&format!("{TRAJECTORY_HEADER}\na,1,0,1e300,0\n")).unwrap_err();
+        let e = parse(&format!("{TRAJECTORY_HEADER}\n0,1,0,1e300,0\n")).unwrap_err();
         assert!(e.line == 2 && e.msg.contains("from the ego"), "{e}");
-        let e = parse(&format!("{TRAJECTORY_HEADER}\n{}a,3,1,1,1\n", rows("a", None))).unwrap_err();
+        let e = parse(&format!("{TRAJECTORY_HEADER}\n{}0,3,1,1,1\n", rows(0, None))).unwrap_err();
         assert!(e.line == 10 && e.msg.contains("twice"), "{e}");
+        let e = parse(&format!("{TRAJECTORY_HEADER}\n0,0,1,1,1\n")).unwrap_err();
+        assert!(e.line == 2 && e.msg.contains("step '0'"), "{e}");
     }
 }
