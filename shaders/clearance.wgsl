@@ -6,13 +6,14 @@
 // overlaps one, or when P(q) lies outside the drivable region, and it saturates at
 // `params.cap` (labels never need more). CPU reference: src/feasibility/cpu.rs (parry2d).
 //
-// Culling: each scene's boundary segments are binned in a uniform grid (CSR: `cells` holds
-// start, count, and which reference point the cell uses and whether it is drivable). The inside test casts a
-// segment from the footprint centre to its cell's reference point and flips that point's
-// status once per boundary crossing; only the cell's own segments can cross it. Boxes are
-// culled by bounding circles.
+// Culling: each scene's boundary segments are clipped into the cells of a uniform grid (CSR:
+// `cells` holds start, count, and which reference point the cell uses and whether it is
+// drivable; `cell_segments` the pieces). The inside test casts a segment from the footprint
+// centre to its cell's reference point and flips that point's status once per boundary
+// crossing; only the cell's own pieces can cross it. Boxes are culled by bounding circles.
 //
-// Shapes: scenes[K], step_boxes[K * 9] (start, count), boxes[*], cells[*], cell_segments[*],
+// Shapes: scenes[K], step_boxes[K * 9] (start, count), boxes[2 * boxes] (disc, frame),
+// cells[*], cell_segments[*],
 // queries[Q] -> clearance_out[Q]. Entry points: `clearance`, one thread per query;
 // `field`, one thread per pixel of a batch of field images (queries[i] names image i).
 

@@ -1,5 +1,5 @@
 //! Packs many scenes' geometry into the flat buffers of the clearance kernel
-//! (`shaders/clearance.wgsl`): boundary segments binned in a uniform grid per scene, a drivable
+//! (`shaders/clearance.wgsl`): boundary segments clipped into a uniform grid per scene, a drivable
 //! flag per cell reference point, and the boxes of each label step.
 
 use bytemuck::{Pod, Zeroable};

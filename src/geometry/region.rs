@@ -1,6 +1,7 @@
 //! The drivable region as closed boundary rings: every ring edge is a true boundary, and a
 //! point is drivable when it is inside an odd number of rings (exteriors and holes alike).
 
+use super::intersect::ring_contains;
 use crate::scene::model::{Point, Polygon};
 
 /// Rings shorter than this (after dropping repeated points) or of smaller area are dropped.
@@ -57,18 +58,10 @@ impl Region {
         self.rings.iter().map(Vec::len).sum()
     }
 
-    /// Even-odd inside test over all rings (a point on an edge may go either way).
+    /// Even-odd inside test over all rings (a point on an edge may go either way): inside an
+    /// odd number of rings.
     pub fn contains(&self, p: Point) -> bool {
-        let mut inside = false;
-        for (a, b) in self.segments() {
-            if (a[1] > p[1]) != (b[1] > p[1]) {
-                let x = a[0] + (p[1] - a[1]) / (b[1] - a[1]) * (b[0] - a[0]);
-                if p[0] < x {
-                    inside = !inside;
-                }
-            }
-        }
-        inside
+        self.rings.iter().filter(|r| ring_contains(r, p)).count() % 2 == 1
     }
 
     /// `contains` for many points at once: crossings are found once per distinct y and
