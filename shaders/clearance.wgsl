@@ -6,16 +6,20 @@
 // overlaps one, or when P(q) lies outside the drivable region, and it saturates at
 // `params.cap` (labels never need more). CPU reference: src/feasibility/cpu.rs (parry2d).
 //
-// Culling: each scene's boundary segments are clipped into the cells of a uniform grid (CSR:
-// `cells` holds start, count, and which reference point the cell uses and whether it is
-// drivable; `cell_segments` the pieces). The inside test casts a segment from the footprint
-// centre to its cell's reference point and flips that point's status once per boundary
-// crossing; only the cell's own pieces can cross it. Boxes are culled by bounding circles.
+// Culling is the host's (src/feasibility/grid.rs): each scene has a uniform grid, and each cell
+// lists every boundary segment and, per label step, every box that a footprint centred in the
+// cell can reach. A query reads its centre's cell and computes every listed item: on CPU
+// adapters the lanes of a SIMD group pay for a branch they skip, so a per-item reject costs
+// more than it saves. Distances are compared squared, one square root per query. The inside
+// test casts a segment from the footprint centre to the cell's reference point and flips that
+// point's status once per boundary crossing; only the segments that touch the cell, which the
+// list holds first, can cross it.
 //
-// Shapes: scenes[K], step_boxes[K * 9] (start, count), boxes[2 * boxes] (disc, frame),
-// cells[*], cell_segments[*],
-// queries[Q] -> clearance_out[Q]. Entry points: `clearance`, one thread per query;
-// `field`, one thread per pixel of a batch of field images (queries[i] names image i).
+// Shapes: scenes[K], cells[*] (start, touching, total, box table << 4 | ref << 1 | drivable),
+// entries[*] (segments ax, ay, bx, by), box_tables[*] (10 prefix offsets, then box indices),
+// boxes[2 * boxes] (disc, frame), queries[Q] -> clearance_out[Q]. Entry points: `clearance`,
+// one thread per query; `field`, one thread per pixel of a batch of field images (queries[i]
+// names image i).
 
 const WG: u32 = 64u;
 const LABEL_STEPS: u32 = 9u;
@@ -65,48 +69,47 @@ struct Query {
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> scenes: array<SceneHeader>;
-@group(0) @binding(2) var<storage, read> step_boxes: array<vec2<u32>>;
+@group(0) @binding(2) var<storage, read> box_tables: array<u32>;
 @group(0) @binding(3) var<storage, read> boxes: array<vec4<f32>>;
 @group(0) @binding(4) var<storage, read> cells: array<vec4<u32>>;
-// Boundary segments (ax, ay, bx, by) of every cell, cell by cell: a segment spanning several
-// cells is stored in each, which saves an indirection per segment visited.
-@group(0) @binding(5) var<storage, read> cell_segments: array<vec4<f32>>;
+// Boundary segments (ax, ay, bx, by) of every cell's list, cell by cell: a segment in several
+// lists is stored in each, which saves an indirection per segment.
+@group(0) @binding(5) var<storage, read> entries: array<vec4<f32>>;
 @group(0) @binding(6) var<storage, read> queries: array<Query>;
 @group(0) @binding(7) var<storage, read_write> clearance_out: array<f32>;
 @group(0) @binding(8) var<storage, read> pixel_headings: array<f32>;
 
-// Distance from point p to the axis-aligned box [-h, h] (0 inside).
-fn distance_point_aabb(p: vec2<f32>, h: vec2<f32>) -> f32 {
-    return length(max(abs(p) - h, vec2<f32>(0.0)));
+const BOX_TABLE_HEADER: u32 = 10u;
+
+// Squared distance from point p to the axis-aligned box [-h, h] (0 inside).
+fn dist2_point_aabb(p: vec2<f32>, h: vec2<f32>) -> f32 {
+    let q = max(abs(p) - h, vec2<f32>(0.0));
+    return dot(q, q);
 }
 
-fn distance_point_segment(p: vec2<f32>, a: vec2<f32>, b: vec2<f32>) -> f32 {
+fn dist2_point_segment(p: vec2<f32>, a: vec2<f32>, b: vec2<f32>) -> f32 {
     let ab = b - a;
-    let l2 = dot(ab, ab);
-    var t = 0.0;
-    if (l2 > 0.0) {
-        t = clamp(dot(p - a, ab) / l2, 0.0, 1.0);
-    }
-    return length(p - (a + t * ab));
+    // A zero-length segment gives t = 0 (0 / tiny), its end point.
+    let t = clamp(dot(p - a, ab) / max(dot(ab, ab), 1e-30), 0.0, 1.0);
+    let v = p - (a + t * ab);
+    return dot(v, v);
 }
 
-// Distance from the solid box [-h, h] to segment a-b, both in the box's frame. They meet
-// unless one of three axes separates them (x, y, the segment's normal). Apart, they are
+// Squared distance from the solid box [-h, h] to segment a-b, both in the box's frame. They
+// meet unless one of three axes separates them (x, y, the segment's normal). Apart, they are
 // nearest at an end point against the box or at the box corner that lies farthest toward the
 // segment's line against the segment.
-fn distance_aabb_segment(a: vec2<f32>, b: vec2<f32>, h: vec2<f32>) -> f32 {
+fn dist2_aabb_segment(a: vec2<f32>, b: vec2<f32>, h: vec2<f32>) -> f32 {
     let m = 0.5 * (a + b);
     let e = 0.5 * (b - a);
     let ae = abs(e);
-    if (abs(m.x) <= h.x + ae.x && abs(m.y) <= h.y + ae.y && abs(m.x * e.y - m.y * e.x) <= h.x * ae.y + h.y * ae.x) {
-        return 0.0;
-    }
+    let meet = abs(m.x) <= h.x + ae.x && abs(m.y) <= h.y + ae.y && abs(m.x * e.y - m.y * e.x) <= h.x * ae.y + h.y * ae.x;
     let n = vec2<f32>(-e.y, e.x);
     // The line lies on the side of the centre that n·m says; the corner extreme that way.
     let toward = select(-1.0, 1.0, dot(n, m) > 0.0);
     let p = toward * select(vec2<f32>(-1.0), vec2<f32>(1.0), n > vec2<f32>(0.0)) * h;
-    let d = min(distance_point_aabb(a, h), distance_point_aabb(b, h));
-    return min(d, distance_point_segment(p, a, b));
+    let d = min(min(dist2_point_aabb(a, h), dist2_point_aabb(b, h)), dist2_point_segment(p, a, b));
+    return select(d, 0.0, meet);
 }
 
 // World point into the frame of a box at `c` with heading (cs.x = cos, cs.y = sin).
@@ -115,10 +118,10 @@ fn to_local(p: vec2<f32>, c: vec2<f32>, cs: vec2<f32>) -> vec2<f32> {
     return vec2<f32>(cs.x * d.x + cs.y * d.y, -cs.y * d.x + cs.x * d.y);
 }
 
-// Distance between two solid oriented boxes (0 on contact or overlap), worked in A's frame:
-// they meet unless one of the four edge normals separates them, and apart they are nearest at a
-// vertex of one of them, so eight point-box distances suffice.
-fn distance_obb_obb(ca: vec2<f32>, csa: vec2<f32>, ha: vec2<f32>, cb: vec2<f32>, csb: vec2<f32>, hb: vec2<f32>) -> f32 {
+// Squared distance between two solid oriented boxes (0 on contact or overlap), worked in A's
+// frame: they meet unless one of the four edge normals separates them, and apart they are
+// nearest at a vertex of one of them, so eight point-box distances suffice.
+fn dist2_obb_obb(ca: vec2<f32>, csa: vec2<f32>, ha: vec2<f32>, cb: vec2<f32>, csb: vec2<f32>, hb: vec2<f32>) -> f32 {
     // B's centre and axes in A's frame.
     let t = to_local(cb, ca, csa);
     let u = vec2<f32>(csa.x * csb.x + csa.y * csb.y, csa.x * csb.y - csa.y * csb.x);
@@ -127,18 +130,16 @@ fn distance_obb_obb(ca: vec2<f32>, csa: vec2<f32>, ha: vec2<f32>, cb: vec2<f32>,
     let eb = hb.x * abs(u) + hb.y * abs(v);
     let ea = vec2<f32>(dot(ha, abs(u)), dot(ha, abs(v)));
     let tb = vec2<f32>(dot(t, u), dot(t, v));
-    if (all(abs(t) <= ha + eb) && all(abs(tb) <= hb + ea)) {
-        return 0.0;
-    }
+    let meet = all(abs(t) <= ha + eb) && all(abs(tb) <= hb + ea);
     var d = 1e30;
     for (var i = 0u; i < 4u; i++) {
         let sx = select(-1.0, 1.0, i == 0u || i == 3u);
         let sy = select(-1.0, 1.0, i < 2u);
-        d = min(d, distance_point_aabb(t + sx * hb.x * u + sy * hb.y * v, ha));
+        d = min(d, dist2_point_aabb(t + sx * hb.x * u + sy * hb.y * v, ha));
         let p = vec2<f32>(sx * ha.x, sy * ha.y) - t;
-        d = min(d, distance_point_aabb(vec2<f32>(dot(p, u), dot(p, v)), hb));
+        d = min(d, dist2_point_aabb(vec2<f32>(dot(p, u), dot(p, v)), hb));
     }
-    return d;
+    return select(d, 0.0, meet);
 }
 
 fn orient(a: vec2<f32>, b: vec2<f32>, c: vec2<f32>) -> f32 {
@@ -150,12 +151,9 @@ fn orient(a: vec2<f32>, b: vec2<f32>, c: vec2<f32>) -> f32 {
 fn crosses(p: vec2<f32>, r: vec2<f32>, a: vec2<f32>, b: vec2<f32>) -> bool {
     let sa = orient(p, r, a) > 0.0;
     let sb = orient(p, r, b) > 0.0;
-    if (sa == sb) {
-        return false;
-    }
     let op = orient(a, b, p);
     let or = orient(a, b, r);
-    return (op > 0.0) != (or > 0.0);
+    return sa != sb && (op > 0.0) != (or > 0.0);
 }
 
 // Clearance of the footprint with its rear axle at (x, y, heading), scene `k`, label step `step`.
@@ -165,72 +163,50 @@ fn clearance_of(k: u32, step: u32, x: f32, y: f32, heading: f32) -> f32 {
     let cs = vec2<f32>(cos(heading), sin(heading));
     let c = vec2<f32>(x, y) + params.center_offset * cs;
     let h = vec2<f32>(params.half_length, params.half_width);
-
-    // Drivable region: the footprint centre must be inside, found by parity from the cell's
-    // reference point.
     if (scene.has_region == 0u) {
         return 0.0;
     }
+    // Outside the grid is outside the drivable region's bounds.
     let g = (c - scene.origin) / scene.cell_size;
     if (g.x < 0.0 || g.y < 0.0 || g.x >= f32(scene.nx) || g.y >= f32(scene.ny)) {
         return 0.0;
     }
     let gx = u32(g.x);
     let gy = u32(g.y);
-    let home = cells[scene.cell_base + gy * scene.nx + gx];
-    var inside = (home.z & 1u) == 1u;
-    let ref_point = scene.origin + scene.cell_size * (vec2<f32>(f32(gx), f32(gy)) + REF_OFFSETS[home.z >> 1u]);
-    for (var i = 0u; i < home.y; i++) {
-        let s = cell_segments[home.x + i];
+    let cell = cells[scene.cell_base + gy * scene.nx + gx];
+    var inside = (cell.w & 1u) == 1u;
+    let ref_point = scene.origin + scene.cell_size * (vec2<f32>(f32(gx), f32(gy)) + REF_OFFSETS[(cell.w >> 1u) & 7u]);
+
+    var d2 = cap * cap;
+    // Segments touching the cell: distance and the crossing parity.
+    for (var i = cell.x; i < cell.x + cell.y; i++) {
+        let s = entries[i];
         if (crosses(c, ref_point, s.xy, s.zw)) {
             inside = !inside;
         }
+        d2 = min(d2, dist2_aabb_segment(to_local(s.xy, c, cs), to_local(s.zw, c, cs), h));
+    }
+    // The rest of the list: distance only.
+    for (var i = cell.x + cell.y; i < cell.x + cell.z; i++) {
+        let s = entries[i];
+        d2 = min(d2, dist2_aabb_segment(to_local(s.xy, c, cs), to_local(s.zw, c, cs), h));
+    }
+
+    // This step's boxes in reach of the cell.
+    let table = cell.w >> 4u;
+    let first = table + BOX_TABLE_HEADER;
+    for (var j = first + box_tables[table + step]; j < first + box_tables[table + step + 1u]; j++) {
+        // Each box is two vec4s: (centre x, centre y, bounding radius, 0) and
+        // (cos heading, sin heading, half length, half width).
+        let bi = box_tables[j];
+        let disc = boxes[2u * bi];
+        let frame = boxes[2u * bi + 1u];
+        d2 = min(d2, dist2_obb_obb(c, cs, h, disc.xy, frame.xy, frame.zw));
     }
     if (!inside) {
         return 0.0;
     }
-
-    var d = cap;
-    // Boundary segments in the cells that the footprint's bounding box grown by cap touches.
-    let reach = abs(cs.x) * h + abs(cs.y) * h.yx + cap;
-    let lo = max(vec2<i32>(floor((c - reach - scene.origin) / scene.cell_size)), vec2<i32>(0));
-    let hi = min(vec2<i32>(floor((c + reach - scene.origin) / scene.cell_size)), vec2<i32>(i32(scene.nx) - 1, i32(scene.ny) - 1));
-    for (var cy = lo.y; cy <= hi.y; cy++) {
-        for (var cx = lo.x; cx <= hi.x; cx++) {
-            let cell = cells[scene.cell_base + u32(cy) * scene.nx + u32(cx)];
-            for (var i = 0u; i < cell.y; i++) {
-                let s = cell_segments[cell.x + i];
-                // In the footprint's frame, a segment whose bounding box is d or farther from
-                // the footprint cannot be nearer than d.
-                let a = to_local(s.xy, c, cs);
-                let b = to_local(s.zw, c, cs);
-                let gap = max(max(min(a, b) - h, -h - max(a, b)), vec2<f32>(0.0));
-                if (dot(gap, gap) >= d * d) {
-                    continue;
-                }
-                d = min(d, distance_aabb_segment(a, b, h));
-            }
-        }
-    }
-    if (d == 0.0) {
-        return 0.0;
-    }
-
-    let range = step_boxes[k * LABEL_STEPS + step];
-    for (var i = 0u; i < range.y; i++) {
-        // Each box is two vec4s: (centre x, centre y, bounding radius, 0) and
-        // (cos heading, sin heading, half length, half width).
-        let disc = boxes[2u * (range.x + i)];
-        // Bounding circles d or more apart: the boxes are too.
-        let apart = disc.xy - c;
-        let reach_b = params.radius + disc.z + d;
-        if (dot(apart, apart) >= reach_b * reach_b) {
-            continue;
-        }
-        let frame = boxes[2u * (range.x + i) + 1u];
-        d = min(d, distance_obb_obb(c, cs, h, disc.xy, frame.xy, frame.zw));
-    }
-    return max(d, 0.0);
+    return min(sqrt(d2), cap);
 }
 
 fn thread_index(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {

@@ -81,6 +81,46 @@ fn gpu_matches_parry_reference_on_random_scenes() {
     assert!(by_class.iter().all(|&n| n > 100), "class counts {by_class:?}");
 }
 
+/// A square kilometre of drivable area (more cells than a scene may have at the default cell
+/// size, so the grid coarsens) with islands and parked boxes; queries inside, on and beyond it.
+#[test]
+fn a_large_scene_gets_coarser_cells_and_still_matches() {
+    let mut rng = Rng::new(7);
+    let holes: Vec<Vec<Point>> = (0..30)
+        .map(|i| {
+            let (x, y) = (-450.0 + 30.0 * i as f64, rng.range(-400.0, 400.0));
+            let mut h = rect(x, y, x + rng.range(2.0, 20.0), y + rng.range(2.0, 20.0));
+            h.reverse();
+            h
+        })
+        .collect();
+    let agents: Vec<Agent> = (0..40)
+        .map(|i| {
+            let pose = Pose { x: rng.range(-500.0, 500.0), y: rng.range(-500.0, 500.0), heading: rng.range(-3.0, 3.0) };
+            static_agent(i, pose, rng.range(1.0, 6.0), rng.range(0.5, 2.5))
+        })
+        .collect();
+    let s = sample(vec![Polygon { exterior: rect(-520.0, -520.0, 520.0, 520.0), holes }], agents);
+    let mut packed = PackedScenes::default();
+    packed.push(&SceneGeometry::new(&s));
+    assert!(packed.scenes[0].cell_size > 6.0, "cell {}", packed.scenes[0].cell_size);
+    let mut queries: Vec<Query> = (0..5_001)
+        .map(|_| q(0, rng.below(LABEL_STEPS) as u8, rng.range(-530.0, 530.0) as f32, rng.range(-530.0, 530.0) as f32, rng.range(-3.2, 3.2) as f32))
+        .collect();
+    // Next to every box and island, where the lists matter.
+    for a in &s.agents {
+        let p = a.states[0].pose;
+        queries.push(q(0, 4, (p.x + rng.range(-6.0, 6.0)) as f32, (p.y + rng.range(-6.0, 6.0)) as f32, rng.range(-3.2, 3.2) as f32));
+    }
+    let b = run_both(&[s], &queries);
+    let mut positive = 0;
+    for (i, (c, g)) in b.cpu.iter().zip(&b.gpu).enumerate() {
+        assert!((c - g).abs() <= CLEARANCE_TOL, "query {i} {:?}: cpu {c} gpu {g}", queries[i]);
+        positive += (*c > 0.0 && *c < CLEARANCE_CAP) as usize;
+    }
+    assert!(positive > 40, "only {positive} queries between 0 and the cap");
+}
+
 #[test]
 fn zero_agents_measures_distance_to_road_edges() {
     let hw = ego::WIDTH as f32 / 2.0;

@@ -60,6 +60,44 @@ pub fn queries_around_expert(samples: &[Sample], total: usize, seed: u64) -> Vec
         .collect()
 }
 
+/// Packed buffers of a batch stay under this (a quarter of lavapipe's binding limit), so a
+/// large set is measured in a few dispatches rather than refused.
+const BATCH_BYTES: u64 = 32 << 20;
+
+/// Consecutive scenes packed in batches: (index of the batch's first scene, its buffers).
+fn pack_batches(geoms: &[SceneGeometry]) -> Vec<(usize, PackedScenes)> {
+    let mut batches = Vec::new();
+    let (mut first, mut packed) = (0, PackedScenes::default());
+    for (i, g) in geoms.iter().enumerate() {
+        packed.push(g);
+        if packed.buffer_bytes().iter().any(|&(_, b)| b > BATCH_BYTES) {
+            batches.push((first, std::mem::take(&mut packed)));
+            first = i + 1;
+        }
+    }
+    if !packed.is_empty() {
+        batches.push((first, packed));
+    }
+    batches
+}
+
+/// The kernel over each batch in turn; `queries` are grouped by scene, in scene order.
+fn gpu_clearances(
+    ctx: &crate::gpu::GpuContext,
+    kernel: &ClearanceKernel,
+    batches: &[(usize, PackedScenes)],
+    queries: &[Query],
+) -> Result<Vec<f32>, crate::gpu::GpuError> {
+    let mut out = Vec::with_capacity(queries.len());
+    for (first, packed) in batches {
+        let (lo, hi) = (*first as u32, (*first + packed.len()) as u32);
+        let range = queries.partition_point(|q| q.scene < lo)..queries.partition_point(|q| q.scene < hi);
+        let local: Vec<Query> = queries[range].iter().map(|q| Query { scene: q.scene - lo, ..*q }).collect();
+        out.extend(kernel.clearances(ctx, packed, &local, CLEARANCE_CAP)?);
+    }
+    Ok(out)
+}
+
 pub fn run(args: &Args) -> CliResult {
     let samples: Vec<Sample> = SceneReader::open(&args.scenes)?.take(args.num_scenes).collect::<Result<_, _>>()?;
     if samples.is_empty() {
@@ -72,21 +110,14 @@ pub fn run(args: &Args) -> CliResult {
     let geoms: Vec<SceneGeometry> = samples.iter().map(SceneGeometry::new).collect();
     // Warm-up: pipeline compilation and first-use allocation are not what is measured (the
     // kernel keeps its buffers, as it does from batch to batch in `label` and `render`).
-    let mut packed = PackedScenes::default();
-    for g in &geoms {
-        packed.push(g);
-    }
-    kernel.clearances(&ctx, &packed, &queries, CLEARANCE_CAP)?;
+    gpu_clearances(&ctx, &kernel, &pack_batches(&geoms), &queries)?;
 
     let cpu0 = super::bench::process_cpu_seconds();
     let t = Instant::now();
-    let mut packed = PackedScenes::default();
-    for g in &geoms {
-        packed.push(g);
-    }
+    let batches = pack_batches(&geoms);
     let pack_s = t.elapsed().as_secs_f64();
     let t = Instant::now();
-    let gpu = kernel.clearances(&ctx, &packed, &queries, CLEARANCE_CAP)?;
+    let gpu = gpu_clearances(&ctx, &kernel, &batches, &queries)?;
     let kernel_s = t.elapsed().as_secs_f64();
     let gpu_s = pack_s + kernel_s;
     let cpu1 = super::bench::process_cpu_seconds();
@@ -130,6 +161,7 @@ pub fn run(args: &Args) -> CliResult {
         "queries": queries.len(),
         "gpu_seconds": gpu_s,
         "gpu_pack_seconds": pack_s,
+        "gpu_batches": batches.len(),
         "gpu_queries_per_s": gpu_qps,
         "gpu_kernel_queries_per_s": queries.len() as f64 / kernel_s,
         "cpu_queries": n_cpu,

@@ -4,7 +4,7 @@
 use bytemuck::{Pod, Zeroable};
 
 use super::Query;
-use super::grid::PackedScenes;
+use super::grid::{PACKED_CAP, PackedScenes};
 use crate::gpu::{Binding, GpuContext, GpuError, Kernel, Reusable, grid_2d, read_back, shaders};
 use crate::scene::model::ego;
 
@@ -31,6 +31,8 @@ pub struct Params {
 
 impl Params {
     fn new(num_queries: u32, cap: f32) -> Self {
+        // The cells' lists reach only this far (a caller's bug, not bad input).
+        assert!(cap <= PACKED_CAP, "clearance cap {cap} m exceeds the {PACKED_CAP} m the scenes were packed for");
         let (hl, hw) = (ego::LENGTH / 2.0, ego::WIDTH / 2.0);
         Self {
             num_queries,
@@ -105,15 +107,29 @@ impl Buffers {
             slots: [
                 Reusable::new("params", wgpu::BufferUsages::UNIFORM),
                 storage("scenes"),
-                storage("step_boxes"),
+                storage("box_tables"),
                 storage("boxes"),
                 storage("cells"),
-                storage("cell_segments"),
+                storage("entries"),
                 storage("queries"),
                 Reusable::new("clearance", wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC),
                 storage("pixel_headings"),
             ],
             staging: Reusable::new("clearance readback", wgpu::BufferUsages::MAP_READ),
+        }
+    }
+
+    /// Every storage binding within the adapter's limit, or which one is not.
+    fn check(ctx: &GpuContext, packed: &PackedScenes, queries: usize, outputs: usize, headings: usize) -> Result<(), GpuError> {
+        let limit = ctx.limits.max_storage_buffer_binding_size as u64;
+        let per_call = [
+            ("queries", (queries * size_of::<GpuQuery>()) as u64),
+            ("clearance output", (outputs * size_of::<f32>()) as u64),
+            ("pixel headings", (headings * size_of::<f32>()) as u64),
+        ];
+        match packed.buffer_bytes().into_iter().chain(per_call).find(|&(_, bytes)| bytes > limit) {
+            Some((what, bytes)) => Err(GpuError::TooLarge { what, bytes, limit }),
+            None => Ok(()),
         }
     }
 
@@ -130,10 +146,10 @@ impl Buffers {
         vec![
             s[0].upload(ctx, std::slice::from_ref(params)),
             s[1].upload(ctx, &packed.scenes),
-            s[2].upload(ctx, &packed.step_boxes),
+            s[2].upload(ctx, &packed.box_tables),
             s[3].upload(ctx, &packed.boxes),
             s[4].upload(ctx, &packed.cells),
-            s[5].upload(ctx, &packed.cell_segments),
+            s[5].upload(ctx, &packed.entries),
             s[6].upload(ctx, queries),
             s[7].get(ctx, (out_len * size_of::<f32>()) as u64),
             s[8].upload(ctx, headings),
@@ -178,6 +194,7 @@ impl ClearanceKernel {
         }
         let gq: Vec<GpuQuery> = queries.iter().map(GpuQuery::from).collect();
         let params = Params::new(gq.len() as u32, cap);
+        Buffers::check(ctx, packed, gq.len(), gq.len(), 0)?;
         let bufs = self.buffers.upload(ctx, packed, &params, &gq, &[0.0], gq.len());
         self.run(ctx, &self.queries, &bufs, gq.len())
     }
@@ -209,6 +226,7 @@ impl ClearanceKernel {
         params.window_y0 = window.y0;
         params.pixel_size = window.pixel_size;
         params.lane_heading = headings.is_some() as u32;
+        Buffers::check(ctx, packed, gq.len(), threads, headings.map_or(0, <[f32]>::len))?;
         let bufs = self.buffers.upload(ctx, packed, &params, &gq, headings.unwrap_or(&[0.0]), threads);
         self.run(ctx, &self.field, &bufs, threads)
     }

@@ -1,19 +1,33 @@
 //! Packs many scenes' geometry into the flat buffers of the clearance kernel
-//! (`shaders/clearance.wgsl`): boundary segments clipped into a uniform grid per scene, a drivable
-//! flag per cell reference point, and the boxes of each label step.
+//! (`shaders/clearance.wgsl`): per scene a uniform grid whose every cell lists what a footprint
+//! centred in that cell can reach, so a query reads one cell and loops over one short list.
+//!
+//! Why candidate lists rather than "visit the neighbouring cells": on the CPU adapters (Mesa
+//! llvmpipe / lavapipe) the invocations of a workgroup run in SIMD lanes under execution masks,
+//! and a branch a lane does not take still costs that lane its work; only a loop's trip count
+//! saves anything. So the kernel does no per-segment culling at all: the host has already culled
+//! to the segments and boxes that can matter for the cell, and the kernel computes every one.
+//!
+//! Per cell (`cells`, one `vec4<u32>`): the start of its segment list in `entries`, how many of
+//! those touch the cell itself (listed first: the only ones the inside test can cross), how many
+//! lie within reach in all, and a word `box table << 4 | reference point << 1 | drivable`.
+//! Segments are copied into each list they belong to (one load per segment, no indirection).
+//! A cell's box table in `box_tables` holds ten prefix offsets (one list per label step) and
+//! then global box indices; table 0 is empty and shared by every cell with no box in reach.
 
 use bytemuck::{Pod, Zeroable};
 
-use super::SceneGeometry;
+use super::{CLEARANCE_CAP, SceneGeometry};
 use crate::scene::LABEL_STEPS;
-use crate::scene::model::Point;
+use crate::scene::model::{Point, ego};
 
-/// Grid cell edge, metres: with a 4 m cap and the 2.8 m footprint radius a query touches at
-/// most 2 × 2 cells of this size. Measured on lavapipe, 12-16 m cells beat 4-8 m ones: the
-/// per-segment bounding-box reject is cheaper than visiting more cells.
-pub const CELL_SIZE: f64 = 12.0;
-/// Cells per axis at most; larger scenes get larger cells.
-pub const MAX_CELLS_PER_AXIS: f64 = 256.0;
+/// Grid cell edge, metres. A footprint centred in a cell reaches everything within
+/// `REACH` of the cell, so lists shrink with the cell until duplicates dominate: on the
+/// synthetic sets 6 m cells list about 12 segments a query, against 18 for the cells a
+/// footprint's reach box overlaps in a 12 m grid.
+pub const CELL_SIZE: f64 = 6.0;
+/// Cells per scene at most; larger scenes get larger cells.
+pub const MAX_CELLS: f64 = 16384.0;
 /// A reference point closer than this to a boundary segment is not used (f32 parity safety).
 pub const REF_MIN_CLEARANCE: f64 = 0.05;
 /// Same values and order as `REF_OFFSETS` in the shader.
@@ -27,6 +41,17 @@ pub const REF_OFFSETS: [[f64; 2]; 8] = [
     [0.8911, 0.5233],
     [0.1343, 0.4897],
 ];
+/// Entries per box table before its indices: prefix offsets of the nine label steps.
+pub const BOX_TABLE_HEADER: usize = LABEL_STEPS + 1;
+
+/// Largest clearance the lists are built for: the kernel refuses a larger cap.
+pub const PACKED_CAP: f32 = CLEARANCE_CAP;
+
+/// Distance from a footprint centre within which the footprint and `PACKED_CAP` around it lie,
+/// with a millimetre to spare for f32 round-off in the kernel.
+pub fn reach() -> f64 {
+    (ego::LENGTH / 2.0).hypot(ego::WIDTH / 2.0) + PACKED_CAP as f64 + 1e-3
+}
 
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, Pod, Zeroable, PartialEq)]
@@ -43,22 +68,45 @@ pub struct SceneHeader {
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, Pod, Zeroable, PartialEq)]
 pub struct GpuBox {
-    /// centre x, centre y, bounding radius, 0: all the culling test reads
+    /// centre x, centre y, bounding radius, 0
     pub disc: [f32; 4],
     /// cos heading, sin heading, half length, half width
     pub frame: [f32; 4],
 }
 
 /// The flat buffers of a batch of scenes; scene `k` is the k-th `push`.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug)]
 pub struct PackedScenes {
     pub scenes: Vec<SceneHeader>,
-    pub step_boxes: Vec<[u32; 2]>,
     pub boxes: Vec<GpuBox>,
-    /// start, count (into `cell_segments`), (ref offset index << 1 | drivable), 0
+    /// start (into `entries`), touching count, total count, box table << 4 | ref << 1 | drivable
     pub cells: Vec<[u32; 4]>,
-    /// The segments of every cell, cell by cell.
-    pub cell_segments: Vec<[f32; 4]>,
+    /// Segments (ax, ay, bx, by) of every cell's list, cell by cell.
+    pub entries: Vec<[f32; 4]>,
+    /// Box tables: per table `BOX_TABLE_HEADER` prefix offsets, then global box indices.
+    pub box_tables: Vec<u32>,
+    scratch: Scratch,
+}
+
+impl Default for PackedScenes {
+    fn default() -> Self {
+        Self {
+            scenes: Vec::new(),
+            boxes: Vec::new(),
+            cells: Vec::new(),
+            entries: Vec::new(),
+            box_tables: vec![0; BOX_TABLE_HEADER],
+            scratch: Scratch::default(),
+        }
+    }
+}
+
+/// Per-scene working arrays, kept to spare the allocator (a batch packs many scenes).
+#[derive(Clone, Debug, Default)]
+struct Scratch {
+    counts: Vec<[u32; 2]>,
+    fill: Vec<[u32; 2]>,
+    box_counts: Vec<[u32; LABEL_STEPS]>,
 }
 
 fn distance_point_segment(p: Point, a: Point, b: Point) -> f64 {
@@ -68,34 +116,30 @@ fn distance_point_segment(p: Point, a: Point, b: Point) -> f64 {
     (p[0] - a[0] - t * abx).hypot(p[1] - a[1] - t * aby)
 }
 
-/// The part of segment a-b inside the box [lo, hi] (Liang-Barsky), if any.
-fn clip_segment(a: Point, b: Point, lo: Point, hi: Point) -> Option<(Point, Point)> {
-    let d = [b[0] - a[0], b[1] - a[1]];
-    let (mut t0, mut t1) = (0.0f64, 1.0f64);
-    for k in 0..2 {
-        if d[k] == 0.0 {
-            if a[k] < lo[k] || a[k] > hi[k] {
-                return None;
-            }
-        } else {
-            let (ta, tb) = ((lo[k] - a[k]) / d[k], (hi[k] - a[k]) / d[k]);
-            t0 = t0.max(ta.min(tb));
-            t1 = t1.min(ta.max(tb));
-            if t0 > t1 {
-                return None;
-            }
-        }
+/// A scene's grid: where it starts, its cell edge and size.
+#[derive(Clone, Copy)]
+struct Grid {
+    origin: Point,
+    cell: f64,
+    nx: usize,
+    ny: usize,
+}
+
+impl Grid {
+    /// Cells whose rectangles meet [lo, hi] (clamped to the grid; empty when outside it).
+    fn range(&self, lo: Point, hi: Point) -> Option<([usize; 2], [usize; 2])> {
+        let axis = |lo: f64, hi: f64, o: f64, n: usize| {
+            let (a, b) = (((lo - o) / self.cell).floor(), ((hi - o) / self.cell).floor());
+            if b < 0.0 || a >= n as f64 { None } else { Some((a.max(0.0) as usize, (b as usize).min(n - 1))) }
+        };
+        let (x0, x1) = axis(lo[0], hi[0], self.origin[0], self.nx)?;
+        let (y0, y1) = axis(lo[1], hi[1], self.origin[1], self.ny)?;
+        Some(([x0, y0], [x1, y1]))
     }
-    let at = |t: f64| {
-        if t == 0.0 {
-            a
-        } else if t == 1.0 {
-            b
-        } else {
-            [a[0] + t * d[0], a[1] + t * d[1]]
-        }
-    };
-    Some((at(t0), at(t1)))
+
+    fn cell_lo(&self, cx: usize, cy: usize) -> Point {
+        [self.origin[0] + self.cell * cx as f64, self.origin[1] + self.cell * cy as f64]
+    }
 }
 
 impl PackedScenes {
@@ -107,24 +151,26 @@ impl PackedScenes {
         self.scenes.is_empty()
     }
 
+    /// Bytes of each storage buffer the kernel binds, named.
+    pub fn buffer_bytes(&self) -> [(&'static str, u64); 5] {
+        let b = |n: usize, each: usize| (n * each) as u64;
+        [
+            ("scene headers", b(self.scenes.len(), size_of::<SceneHeader>())),
+            ("boxes", b(self.boxes.len(), size_of::<GpuBox>())),
+            ("grid cells", b(self.cells.len(), 16)),
+            ("cell segment lists", b(self.entries.len(), 16)),
+            ("box tables", b(self.box_tables.len(), 4)),
+        ]
+    }
+
     pub fn clear(&mut self) {
-        *self = Self::default();
+        let scratch = std::mem::take(&mut self.scratch);
+        *self = Self { scratch, ..Self::default() };
     }
 
     /// Appends one scene and returns its index in the batch.
     pub fn push(&mut self, geom: &SceneGeometry) -> u32 {
         let index = self.scenes.len() as u32;
-        for step in 0..LABEL_STEPS {
-            let start = self.boxes.len() as u32;
-            self.boxes.extend(geom.boxes[step].iter().map(|b| {
-                let (s, c) = b.heading.sin_cos();
-                GpuBox {
-                    disc: [b.cx as f32, b.cy as f32, b.radius() as f32, 0.0],
-                    frame: [c as f32, s as f32, b.half_length as f32, b.half_width as f32],
-                }
-            }));
-            self.step_boxes.push([start, geom.boxes[step].len() as u32]);
-        }
         let header = match geom.region.bounds() {
             None => SceneHeader::default(),
             Some((lo, hi)) => self.push_grid(geom, lo, hi),
@@ -134,66 +180,155 @@ impl PackedScenes {
     }
 
     fn push_grid(&mut self, geom: &SceneGeometry, lo: Point, hi: Point) -> SceneHeader {
-        let extent = (hi[0] - lo[0]).max(hi[1] - lo[1]);
-        let cell = CELL_SIZE.max(extent / MAX_CELLS_PER_AXIS);
+        let (w, h) = (hi[0] - lo[0], hi[1] - lo[1]);
+        let cell = CELL_SIZE.max(((w + CELL_SIZE) * (h + CELL_SIZE) / MAX_CELLS).sqrt());
         let origin = [lo[0] - 0.01, lo[1] - 0.01];
         let nx = ((hi[0] - origin[0]) / cell).floor() as usize + 1;
         let ny = ((hi[1] - origin[1]) / cell).floor() as usize + 1;
+        let grid = Grid { origin, cell, nx, ny };
+        let n = nx * ny;
+        let reach = reach();
+        // A segment touches a cell when its bounding box meets the cell grown by `touch`: a
+        // superset of the segments that cross the cell, which is all the inside test needs.
+        let touch = 1e-3 * cell;
         let segs: Vec<(Point, Point)> = geom.region.segments().collect();
-        // Each cell holds the pieces of the segments that cross it (clipped to the cell grown by
-        // `grow`): the kernel's bounding-box reject is then tight for long straight edges, and
-        // the pieces a query visits cover every boundary point within its reach.
-        let mut bins: Vec<Vec<(Point, Point)>> = vec![Vec::new(); nx * ny];
-        let grow = 1e-3 * cell;
-        let to_cell = |v: f64, o: f64, n: usize| (((v - o) / cell).floor().max(0.0) as usize).min(n - 1);
-        for (a, b) in &segs {
-            let (x0, x1) =
-                (to_cell(a[0].min(b[0]) - grow, origin[0], nx), to_cell(a[0].max(b[0]) + grow, origin[0], nx));
-            let (y0, y1) =
-                (to_cell(a[1].min(b[1]) - grow, origin[1], ny), to_cell(a[1].max(b[1]) + grow, origin[1], ny));
-            for cy in y0..=y1 {
-                for cx in x0..=x1 {
-                    let lo = [origin[0] + cell * cx as f64 - grow, origin[1] + cell * cy as f64 - grow];
-                    let hi = [lo[0] + cell + 2.0 * grow, lo[1] + cell + 2.0 * grow];
-                    if let Some(piece) = clip_segment(*a, *b, lo, hi) {
-                        bins[cy * nx + cx].push(piece);
+        let bbox = |a: Point, b: Point, g: f64| ([a[0].min(b[0]) - g, a[1].min(b[1]) - g], [a[0].max(b[0]) + g, a[1].max(b[1]) + g]);
+        let touches = |a: Point, b: Point, cx: usize, cy: usize| {
+            let (lo, hi) = bbox(a, b, touch);
+            let c = grid.cell_lo(cx, cy);
+            lo[0] <= c[0] + cell && hi[0] >= c[0] && lo[1] <= c[1] + cell && hi[1] >= c[1]
+        };
+
+        // Two passes over (segment, cell) pairs: count, then fill in place.
+        let Scratch { counts, fill, box_counts } = &mut self.scratch;
+        counts.clear();
+        counts.resize(n, [0, 0]);
+        for &(a, b) in &segs {
+            let (lo, hi) = bbox(a, b, reach);
+            let Some((c0, c1)) = grid.range(lo, hi) else { continue };
+            for cy in c0[1]..=c1[1] {
+                for cx in c0[0]..=c1[0] {
+                    counts[cy * nx + cx][touches(a, b, cx, cy) as usize ^ 1] += 1;
+                }
+            }
+        }
+        let cell_base = self.cells.len() as u32;
+        fill.clear();
+        let mut start = self.entries.len();
+        for c in counts.iter() {
+            // [next touching slot, next reaching slot]
+            fill.push([start as u32, (start + c[0] as usize) as u32]);
+            start += (c[0] + c[1]) as usize;
+        }
+        let entries_base = self.entries.len();
+        self.entries.resize(start, [0.0; 4]);
+        for &(a, b) in &segs {
+            let (lo, hi) = bbox(a, b, reach);
+            let Some((c0, c1)) = grid.range(lo, hi) else { continue };
+            let seg = [a[0] as f32, a[1] as f32, b[0] as f32, b[1] as f32];
+            for cy in c0[1]..=c1[1] {
+                for cx in c0[0]..=c1[0] {
+                    let slot = &mut fill[cy * nx + cx][touches(a, b, cx, cy) as usize ^ 1];
+                    self.entries[*slot as usize] = seg;
+                    *slot += 1;
+                }
+            }
+        }
+
+        // Each cell's reference point: the first offset well clear of the cell's touching
+        // segments, else the clearest one.
+        let mut refs: Vec<u32> = Vec::with_capacity(n);
+        let mut points: Vec<Point> = Vec::with_capacity(n);
+        let mut at = entries_base;
+        for cy in 0..ny {
+            for cx in 0..nx {
+                let c = counts[cy * nx + cx];
+                let touching = &self.entries[at..at + c[0] as usize];
+                at += (c[0] + c[1]) as usize;
+                let base = grid.cell_lo(cx, cy);
+                let point = |off: &[f64; 2]| [base[0] + cell * off[0], base[1] + cell * off[1]];
+                let clear = |off: &[f64; 2]| {
+                    let p = point(off);
+                    touching
+                        .iter()
+                        .map(|s| distance_point_segment(p, [s[0] as f64, s[1] as f64], [s[2] as f64, s[3] as f64]))
+                        .fold(f64::INFINITY, f64::min)
+                };
+                let choice = if touching.is_empty() {
+                    0
+                } else {
+                    REF_OFFSETS.iter().position(|o| clear(o) >= REF_MIN_CLEARANCE).unwrap_or_else(|| {
+                        (0..REF_OFFSETS.len())
+                            .max_by(|&i, &j| clear(&REF_OFFSETS[i]).total_cmp(&clear(&REF_OFFSETS[j])))
+                            .expect("eight candidates")
+                    })
+                };
+                refs.push(choice as u32);
+                points.push(point(&REF_OFFSETS[choice]));
+            }
+        }
+        let inside = geom.region.contains_many(&points);
+
+        // Boxes: each step's list holds the boxes whose bounding disc comes within reach.
+        box_counts.clear();
+        box_counts.resize(n, [0; LABEL_STEPS]);
+        let box_range = |b: &crate::geometry::Obb| {
+            let r = reach + b.radius();
+            grid.range([b.cx - r, b.cy - r], [b.cx + r, b.cy + r])
+        };
+        for (step, boxes) in geom.boxes.iter().enumerate() {
+            for b in boxes {
+                let Some((c0, c1)) = box_range(b) else { continue };
+                for cy in c0[1]..=c1[1] {
+                    for cx in c0[0]..=c1[0] {
+                        box_counts[cy * nx + cx][step] += 1;
                     }
                 }
             }
         }
-        // Each cell's reference point: the first offset well clear of the cell's segments, else
-        // the clearest one.
-        let mut refs: Vec<(u32, Point)> = Vec::with_capacity(nx * ny);
-        for cy in 0..ny {
-            for cx in 0..nx {
-                let bin = &bins[cy * nx + cx];
-                let candidate = |off: &[f64; 2]| {
-                    let p = [origin[0] + cell * (cx as f64 + off[0]), origin[1] + cell * (cy as f64 + off[1])];
-                    let d = bin.iter().map(|&(a, b)| distance_point_segment(p, a, b)).fold(f64::INFINITY, f64::min);
-                    (p, d)
-                };
-                let (choice, (p, _)) = REF_OFFSETS
-                    .iter()
-                    .enumerate()
-                    .map(|(i, off)| (i, candidate(off)))
-                    .find(|(_, (_, d))| *d >= REF_MIN_CLEARANCE)
-                    .unwrap_or_else(|| {
-                        REF_OFFSETS
-                            .iter()
-                            .enumerate()
-                            .map(|(i, off)| (i, candidate(off)))
-                            .max_by(|a, b| a.1.1.total_cmp(&b.1.1))
-                            .expect("eight candidates")
-                    });
-                refs.push((choice as u32, p));
+        // Table offsets per cell (0: the shared empty table), then the indices.
+        let mut tables: Vec<u32> = Vec::with_capacity(n);
+        for bc in box_counts.iter() {
+            if bc.iter().all(|&c| c == 0) {
+                tables.push(0);
+                continue;
+            }
+            tables.push(self.box_tables.len() as u32);
+            let mut sum = 0;
+            self.box_tables.push(0);
+            for c in bc {
+                sum += c;
+                self.box_tables.push(sum);
+            }
+            self.box_tables.resize(self.box_tables.len() + sum as usize, u32::MAX);
+        }
+        for (step, boxes) in geom.boxes.iter().enumerate() {
+            for b in boxes {
+                let global = self.boxes.len() as u32;
+                let (s, c) = b.heading.sin_cos();
+                self.boxes.push(GpuBox {
+                    disc: [b.cx as f32, b.cy as f32, b.radius() as f32, 0.0],
+                    frame: [c as f32, s as f32, b.half_length as f32, b.half_width as f32],
+                });
+                let Some((c0, c1)) = box_range(b) else { continue };
+                for cy in c0[1]..=c1[1] {
+                    for cx in c0[0]..=c1[0] {
+                        let i = cy * nx + cx;
+                        let t = tables[i] as usize;
+                        // Fill each step's list from its end: box_counts counts down to 0.
+                        box_counts[i][step] -= 1;
+                        let slot = t + BOX_TABLE_HEADER + self.box_tables[t + step] as usize + box_counts[i][step] as usize;
+                        self.box_tables[slot] = global;
+                    }
+                }
             }
         }
-        let points: Vec<Point> = refs.iter().map(|r| r.1).collect();
-        let inside = geom.region.contains_many(&points);
-        let cell_base = self.cells.len() as u32;
-        for (i, bin) in bins.iter().enumerate() {
-            self.cells.push([self.cell_segments.len() as u32, bin.len() as u32, refs[i].0 << 1 | inside[i] as u32, 0]);
-            self.cell_segments.extend(bin.iter().map(|(a, b)| [a[0] as f32, a[1] as f32, b[0] as f32, b[1] as f32]));
+
+        for i in 0..n {
+            let c = counts[i];
+            let start = fill[i][0] - c[0];
+            assert!(tables[i] < 1 << 28, "box tables overflow the cell word");
+            self.cells.push([start, c[0], c[0] + c[1], tables[i] << 4 | refs[i] << 1 | inside[i] as u32]);
         }
         SceneHeader {
             origin: [origin[0] as f32, origin[1] as f32],
@@ -204,5 +339,67 @@ impl PackedScenes {
             has_region: 1,
             _pad: 0,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::{Obb, Region};
+    use crate::scene::model::Polygon;
+
+    fn scene(boxes: Vec<Obb>) -> SceneGeometry {
+        let ring = vec![[0.0, -5.0], [100.0, -5.0], [100.0, 5.0], [0.0, 5.0]];
+        let mut all: [Vec<Obb>; LABEL_STEPS] = Default::default();
+        all[3] = boxes;
+        SceneGeometry { region: Region::new(&[Polygon { exterior: ring, holes: vec![] }]), boxes: all }
+    }
+
+    /// Every segment within reach of a cell is in its list, touching ones first; every box is in
+    /// the lists of the cells it can matter to, at its own step only.
+    #[test]
+    fn cell_lists_hold_everything_in_reach() {
+        let b = Obb { cx: 40.0, cy: 0.0, heading: 0.3, half_length: 2.0, half_width: 1.0 };
+        let g = scene(vec![b]);
+        let mut p = PackedScenes::default();
+        p.push(&g);
+        p.push(&g);
+        let h = p.scenes[1];
+        let segs: Vec<(Point, Point)> = g.region.segments().collect();
+        let r = reach();
+        for cy in 0..h.ny as usize {
+            for cx in 0..h.nx as usize {
+                let c = p.cells[h.cell_base as usize + cy * h.nx as usize + cx];
+                let list = &p.entries[c[0] as usize..(c[0] + c[2]) as usize];
+                let lo = [h.origin[0] as f64 + h.cell_size as f64 * cx as f64, h.origin[1] as f64 + h.cell_size as f64 * cy as f64];
+                let centre = [lo[0] + h.cell_size as f64 / 2.0, lo[1] + h.cell_size as f64 / 2.0];
+                let half = h.cell_size as f64 / 2.0;
+                for (a, bb) in &segs {
+                    let s = [a[0] as f32, a[1] as f32, bb[0] as f32, bb[1] as f32];
+                    // Distance from the cell centre less than reach (minus the half-diagonal) must be listed.
+                    if distance_point_segment(centre, *a, *bb) + half * 2f64.sqrt() < r {
+                        assert!(list.contains(&s), "cell ({cx},{cy}) misses {s:?}");
+                    }
+                    let crosses = distance_point_segment(centre, *a, *bb) < half;
+                    if crosses {
+                        assert!(list[..c[1] as usize].contains(&s), "cell ({cx},{cy}) lists {s:?} late");
+                    }
+                }
+                let t = (c[3] >> 4) as usize;
+                let near = ((b.cx - centre[0]).hypot(b.cy - centre[1])) + half * 2f64.sqrt() < r + b.radius();
+                for step in 0..LABEL_STEPS {
+                    let (s, e) = (p.box_tables[t + step] as usize, p.box_tables[t + step + 1] as usize);
+                    let ids = &p.box_tables[t + BOX_TABLE_HEADER + s..t + BOX_TABLE_HEADER + e];
+                    assert!(ids.iter().all(|&i| i == 1), "scene 1's box is global index 1: {ids:?}");
+                    if step == 3 && near {
+                        assert_eq!(ids, &[1]);
+                    }
+                    if step != 3 {
+                        assert!(ids.is_empty());
+                    }
+                }
+            }
+        }
+        assert_eq!(p.boxes.len(), 2);
     }
 }

@@ -7,7 +7,7 @@
 
 use std::fmt;
 
-/// Why no device could be had.
+/// What went wrong on the GPU side: no device, or a failed wait, map or oversized binding.
 #[derive(Debug, thiserror::Error)]
 pub enum GpuError {
     #[error(
@@ -28,6 +28,8 @@ pub enum GpuError {
     Map(#[from] wgpu::BufferAsyncError),
     #[error("GPU buffer view failed: {0}")]
     MapRange(String),
+    #[error("{what} needs {bytes} bytes, over the adapter's {limit}-byte storage binding limit; use smaller batches")]
+    TooLarge { what: &'static str, bytes: u64, limit: u64 },
 }
 
 /// Adapter preference, from the command line or the environment.
