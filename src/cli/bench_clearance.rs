@@ -64,14 +64,21 @@ pub fn queries_around_expert(samples: &[Sample], total: usize, seed: u64) -> Vec
 /// large set is measured in a few dispatches rather than refused.
 const BATCH_BYTES: u64 = 32 << 20;
 
-/// Consecutive scenes packed in batches: (index of the batch's first scene, its buffers).
-fn pack_batches(geoms: &[SceneGeometry]) -> Vec<(usize, PackedScenes)> {
+/// Consecutive scenes packed in batches: (index of the batch's first scene, its buffers),
+/// reusing the memory of `old` batches as `label` reuses its one batch.
+fn pack_batches(geoms: &[SceneGeometry], old: Vec<(usize, PackedScenes)>) -> Vec<(usize, PackedScenes)> {
+    let mut spare: Vec<PackedScenes> = old.into_iter().map(|b| b.1).collect();
+    let mut next = || {
+        let mut p = spare.pop().unwrap_or_default();
+        p.clear();
+        p
+    };
     let mut batches = Vec::new();
-    let (mut first, mut packed) = (0, PackedScenes::default());
+    let (mut first, mut packed) = (0, next());
     for (i, g) in geoms.iter().enumerate() {
         packed.push(g);
         if packed.buffer_bytes().iter().any(|&(_, b)| b > BATCH_BYTES) {
-            batches.push((first, std::mem::take(&mut packed)));
+            batches.push((first, std::mem::replace(&mut packed, next())));
             first = i + 1;
         }
     }
@@ -109,12 +116,13 @@ pub fn run(args: &Args) -> CliResult {
 
     let geoms: Vec<SceneGeometry> = samples.iter().map(SceneGeometry::new).collect();
     // Warm-up: pipeline compilation and first-use allocation are not what is measured (the
-    // kernel keeps its buffers, as it does from batch to batch in `label` and `render`).
-    gpu_clearances(&ctx, &kernel, &pack_batches(&geoms), &queries)?;
+    // kernel keeps its buffers, and the packer its memory, as from batch to batch in `label`).
+    let warm = pack_batches(&geoms, Vec::new());
+    gpu_clearances(&ctx, &kernel, &warm, &queries)?;
 
     let cpu0 = super::bench::process_cpu_seconds();
     let t = Instant::now();
-    let batches = pack_batches(&geoms);
+    let batches = pack_batches(&geoms, warm);
     let pack_s = t.elapsed().as_secs_f64();
     let t = Instant::now();
     let gpu = gpu_clearances(&ctx, &kernel, &batches, &queries)?;
