@@ -37,7 +37,7 @@ struct Params {
     half_width: f32,
     // Rear axle to footprint centre, along the heading.
     center_offset: f32,
-    radius: f32,
+    _pad1: u32,
     // Field images only: grid size, window lower-left corner, pixel size, heading mode.
     resolution: u32,
     window_x0: f32,

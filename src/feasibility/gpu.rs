@@ -20,7 +20,7 @@ pub struct Params {
     pub half_length: f32,
     pub half_width: f32,
     pub center_offset: f32,
-    pub radius: f32,
+    pub _pad1: u32,
     pub resolution: u32,
     pub window_x0: f32,
     pub window_y0: f32,
@@ -40,8 +40,6 @@ impl Params {
             half_length: hl as f32,
             half_width: hw as f32,
             center_offset: ego::CENTER_OFFSET as f32,
-            // Rounded up so the f32 culling test never drops a segment the exact test keeps.
-            radius: (hl.hypot(hw) + 1e-4) as f32,
             ..Self::default()
         }
     }
