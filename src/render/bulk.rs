@@ -111,11 +111,13 @@ where
         });
         let mut pending: Vec<Sample> = Vec::new();
         let mut first_index = opts.first_index;
+        // One packer for every batch: it keeps its memory between them.
+        let mut packed = PackedScenes::default();
         let mut send = |pending: &mut Vec<Sample>, first_index: &mut usize| -> Result<(), String> {
             if pending.is_empty() {
                 return Ok(());
             }
-            let mut packed = PackedScenes::default();
+            packed.clear();
             let mut images = Vec::new();
             let mut headings = Vec::new();
             for s in pending.iter() {
