@@ -105,12 +105,26 @@ fn a_large_scene_gets_coarser_cells_and_still_matches() {
     packed.push(&SceneGeometry::new(&s));
     assert!(packed.scenes[0].cell_size > 6.0, "cell {}", packed.scenes[0].cell_size);
     let mut queries: Vec<Query> = (0..5_001)
-        .map(|_| q(0, rng.below(LABEL_STEPS) as u8, rng.range(-530.0, 530.0) as f32, rng.range(-530.0, 530.0) as f32, rng.range(-3.2, 3.2) as f32))
+        .map(|_| {
+            q(
+                0,
+                rng.below(LABEL_STEPS) as u8,
+                rng.range(-530.0, 530.0) as f32,
+                rng.range(-530.0, 530.0) as f32,
+                rng.range(-3.2, 3.2) as f32,
+            )
+        })
         .collect();
     // Next to every box and island, where the lists matter.
     for a in &s.agents {
         let p = a.states[0].pose;
-        queries.push(q(0, 4, (p.x + rng.range(-6.0, 6.0)) as f32, (p.y + rng.range(-6.0, 6.0)) as f32, rng.range(-3.2, 3.2) as f32));
+        queries.push(q(
+            0,
+            4,
+            (p.x + rng.range(-6.0, 6.0)) as f32,
+            (p.y + rng.range(-6.0, 6.0)) as f32,
+            rng.range(-3.2, 3.2) as f32,
+        ));
     }
     let b = run_both(&[s], &queries);
     let mut positive = 0;

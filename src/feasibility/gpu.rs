@@ -118,7 +118,13 @@ impl Buffers {
     }
 
     /// Every storage binding within the adapter's limit, or which one is not.
-    fn check(ctx: &GpuContext, packed: &PackedScenes, queries: usize, outputs: usize, headings: usize) -> Result<(), GpuError> {
+    fn check(
+        ctx: &GpuContext,
+        packed: &PackedScenes,
+        queries: usize,
+        outputs: usize,
+        headings: usize,
+    ) -> Result<(), GpuError> {
         let limit = ctx.limits.max_storage_buffer_binding_size as u64;
         let per_call = [
             ("queries", (queries * size_of::<GpuQuery>()) as u64),

@@ -199,7 +199,9 @@ impl PackedScenes {
         // superset of the segments that cross the cell, which is all the inside test needs.
         let touch = 1e-3 * cell;
         let segs: Vec<(Point, Point)> = geom.region.segments().collect();
-        let bbox = |a: Point, b: Point, g: f64| ([a[0].min(b[0]) - g, a[1].min(b[1]) - g], [a[0].max(b[0]) + g, a[1].max(b[1]) + g]);
+        let bbox = |a: Point, b: Point, g: f64| {
+            ([a[0].min(b[0]) - g, a[1].min(b[1]) - g], [a[0].max(b[0]) + g, a[1].max(b[1]) + g])
+        };
         // Per segment: the cells in reach, and within them those it touches.
         let ranges: Vec<Option<(([usize; 2], [usize; 2]), ([usize; 2], [usize; 2]))>> = segs
             .iter()
@@ -329,7 +331,8 @@ impl PackedScenes {
                         let t = tables[i] as usize;
                         // Fill each step's list from its end: box_counts counts down to 0.
                         box_counts[i][step] -= 1;
-                        let slot = t + BOX_TABLE_HEADER + self.box_tables[t + step] as usize + box_counts[i][step] as usize;
+                        let slot =
+                            t + BOX_TABLE_HEADER + self.box_tables[t + step] as usize + box_counts[i][step] as usize;
                         self.box_tables[slot] = global;
                     }
                 }
@@ -383,7 +386,10 @@ mod tests {
             for cx in 0..h.nx as usize {
                 let c = p.cells[h.cell_base as usize + cy * h.nx as usize + cx];
                 let list = &p.entries[c[0] as usize..(c[0] + c[2]) as usize];
-                let lo = [h.origin[0] as f64 + h.cell_size as f64 * cx as f64, h.origin[1] as f64 + h.cell_size as f64 * cy as f64];
+                let lo = [
+                    h.origin[0] as f64 + h.cell_size as f64 * cx as f64,
+                    h.origin[1] as f64 + h.cell_size as f64 * cy as f64,
+                ];
                 let centre = [lo[0] + h.cell_size as f64 / 2.0, lo[1] + h.cell_size as f64 / 2.0];
                 let half = h.cell_size as f64 / 2.0;
                 for (a, bb) in &segs {
