@@ -5,7 +5,7 @@ mod common;
 
 use common::*;
 use feasibleflow::feasibility::cpu::{self, CpuScene};
-use feasibleflow::feasibility::gpu::ClearanceKernel;
+use feasibleflow::feasibility::gpu::{ClearanceKernel, Window};
 use feasibleflow::feasibility::grid::PackedScenes;
 use feasibleflow::feasibility::{CLEARANCE_CAP, Query, SceneGeometry, class_of, threshold_margin};
 use feasibleflow::scene::*;
@@ -133,6 +133,47 @@ fn a_large_scene_gets_coarser_cells_and_still_matches() {
         positive += (*c > 0.0 && *c < CLEARANCE_CAP) as usize;
     }
     assert!(positive > 40, "only {positive} queries between 0 and the cap");
+}
+
+/// The `field` entry point: pixel centres of a window, heading 0 or per pixel, on an odd
+/// resolution, against the reference at the same poses (row 0 at the top, +y).
+#[test]
+fn field_images_match_the_reference_pixel_by_pixel() {
+    let mut rng = Rng::new(11);
+    let samples: Vec<Sample> = (0..3).map(|i| random_sample(&mut rng, [0, 5, 17][i])).collect();
+    let window = Window { resolution: 37, x0: -20.0, y0: -18.5, pixel_size: 1.01 };
+    let per_image = 37 * 37;
+    let mut packed = PackedScenes::default();
+    let mut scenes = Vec::new();
+    for s in &samples {
+        let g = SceneGeometry::new(s);
+        packed.push(&g);
+        scenes.push(CpuScene::new(g));
+    }
+    let images: Vec<(u32, u8)> = vec![(0, 0), (2, 8), (1, 3), (2, 1)];
+    let headings: Vec<f32> = (0..samples.len() * per_image).map(|_| rng.range(-3.2, 3.2) as f32).collect();
+    let ctx = ctx();
+    let kernel = ClearanceKernel::new(ctx);
+    for lane in [false, true] {
+        let cap = 2.25;
+        let got = kernel.fields(ctx, &packed, &images, window, lane.then_some(&headings[..]), cap).expect("field run");
+        assert_eq!(got.len(), images.len() * per_image);
+        for (i, &(scene, step)) in images.iter().enumerate() {
+            for p in 0..per_image {
+                let (row, col) = (p / 37, p % 37);
+                let x = window.x0 + (col as f32 + 0.5) * window.pixel_size;
+                let y = window.y0 + ((36 - row) as f32 + 0.5) * window.pixel_size;
+                let heading = if lane { headings[scene as usize * per_image + p] } else { 0.0 };
+                let pose = Pose { x: x as f64, y: y as f64, heading: heading as f64 };
+                let want = scenes[scene as usize].clearance(step as usize, pose, cap);
+                let g = got[i * per_image + p];
+                assert!(
+                    (want - g).abs() <= CLEARANCE_TOL,
+                    "image {i} pixel {p} ({x}, {y}, {heading}): cpu {want} gpu {g}"
+                );
+            }
+        }
+    }
 }
 
 #[test]
