@@ -26,7 +26,6 @@ use feasibleflow::nn::{
 use feasibleflow::util::{AtomicFile, Rng};
 
 const BATCH: usize = 256;
-const EVAL: usize = 2000;
 const RADIUS: f64 = 2.0;
 const SPREAD: f64 = 0.15;
 /// About a 200-step horizon: long enough to smooth, short enough to forget the initialisation.
@@ -47,6 +46,8 @@ struct Opts {
     /// Logit-normal (mean, std) of t and r.
     time_mean: f64,
     time_std: f64,
+    /// Held-out points and samples per method.
+    eval: usize,
     /// Train and report MeanFlow alone (for tuning).
     only_meanflow: bool,
 }
@@ -63,6 +64,7 @@ fn opts() -> Result<Opts, String> {
         hidden: 3,
         time_mean: -0.4,
         time_std: 2.0,
+        eval: 20000,
         only_meanflow: false,
     };
     let mut it = std::env::args().skip(1);
@@ -76,13 +78,14 @@ fn opts() -> Result<Opts, String> {
             "--p" => o.p = val()?.parse().map_err(|e| format!("--p: {e}"))?,
             "--lr" => o.peak_lr = val()?.parse().map_err(|e| format!("--lr: {e}"))?,
             "--only-meanflow" => o.only_meanflow = true,
+            "--eval" => o.eval = val()?.parse().map_err(|e| format!("--eval: {e}"))?,
             "--time-mean" => o.time_mean = val()?.parse().map_err(|e| format!("--time-mean: {e}"))?,
             "--time-std" => o.time_std = val()?.parse().map_err(|e| format!("--time-std: {e}"))?,
             "--width" => o.width = val()?.parse().map_err(|e| format!("--width: {e}"))?,
             "--hidden" => o.hidden = val()?.parse().map_err(|e| format!("--hidden: {e}"))?,
             _ => {
                 return Err(format!(
-                    "unknown argument {a} (--seed N, --steps N, --out DIR, --mean-share F, --p F, --lr F, --width N, --hidden N, --time-mean F, --time-std F, --only-meanflow)"
+                    "unknown argument {a} (--seed N, --steps N, --out DIR, --mean-share F, --p F, --lr F, --width N, --hidden N, --eval N, --time-mean F, --time-std F, --only-meanflow)"
                 ));
             }
         }
@@ -171,15 +174,15 @@ fn train(nn: &Nn, o: &Opts, meanflow: bool) -> Result<Model, String> {
     Ok(Model { net, store, step })
 }
 
-/// u(z, t, t - r) for a batch of EVAL points with the EMA parameters.
+/// u(z, t, t - r) for a batch of points with the EMA parameters.
 struct Evaluator {
     tape: MlpTape,
     prog: Program,
 }
 
 impl Evaluator {
-    fn new(nn: &Nn, m: &Model) -> Result<Self, String> {
-        let tape = m.net.tape(nn, EVAL);
+    fn new(nn: &Nn, m: &Model, rows: usize) -> Result<Self, String> {
+        let tape = m.net.tape(nn, rows);
         let mut prog = Program::new();
         let params = m.step.ema.as_ref().unwrap_or(&m.store.params);
         m.net.record_forward(nn, &mut prog, &tape, params, false).map_err(|e| e.to_string())?;
@@ -214,19 +217,36 @@ fn dist(a: &[f64; 2], b: &[f64; 2]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
 }
 
+/// Sum over i in `rows` of sum over j of |a_i - b_j| (j > i when `upper`), split over threads.
+fn dist_sum(a: &[[f64; 2]], b: &[[f64; 2]], upper: bool) -> f64 {
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(8);
+    // Interleaved rows balance the triangle.
+    std::thread::scope(|s| {
+        let parts: Vec<_> = (0..threads)
+            .map(|k| {
+                s.spawn(move || {
+                    (k..a.len())
+                        .step_by(threads)
+                        .map(|i| {
+                            let from = if upper { i + 1 } else { 0 };
+                            b[from..].iter().map(|q| dist(&a[i], q)).sum::<f64>()
+                        })
+                        .sum::<f64>()
+                })
+            })
+            .collect();
+        parts.into_iter().map(|h| h.join().unwrap()).sum()
+    })
+}
+
 fn mean_dist(a: &[[f64; 2]], b: &[[f64; 2]]) -> f64 {
-    a.iter().map(|p| b.iter().map(|q| dist(p, q)).sum::<f64>()).sum::<f64>() / (a.len() * b.len()) as f64
+    dist_sum(a, b, false) / (a.len() * b.len()) as f64
 }
 
 /// E|X - X'| over distinct pairs (the zero diagonal would bias the distance upwards by ~E|X-X'|/n).
 fn mean_dist_within(a: &[[f64; 2]]) -> f64 {
     let n = a.len() as f64;
-    mean_dist(a, a) * n / (n - 1.0)
-}
-
-/// Energy distance 2 E|X - Y| - E|X - X'| - E|Y - Y'| (unbiased within-sample terms).
-fn energy_distance(x: &[[f64; 2]], y: &[[f64; 2]]) -> f64 {
-    2.0 * mean_dist(x, y) - mean_dist_within(x) - mean_dist_within(y)
+    2.0 * dist_sum(a, a, true) / (n * (n - 1.0))
 }
 
 fn scatter(path: &Path, data: &[[f64; 2]], samples: &[[f64; 2]]) -> Result<(), String> {
@@ -257,6 +277,26 @@ fn scatter(path: &Path, data: &[[f64; 2]], samples: &[[f64; 2]]) -> Result<(), S
     f.commit().map_err(|e| e.to_string())
 }
 
+/// Energy distance 2 E|X - Y| - E|X - X'| - E|Y - Y'| of each sample set to `held`, with
+/// unbiased within-sample terms and as the all-pairs V-statistic
+/// (biased up by ~E|X-X'|/n, the form some libraries report).
+struct Distances {
+    held_within: f64,
+}
+
+impl Distances {
+    fn new(held: &[[f64; 2]]) -> Self {
+        Self { held_within: mean_dist_within(held) }
+    }
+
+    fn of(&self, x: &[[f64; 2]], held: &[[f64; 2]]) -> (f64, f64) {
+        let (cross, within) = (mean_dist(x, held), mean_dist_within(x));
+        let (n, m) = (x.len() as f64, held.len() as f64);
+        let d = 2.0 * cross - within - self.held_within;
+        (d, 2.0 * cross - within * (n - 1.0) / n - self.held_within * (m - 1.0) / m)
+    }
+}
+
 fn run() -> Result<(), String> {
     let o = opts()?;
     let started = std::time::Instant::now();
@@ -264,17 +304,19 @@ fn run() -> Result<(), String> {
     eprintln!("adapter: {}", nn.ctx.adapter);
     std::fs::create_dir_all(&o.out).map_err(|e| format!("{}: {e}", o.out.display()))?;
     let mut rng = Rng::stream(o.seed ^ 0xe7a1, 0);
-    let held: Vec<[f64; 2]> = (0..EVAL).map(|_| data_point(&mut rng)).collect();
-    let noise: Vec<[f64; 2]> = (0..EVAL).map(|_| [rng.normal(), rng.normal()]).collect();
+    let held: Vec<[f64; 2]> = (0..o.eval).map(|_| data_point(&mut rng)).collect();
+    let noise: Vec<[f64; 2]> = (0..o.eval).map(|_| [rng.normal(), rng.normal()]).collect();
+    let dists = Distances::new(&held);
     let mf = train(&nn, &o, true)?;
     if o.only_meanflow {
-        let s = Evaluator::new(&nn, &mf)?.sample(&nn, &noise, 1, true)?;
+        let s = Evaluator::new(&nn, &mf, o.eval)?.sample(&nn, &noise, 1, true)?;
         scatter(&o.out.join("meanflow_1step.png"), &held, &s)?;
-        println!("{{\"method\":\"meanflow_1step\",\"energy_distance\":{:.5}}}", energy_distance(&s, &held));
+        let (d, _) = dists.of(&s, &held);
+        println!("{{\"method\":\"meanflow_1step\",\"energy_distance\":{d:.6},\"seconds\":{:.1}}}", started.elapsed().as_secs_f64());
         return Ok(());
     }
     let fm = train(&nn, &o, false)?;
-    let (emf, efm) = (Evaluator::new(&nn, &mf)?, Evaluator::new(&nn, &fm)?);
+    let (emf, efm) = (Evaluator::new(&nn, &mf, o.eval)?, Evaluator::new(&nn, &fm, o.eval)?);
     let results = [
         ("meanflow_1step", emf.sample(&nn, &noise, 1, true)?),
         ("flowmatching_1step", efm.sample(&nn, &noise, 1, false)?),
@@ -282,19 +324,27 @@ fn run() -> Result<(), String> {
     ];
     let mut ed = Vec::new();
     for (name, s) in &results {
-        let d = energy_distance(s, &held);
-        // The all-pairs (V-statistic) form some libraries report, biased up by ~E|X-X'|/n.
-        let dv = 2.0 * mean_dist(s, &held) - mean_dist(s, s) - mean_dist(&held, &held);
+        let (d, dv) = dists.of(s, &held);
         ed.push(d);
         scatter(&o.out.join(format!("{name}.png")), &held, s)?;
         println!(
-            "{{\"method\":\"{name}\",\"energy_distance\":{d:.5},\"energy_distance_vstat\":{dv:.5},\"seed\":{},\"steps\":{}}}",
-            o.seed, o.steps
+            "{{\"method\":\"{name}\",\"energy_distance\":{d:.6},\"energy_distance_vstat\":{dv:.6},\"seed\":{},\"steps\":{},\"eval\":{}}}",
+            o.seed, o.steps, o.eval
         );
     }
+    // The estimator's noise: the distance of independent data sets of the same size to `held`
+    // (their true distance is 0).
+    let mut rng = Rng::stream(o.seed ^ 0xe7a1, 1);
+    let floor: Vec<f64> = (0..2)
+        .map(|_| {
+            let other: Vec<[f64; 2]> = (0..o.eval).map(|_| data_point(&mut rng)).collect();
+            dists.of(&other, &held).0
+        })
+        .collect();
+    println!("{{\"method\":\"data_vs_data\",\"energy_distance\":[{:.6},{:.6}],\"eval\":{}}}", floor[0], floor[1], o.eval);
     let ok = ed[0] <= 1.5 * ed[2] && ed[0] <= 0.5 * ed[1];
     println!(
-        "meanflow 1-step / flow matching 100-step = {:.3} (<= 1.5), / flow matching 1-step = {:.3} (<= 0.5): {}; {:.1} s",
+        "meanflow 1-step / flow matching 100-step = {:.3} (<= 1.5), / flow matching 1-step = {:.4} (<= 0.5): {}; {:.1} s",
         ed[0] / ed[2],
         ed[0] / ed[1],
         if ok { "pass" } else { "FAIL" },
