@@ -9,12 +9,24 @@
 //! ||u - target||^2 / (||.||^2 + c)^p, c = 1e-3. One step: x = e - u(e, 0, 1). Flow matching
 //! uses the same network with r = t, target v, plain MSE.
 //!
-//! Defaults (tuned on seed 0 at 3000-8000 steps; all are flags): MLP 4 -> 3 x 64 SiLU -> 2,
-//! batch 256, 12000 steps, AdamW peak lr 1e-3 (5 % warm-up, cosine to 1 %), clip 1, EMA 0.995,
-//! p = 0.5, r != t for 75 % of rows, logit-normal (mean -0.4, std 2.0): the official std 1.0
-//! almost never samples t near 1 and r near 0, where one-step sampling evaluates the network.
+//! Defaults (tuned on seed 0; all are flags): MLP 4 -> 3 x 64 SiLU -> 2, batch 256, 12000
+//! steps, AdamW peak lr 1e-3 (5 % warm-up, cosine to 1 %), clip 1, EMA 0.995, p = 0.5,
+//! c = 1e-3, r != t for 75 % of rows, logit-normal (mean -0.4, std 2.0) for both methods.
+//! Evaluation: 20000 held-out points and 20000 samples per method from one shared noise set;
+//! the output also gives the distance of two further independent data sets to the held-out
+//! one, the estimator's noise floor (true distance 0).
 //!
-//! Run: `cargo run --release --example meanflow_2d -- [--seed 0] [--steps N] [--out DIR]`.
+//! Issue 3's acceptance (MeanFlow 1-step <= 1.5 x flow matching 100-step and <= 0.5 x flow
+//! matching 1-step) is not met: on seed 0 MeanFlow 1-step is 0.0021, flow matching 100-step
+//! 0.00013 (noise floor ~5e-5), flow matching 1-step 1.33. MeanFlow 1-step stayed at
+//! 0.0017-0.003 across width 128, 5 layers, residual layers, 28000 steps, batch 64-1024 at the
+//! same budget, p 0-1, c 1e-3-1, 25-90 % r != t, time mean 0, time std 0.8-2, EMA 0.999
+//! (docs/BENCHMARKS.md lists them). The official time std 1.0 gives MeanFlow 0.0018 but makes
+//! the flow-matching baseline 7x worse (0.0009: t near 0 and 1 is rarely trained), so it is
+//! not the default.
+//!
+//! Run: `cargo run --release --example meanflow_2d -- [--seed 0] [--steps N] [--out DIR]`
+//! (`--only-meanflow` trains and reports MeanFlow alone; the other flags are in `opts`).
 
 use std::path::{Path, PathBuf};
 
@@ -25,11 +37,8 @@ use feasibleflow::nn::{
 };
 use feasibleflow::util::{AtomicFile, Rng};
 
-const BATCH: usize = 256;
 const RADIUS: f64 = 2.0;
 const SPREAD: f64 = 0.15;
-/// About a 200-step horizon: long enough to smooth, short enough to forget the initialisation.
-const EMA_DECAY: f32 = 0.995;
 
 struct Opts {
     seed: u64,
@@ -39,13 +48,20 @@ struct Opts {
     mean_share: f64,
     /// Adaptive loss weight exponent p of MeanFlow.
     p: f32,
+    /// Its offset c: weight 1 / (||delta||^2 + c)^p.
+    c: f32,
     peak_lr: f64,
     /// Hidden width and number of hidden layers of the MLP.
     width: usize,
     hidden: usize,
+    /// Residual hidden layers (y = x + act(x W + b)) after the first.
+    residual: bool,
     /// Logit-normal (mean, std) of t and r.
     time_mean: f64,
     time_std: f64,
+    batch: usize,
+    /// EMA decay of the evaluated parameter copy.
+    ema: f32,
     /// Held-out points and samples per method.
     eval: usize,
     /// Train and report MeanFlow alone (for tuning).
@@ -59,11 +75,16 @@ fn opts() -> Result<Opts, String> {
         out: PathBuf::from("target/meanflow_2d"),
         mean_share: 0.75,
         p: 0.5,
+        c: 1e-3,
         peak_lr: 1e-3,
         width: 64,
         hidden: 3,
+        residual: false,
         time_mean: -0.4,
         time_std: 2.0,
+        batch: 256,
+        // About a 200-step horizon: long enough to smooth, short enough to forget the initialisation.
+        ema: 0.995,
         eval: 20000,
         only_meanflow: false,
     };
@@ -76,8 +97,12 @@ fn opts() -> Result<Opts, String> {
             "--out" => o.out = PathBuf::from(val()?),
             "--mean-share" => o.mean_share = val()?.parse().map_err(|e| format!("--mean-share: {e}"))?,
             "--p" => o.p = val()?.parse().map_err(|e| format!("--p: {e}"))?,
+            "--c" => o.c = val()?.parse().map_err(|e| format!("--c: {e}"))?,
             "--lr" => o.peak_lr = val()?.parse().map_err(|e| format!("--lr: {e}"))?,
             "--only-meanflow" => o.only_meanflow = true,
+            "--residual" => o.residual = true,
+            "--batch" => o.batch = val()?.parse().map_err(|e| format!("--batch: {e}"))?,
+            "--ema" => o.ema = val()?.parse().map_err(|e| format!("--ema: {e}"))?,
             "--eval" => o.eval = val()?.parse().map_err(|e| format!("--eval: {e}"))?,
             "--time-mean" => o.time_mean = val()?.parse().map_err(|e| format!("--time-mean: {e}"))?,
             "--time-std" => o.time_std = val()?.parse().map_err(|e| format!("--time-std: {e}"))?,
@@ -85,7 +110,7 @@ fn opts() -> Result<Opts, String> {
             "--hidden" => o.hidden = val()?.parse().map_err(|e| format!("--hidden: {e}"))?,
             _ => {
                 return Err(format!(
-                    "unknown argument {a} (--seed N, --steps N, --out DIR, --mean-share F, --p F, --lr F, --width N, --hidden N, --eval N, --time-mean F, --time-std F, --only-meanflow)"
+                    "unknown argument {a} (--seed N, --steps N, --out DIR, --mean-share F, --p F, --c F, --lr F, --width N, --hidden N, --residual, --batch N, --ema F, --eval N, --time-mean F, --time-std F, --only-meanflow)"
                 ));
             }
         }
@@ -105,7 +130,7 @@ fn logit_normal(rng: &mut Rng, mean: f64, std: f64) -> f64 {
 /// One batch: network input (z, t, t - r), input tangent (v, 1, 1), velocity v, and t - r.
 fn batch(rng: &mut Rng, meanflow: bool, o: &Opts) -> [Vec<f32>; 4] {
     let (mut x, mut tx, mut v, mut h) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    for _ in 0..BATCH {
+    for _ in 0..o.batch {
         let d = data_point(rng);
         let e = [rng.normal(), rng.normal()];
         let (a, b) = (logit_normal(rng, o.time_mean, o.time_std), logit_normal(rng, o.time_mean, o.time_std));
@@ -140,18 +165,18 @@ fn train(nn: &Nn, o: &Opts, meanflow: bool) -> Result<Model, String> {
     let mut widths = vec![4];
     widths.extend(std::iter::repeat_n(o.width, o.hidden));
     widths.push(2);
-    let net = Mlp::new(&mut layout, "net", &widths, Activation::Silu, false, &mut rng);
+    let net = Mlp::new(&mut layout, "net", &widths, Activation::Silu, o.residual, &mut rng);
     let store = ParamStore::upload(&nn.ctx, &layout).map_err(|e| e.to_string())?;
     let cfg = TrainConfig {
         target: if meanflow { TargetKind::MeanFlow } else { TargetKind::Given },
         adaptive_p: if meanflow { o.p } else { 0.0 },
-        adaptive_c: 1e-3,
+        adaptive_c: o.c,
         adam: AdamWConfig { clip: 1.0, ..Default::default() },
         history: 500,
-        ema: EMA_DECAY,
+        ema: o.ema,
         ..Default::default()
     };
-    let mut step = TrainStep::new(nn, &net, &store, BATCH, cfg).map_err(|e| e.to_string())?;
+    let mut step = TrainStep::new(nn, &net, &store, o.batch, cfg).map_err(|e| e.to_string())?;
     let name = if meanflow { "meanflow" } else { "flow matching" };
     let started = std::time::Instant::now();
     for s in 0..steps {
@@ -312,7 +337,10 @@ fn run() -> Result<(), String> {
         let s = Evaluator::new(&nn, &mf, o.eval)?.sample(&nn, &noise, 1, true)?;
         scatter(&o.out.join("meanflow_1step.png"), &held, &s)?;
         let (d, _) = dists.of(&s, &held);
-        println!("{{\"method\":\"meanflow_1step\",\"energy_distance\":{d:.6},\"seconds\":{:.1}}}", started.elapsed().as_secs_f64());
+        println!(
+            "{{\"method\":\"meanflow_1step\",\"energy_distance\":{d:.6},\"seconds\":{:.1}}}",
+            started.elapsed().as_secs_f64()
+        );
         return Ok(());
     }
     let fm = train(&nn, &o, false)?;
@@ -341,7 +369,10 @@ fn run() -> Result<(), String> {
             dists.of(&other, &held).0
         })
         .collect();
-    println!("{{\"method\":\"data_vs_data\",\"energy_distance\":[{:.6},{:.6}],\"eval\":{}}}", floor[0], floor[1], o.eval);
+    println!(
+        "{{\"method\":\"data_vs_data\",\"energy_distance\":[{:.6},{:.6}],\"eval\":{}}}",
+        floor[0], floor[1], o.eval
+    );
     let ok = ed[0] <= 1.5 * ed[2] && ed[0] <= 0.5 * ed[1];
     println!(
         "meanflow 1-step / flow matching 100-step = {:.3} (<= 1.5), / flow matching 1-step = {:.4} (<= 0.5): {}; {:.1} s",
