@@ -60,10 +60,6 @@ pub fn queries_around_expert(samples: &[Sample], total: usize, seed: u64) -> Vec
         .collect()
 }
 
-/// Packed buffers of a batch stay under this (a quarter of lavapipe's binding limit), so a
-/// large set is measured in a few dispatches rather than refused.
-const BATCH_BYTES: u64 = 32 << 20;
-
 /// Consecutive scenes packed in batches: (index of the batch's first scene, its buffers),
 /// reusing the memory of `old` batches as `label` reuses its one batch.
 fn pack_batches(geoms: &[SceneGeometry], old: Vec<(usize, PackedScenes)>) -> Vec<(usize, PackedScenes)> {
@@ -77,7 +73,8 @@ fn pack_batches(geoms: &[SceneGeometry], old: Vec<(usize, PackedScenes)>) -> Vec
     let (mut first, mut packed) = (0, next());
     for (i, g) in geoms.iter().enumerate() {
         packed.push(g);
-        if packed.buffer_bytes().iter().any(|&(_, b)| b > BATCH_BYTES) {
+        // A large set is measured in a few dispatches rather than refused.
+        if packed.over_budget() {
             batches.push((first, std::mem::replace(&mut packed, next())));
             first = i + 1;
         }

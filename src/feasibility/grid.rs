@@ -44,6 +44,11 @@ pub const REF_OFFSETS: [[f64; 2]; 8] = [
 /// Entries per box table before its indices: prefix offsets of the nine label steps.
 pub const BOX_TABLE_HEADER: usize = LABEL_STEPS + 1;
 
+/// A batch's buffers stay under about this (a quarter of lavapipe's binding limit): callers run
+/// the batch once `over_budget` says so, and a single scene over the adapter's limit is a clear
+/// error from the kernel.
+pub const BATCH_BYTES: u64 = 32 << 20;
+
 /// Largest clearance the lists are built for: the kernel refuses a larger cap.
 pub const PACKED_CAP: f32 = CLEARANCE_CAP;
 
@@ -166,6 +171,11 @@ impl PackedScenes {
     /// Empties the batch but keeps its memory: packing batch after batch into one
     /// `PackedScenes` spares the page faults of fresh allocations (a third of the packing time
     /// of a 200-scene batch).
+    /// Whether a buffer has grown past `BATCH_BYTES`: time to run the batch.
+    pub fn over_budget(&self) -> bool {
+        self.buffer_bytes().iter().any(|&(_, b)| b > BATCH_BYTES)
+    }
+
     pub fn clear(&mut self) {
         self.scenes.clear();
         self.boxes.clear();

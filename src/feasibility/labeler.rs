@@ -8,7 +8,8 @@ use super::{CLEARANCE_CAP, Query, SceneGeometry};
 use crate::gpu::{GpuContext, GpuError};
 use crate::scene::Sample;
 
-/// Scenes per GPU batch: large enough to amortise a submit, small enough to bound memory.
+/// Scenes per GPU batch at most (fewer when their buffers pass `grid::BATCH_BYTES`): large
+/// enough to amortise a submit, small enough to bound memory.
 pub const SCENES_PER_BATCH: usize = 64;
 
 pub enum Backend<'a> {
@@ -51,7 +52,7 @@ impl<'a> Labeler<'a> {
             }
         };
         self.pending.extend(queries.into_iter().map(|(slot, q)| (slot, Query { scene: local, ..q })));
-        if self.packed.len().max(self.cpu_scenes.len()) >= SCENES_PER_BATCH {
+        if self.packed.len().max(self.cpu_scenes.len()) >= SCENES_PER_BATCH || self.packed.over_budget() {
             self.flush(out)?;
         }
         Ok(())
