@@ -107,27 +107,46 @@ pub fn run(args: &Args) -> CliResult {
     if samples.is_empty() {
         return Err(crate::fail!("{}: the set has no scenes", args.scenes.display()));
     }
-    let queries = queries_around_expert(&samples, args.queries, args.seed);
     let ctx = args.gpu.context()?;
-    let kernel = ClearanceKernel::new(&ctx);
+    let line = measure(&ctx, &samples, args.queries, args.cpu_queries, args.seed)?;
+    println!("{line}");
+    let (mismatches, max_diff) = (&line["class_mismatches"], &line["max_abs_diff_m"]);
+    if mismatches.as_u64() != Some(0) || max_diff.as_f64().is_none_or(|d| d > CLASS_MARGIN as f64) {
+        return Err(crate::fail!("GPU and CPU disagree: {mismatches} class mismatches, max |diff| {max_diff} m"));
+    }
+    Ok(())
+}
+
+/// The measurement of `bench clearance` (and `cargo bench --bench clearance`) on `samples`:
+/// `total` queries around the expert, the GPU path on all of them and the reference on the
+/// first `cpu_queries`; one JSON object. The largest difference goes to stderr.
+pub fn measure(
+    ctx: &crate::gpu::GpuContext,
+    samples: &[Sample],
+    total: usize,
+    cpu_queries: usize,
+    seed: u64,
+) -> Result<serde_json::Value, crate::gpu::GpuError> {
+    let queries = queries_around_expert(samples, total, seed);
+    let kernel = ClearanceKernel::new(ctx);
 
     let geoms: Vec<SceneGeometry> = samples.iter().map(SceneGeometry::new).collect();
     // Warm-up: pipeline compilation and first-use allocation are not what is measured (the
     // kernel keeps its buffers, and the packer its memory, as from batch to batch in `label`).
     let warm = pack_batches(&geoms, Vec::new());
-    gpu_clearances(&ctx, &kernel, &warm, &queries)?;
+    gpu_clearances(ctx, &kernel, &warm, &queries)?;
 
     let cpu0 = super::bench::process_cpu_seconds();
     let t = Instant::now();
     let batches = pack_batches(&geoms, warm);
     let pack_s = t.elapsed().as_secs_f64();
     let t = Instant::now();
-    let gpu = gpu_clearances(&ctx, &kernel, &batches, &queries)?;
+    let gpu = gpu_clearances(ctx, &kernel, &batches, &queries)?;
     let kernel_s = t.elapsed().as_secs_f64();
     let gpu_s = pack_s + kernel_s;
     let cpu1 = super::bench::process_cpu_seconds();
 
-    let n_cpu = args.cpu_queries.min(queries.len());
+    let n_cpu = cpu_queries.min(queries.len());
     let t = Instant::now();
     let scenes: Vec<CpuScene> = geoms.iter().cloned().map(CpuScene::new).collect();
     let cpu = cpu::clearances(&scenes, &queries[..n_cpu]);
@@ -180,12 +199,8 @@ pub fn run(args: &Args) -> CliResult {
         "class_compared": compared,
         "class_mismatches": mismatches,
     });
-    println!("{line}");
     if n_cpu > 0 {
         eprintln!("largest difference at query {worst}: {:?}: cpu {} gpu {}", queries[worst], cpu[worst], gpu[worst]);
     }
-    if mismatches > 0 || max_diff > CLASS_MARGIN {
-        return Err(crate::fail!("GPU and CPU disagree: {mismatches} class mismatches, max |diff| {max_diff} m"));
-    }
-    Ok(())
+    Ok(line)
 }
