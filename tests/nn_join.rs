@@ -5,20 +5,19 @@
 //! residual block composed from a plain linear layer and the add op against the fused residual
 //! layer.
 
-use feasibleflow::gpu::{AdapterRequest, GpuContext};
+mod nn_common;
+
+use nn_common::*;
+
 use feasibleflow::nn::ops::join::{
     record_add_backward, record_add_forward, record_columns, record_concat_backward, record_concat_forward,
     record_split_backward, record_split_forward,
 };
 use feasibleflow::nn::ops::linear::{BackwardIn, ForwardOut, record_linear_backward, record_linear_forward};
 use feasibleflow::nn::ref_cpu::{self, dot, to_f64};
-use feasibleflow::nn::{Activation, LinearLayer, Nn, ParamLayout, ParamStore, Program, Tensor};
+use feasibleflow::nn::{Activation, LinearLayer, ParamLayout, ParamStore, Program, Tensor};
 use feasibleflow::util::Rng;
 
-/// Central-difference step in f64.
-const FD_STEP: f64 = 1e-6;
-/// FD agreement in f64, relative to max(1, |derivative|); the maps are linear, so only rounding.
-const FD_TOL: f64 = 1e-6;
 /// Copies are exact in f32; one f32 add of inputs rounded from f64 is off by ~1e-7 relative.
 const GPU_TOL: f64 = 1e-6;
 /// Adjoint identity in f64: only rounding separates the two sides.
@@ -34,61 +33,13 @@ const B: usize = 37;
 const F1: usize = 19;
 const F2: usize = 5;
 
-fn randn(rng: &mut Rng, n: usize) -> Vec<f64> {
-    (0..n).map(|_| rng.normal()).collect()
-}
-
 /// f64 values rounded to f32 and back, so the CPU reference sees exactly the GPU's inputs.
 fn round32(v: Vec<f64>) -> Vec<f64> {
     v.iter().map(|&x| x as f32 as f64).collect()
 }
 
-fn f32v(v: &[f64]) -> Vec<f32> {
-    v.iter().map(|&x| x as f32).collect()
-}
-
-fn nn() -> Nn {
-    Nn::new(GpuContext::new(&AdapterRequest::default()).expect("a GPU or software adapter"))
-}
-
-fn close(what: &str, got: &[f64], want: &[f64], tol: f64) {
-    assert_eq!(got.len(), want.len(), "{what}: lengths");
-    let scale = want.iter().fold(1.0f64, |m, v| m.max(v.abs()));
-    for (i, (g, w)) in got.iter().zip(want).enumerate() {
-        assert!((g - w).abs() / scale <= tol, "{what}: index {i}: got {g} want {w}");
-    }
-}
-
-fn relative(a: f64, b: f64) -> f64 {
-    (a - b).abs() / a.abs().max(b.abs()).max(1e-12)
-}
-
-/// Checks `grad` against central differences of the scalar `f` at `x`.
-fn fd_grad(what: &str, x: &[f64], grad: &[f64], f: impl Fn(&[f64]) -> f64) {
-    assert_eq!(x.len(), grad.len(), "{what}: lengths");
-    for k in 0..x.len() {
-        let (mut a, mut b) = (x.to_vec(), x.to_vec());
-        a[k] += FD_STEP;
-        b[k] -= FD_STEP;
-        let fd = (f(&a) - f(&b)) / (2.0 * FD_STEP);
-        assert!((grad[k] - fd).abs() <= FD_TOL * fd.abs().max(1.0), "{what}[{k}]: {} vs {fd}", grad[k]);
-    }
-}
-
-/// Checks a tangent against d/de f(x + e v).
-fn fd_tangent(what: &str, x: &[f64], v: &[f64], t: &[f64], f: impl Fn(&[f64]) -> Vec<f64>) {
-    let at = |e: f64| f(&x.iter().zip(v).map(|(a, b)| a + e * b).collect::<Vec<_>>());
-    let (p, m) = (at(FD_STEP), at(-FD_STEP));
-    let fd: Vec<f64> = p.iter().zip(&m).map(|(a, b)| (a - b) / (2.0 * FD_STEP)).collect();
-    close(what, t, &fd, FD_TOL);
-}
-
 fn cat(a: &[f64], b: &[f64]) -> Vec<f64> {
     [a, b].concat()
-}
-
-fn read(nn: &Nn, t: &Tensor) -> Vec<f64> {
-    to_f64(&t.read(&nn.ctx).unwrap())
 }
 
 #[test]

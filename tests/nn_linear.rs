@@ -2,16 +2,15 @@
 //! against the CPU reference on sizes that are not multiples of the workgroup (64 columns) or the
 //! row block (8), and the adjoint identity <u, J v> = <J^T u, v> per layer and for a residual MLP.
 
-use feasibleflow::gpu::{AdapterRequest, GpuContext};
+mod nn_common;
+
+use nn_common::*;
+
 use feasibleflow::nn::ops::linear::{BackwardIn, ForwardOut, record_linear_backward, record_linear_forward, vec4_path};
 use feasibleflow::nn::ref_cpu::{self, dot, to_f64};
 use feasibleflow::nn::{Activation, LinearLayer, Mlp, Nn, ParamLayout, ParamStore, Program, Tensor};
 use feasibleflow::util::Rng;
 
-/// Central-difference step in f64: truncation error ~1e-12, rounding ~1e-16 / 1e-6.
-const FD_STEP: f64 = 1e-6;
-/// FD agreement in f64 (relative to the magnitude of the derivative).
-const FD_TOL: f64 = 1e-6;
 /// f32 GPU against f64 CPU: sums of up to ~100 products of O(1) terms lose ~1e-5 relative.
 const GPU_TOL: f64 = 2e-4;
 /// Adjoint identity in f64: only rounding separates the two sides.
@@ -26,14 +25,6 @@ const O: usize = 71;
 const I4: usize = 20;
 const O4: usize = 68;
 
-fn randn(rng: &mut Rng, n: usize) -> Vec<f64> {
-    (0..n).map(|_| rng.normal()).collect()
-}
-
-fn f32v(v: &[f64]) -> Vec<f32> {
-    v.iter().map(|&x| x as f32).collect()
-}
-
 fn layer(layout: &mut ParamLayout, act: Activation, residual: bool, i: usize, o: usize, rng: &mut Rng) -> LinearLayer {
     let l = LinearLayer::new(layout, "l", i, o, act, residual, 1.0, rng);
     // Non-zero biases so the bias path is exercised.
@@ -41,23 +32,6 @@ fn layer(layout: &mut ParamLayout, act: Activation, residual: bool, i: usize, o:
         *v = rng.normal_f32() * 0.3;
     }
     l
-}
-
-fn close(what: &str, got: &[f64], want: &[f64], tol: f64) {
-    assert_eq!(got.len(), want.len(), "{what}: lengths");
-    let scale = want.iter().fold(1.0f64, |m, v| m.max(v.abs()));
-    let (mut worst, mut at) = (0.0, 0);
-    for (i, (g, w)) in got.iter().zip(want).enumerate() {
-        let d = (g - w).abs() / scale;
-        if d > worst {
-            (worst, at) = (d, i);
-        }
-    }
-    assert!(worst <= tol, "{what}: index {at}: got {} want {} (relative diff {worst:e} > {tol:e})", got[at], want[at]);
-}
-
-fn relative(a: f64, b: f64) -> f64 {
-    (a - b).abs() / a.abs().max(b.abs()).max(1e-12)
 }
 
 #[test]
@@ -135,14 +109,6 @@ fn cpu_adjoint_identity_per_layer_and_residual_mlp() {
             assert!(relative(lhs, rhs) < ADJ_TOL_F64, "{act:?} layer {l}: {lhs} vs {rhs}");
         }
     }
-}
-
-fn nn() -> Nn {
-    Nn::new(GpuContext::new(&AdapterRequest::default()).expect("a GPU or software adapter"))
-}
-
-fn read(nn: &Nn, t: &Tensor) -> Vec<f64> {
-    to_f64(&t.read(&nn.ctx).unwrap())
 }
 
 #[test]

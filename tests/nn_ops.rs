@@ -2,65 +2,21 @@
 //! against central differences in f64 (tangent and backward), GPU against the CPU reference on
 //! sizes that are not multiples of the 64-wide workgroup.
 
-use feasibleflow::gpu::{AdapterRequest, GpuContext};
+mod nn_common;
+
+use nn_common::*;
+
 use feasibleflow::nn::ops::classify::{record_cross_entropy, record_focal_bce, record_rank_loss};
 use feasibleflow::nn::ops::embed::{Embedding, record_embed_backward, record_embed_forward};
 use feasibleflow::nn::ops::loss::record_reduce;
 use feasibleflow::nn::ops::norm::{LayerNorm, record_layernorm_backward, record_layernorm_forward};
 use feasibleflow::nn::ops::pool::{record_pool_backward, record_pool_forward};
 use feasibleflow::nn::ref_cpu::{self, dot, to_f64};
-use feasibleflow::nn::{Nn, ParamLayout, ParamStore, Program, Tensor};
+use feasibleflow::nn::{ParamLayout, ParamStore, Program, Tensor};
 use feasibleflow::util::Rng;
 
-/// Central-difference step in f64.
-const FD_STEP: f64 = 1e-6;
-/// FD agreement in f64, relative to max(1, |derivative|).
-const FD_TOL: f64 = 1e-6;
 /// f32 GPU against f64 CPU: transcendental functions and short sums in f32.
 const GPU_TOL: f64 = 2e-4;
-
-fn randn(rng: &mut Rng, n: usize) -> Vec<f64> {
-    (0..n).map(|_| rng.normal()).collect()
-}
-
-fn f32v(v: &[f64]) -> Vec<f32> {
-    v.iter().map(|&x| x as f32).collect()
-}
-
-fn nn() -> Nn {
-    Nn::new(GpuContext::new(&AdapterRequest::default()).expect("a GPU or software adapter"))
-}
-
-fn close(what: &str, got: &[f64], want: &[f64], tol: f64) {
-    assert_eq!(got.len(), want.len(), "{what}: lengths");
-    let scale = want.iter().fold(1.0f64, |m, v| m.max(v.abs()));
-    for (i, (g, w)) in got.iter().zip(want).enumerate() {
-        assert!((g - w).abs() / scale <= tol, "{what}: index {i}: got {g} want {w}");
-    }
-}
-
-/// Checks `grad` against central differences of the scalar `f` at `x`.
-fn fd_grad(what: &str, x: &[f64], grad: &[f64], f: impl Fn(&[f64]) -> f64) {
-    for k in 0..x.len() {
-        let (mut a, mut b) = (x.to_vec(), x.to_vec());
-        a[k] += FD_STEP;
-        b[k] -= FD_STEP;
-        let fd = (f(&a) - f(&b)) / (2.0 * FD_STEP);
-        assert!((grad[k] - fd).abs() <= FD_TOL * fd.abs().max(1.0), "{what}[{k}]: {} vs {fd}", grad[k]);
-    }
-}
-
-/// Checks a tangent against d/de f(x + e v).
-fn fd_tangent(what: &str, x: &[f64], v: &[f64], t: &[f64], f: impl Fn(&[f64]) -> Vec<f64>) {
-    let at = |e: f64| f(&x.iter().zip(v).map(|(a, b)| a + e * b).collect::<Vec<_>>());
-    let (p, m) = (at(FD_STEP), at(-FD_STEP));
-    let fd: Vec<f64> = p.iter().zip(&m).map(|(a, b)| (a - b) / (2.0 * FD_STEP)).collect();
-    close(what, t, &fd, FD_TOL);
-}
-
-fn read(nn: &Nn, t: &Tensor) -> Vec<f64> {
-    to_f64(&t.read(&nn.ctx).unwrap())
-}
 
 #[test]
 fn cpu_references_match_central_differences() {
