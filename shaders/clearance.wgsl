@@ -17,7 +17,7 @@
 //
 // Shapes: scenes[K], cells[*] (start, touching, total, box table << 4 | ref << 1 | drivable),
 // entries[*] (segments ax, ay, bx, by), box_tables[*] (10 prefix offsets, then box indices),
-// boxes[2 * boxes] (disc, frame), queries[Q] -> clearance_out[Q]. Entry points: `clearance`,
+// boxes[2 * boxes] (centre, frame), queries[Q] -> clearance_out[Q]. Entry points: `clearance`,
 // one thread per query; `field`, one thread per pixel of a batch of field images (queries[i]
 // names image i).
 
@@ -196,12 +196,12 @@ fn clearance_of(k: u32, step: u32, x: f32, y: f32, heading: f32) -> f32 {
     let table = cell.w >> 4u;
     let first = table + BOX_TABLE_HEADER;
     for (var j = first + box_tables[table + step]; j < first + box_tables[table + step + 1u]; j++) {
-        // Each box is two vec4s: (centre x, centre y, bounding radius, 0) and
+        // Each box is two vec4s: (centre x, centre y, 0, 0) and
         // (cos heading, sin heading, half length, half width).
         let bi = box_tables[j];
-        let disc = boxes[2u * bi];
+        let centre = boxes[2u * bi];
         let frame = boxes[2u * bi + 1u];
-        d2 = min(d2, dist2_obb_obb(c, cs, h, disc.xy, frame.xy, frame.zw));
+        d2 = min(d2, dist2_obb_obb(c, cs, h, centre.xy, frame.xy, frame.zw));
     }
     if (!inside) {
         return 0.0;

@@ -36,3 +36,23 @@ fn uniform_and_storage_twins_match_wgsl_sizes() {
     // Boxes are pairs of vec4<f32> in the shader.
     assert_eq!(size_of::<grid::GpuBox>(), 2 * 16);
 }
+
+/// The constants the host packs by and the shader reads by are written twice (WGSL has no
+/// includes): the reference-point offsets and the box-table header length must agree, or the
+/// inside test starts from the wrong point.
+#[test]
+fn clearance_constants_match_the_host() {
+    use feasibleflow::feasibility::grid;
+    let src = shaders::CLEARANCE;
+    let decl = src.find("REF_OFFSETS: array<vec2<f32>, 8> = array<vec2<f32>, 8>(").expect("REF_OFFSETS in the shader");
+    let body = &src[decl..src[decl..].find(");").expect("end of REF_OFFSETS") + decl];
+    let numbers: Vec<f64> = body
+        .split("vec2<f32>(")
+        .skip(1)
+        .flat_map(|v| v.split(')').next().unwrap().split(',').map(|x| x.trim().parse::<f64>().expect("a number")))
+        .collect();
+    let host: Vec<f64> = grid::REF_OFFSETS.iter().flatten().copied().collect();
+    assert_eq!(numbers, host, "REF_OFFSETS differ between grid.rs and clearance.wgsl");
+    let header = format!("const BOX_TABLE_HEADER: u32 = {}u;", grid::BOX_TABLE_HEADER);
+    assert!(src.contains(&header), "the shader should declare `{header}`");
+}

@@ -73,8 +73,8 @@ pub struct SceneHeader {
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, Pod, Zeroable, PartialEq)]
 pub struct GpuBox {
-    /// centre x, centre y, bounding radius, 0
-    pub disc: [f32; 4],
+    /// centre x, centre y, 0, 0 (the host has culled by bounding circle already)
+    pub centre: [f32; 4],
     /// cos heading, sin heading, half length, half width
     pub frame: [f32; 4],
 }
@@ -331,7 +331,7 @@ impl PackedScenes {
                 let global = self.boxes.len() as u32;
                 let (s, c) = b.heading.sin_cos();
                 self.boxes.push(GpuBox {
-                    disc: [b.cx as f32, b.cy as f32, b.radius() as f32, 0.0],
+                    centre: [b.cx as f32, b.cy as f32, 0.0, 0.0],
                     frame: [c as f32, s as f32, b.half_length as f32, b.half_width as f32],
                 });
                 let Some((c0, c1)) = box_range(b) else { continue };
