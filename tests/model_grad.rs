@@ -2,7 +2,8 @@
 //! against central differences in f64 (the MeanFlow targets held fixed, as the stop-gradient
 //! says), the JVPs against central differences along the shared clock (t and t - r advanced,
 //! so F_t and A_t move along V_F and V_A), the GPU against the f64 twin node by node, and the
-//! cross term: non-zero for m1, exactly absent for static.
+//! cross term: non-zero for m1 and m1e (whose condition's tangent includes u_F's own JVP, checked
+//! by the same finite differences along the clock), exactly absent for static.
 
 mod nn_common;
 
@@ -158,7 +159,9 @@ fn clock_jvp_matches(s: &Setup, v: Var, what: &str) {
 #[test]
 fn whole_model_gradients_jvps_and_gpu_per_variant() {
     let nn = nn();
-    for (i, variant) in [Variant::M1, Variant::Static, Variant::M0, Variant::M2].into_iter().enumerate() {
+    for (i, variant) in
+        [Variant::M1, Variant::Static, Variant::M0, Variant::M2, Variant::M1e, Variant::M2e].into_iter().enumerate()
+    {
         let s = setup(variant, true, 100 + i as u64);
         let check = s.check();
         let n = check.gradients(150, &mut Rng::new(7)).unwrap_or_else(|e| panic!("{variant:?}: {e}"));
@@ -170,7 +173,7 @@ fn whole_model_gradients_jvps_and_gpu_per_variant() {
         let ema32: Vec<f32> = s.ema.iter().map(|&v| v as f32).collect();
         check.gpu(&nn, &s.layout, Some(&ema32)).unwrap_or_else(|e| panic!("{variant:?}: {e}"));
         assert_eq!(s.vars.cond.is_some(), variant.has_field());
-        assert_eq!(s.vars.rank.is_some(), variant == Variant::M2);
+        assert_eq!(s.vars.rank.is_some(), variant.has_outcome_ranker());
         let _ = &s.cfg;
     }
 }
@@ -185,6 +188,13 @@ fn cross_term_is_nonzero_for_m1_and_absent_for_static() {
     let scale = a.iter().fold(0.0f64, |m, x| m.max(x.abs()));
     assert!(cross > 1e-3 * scale, "m1: J_A through h(F_t) changes the action JVP ({cross:e} of {scale:e})");
     assert!(with.tape.has_tangent(with.vars.cond.unwrap()), "m1: h(F_t) carries the field tangent");
+    // m1e: h(F_t - t u_F(F_t, 0, t)) carries the endpoint estimate's tangent.
+    let (e1, e0) = (setup(Variant::M1e, true, 202), setup(Variant::M1e, false, 202));
+    let ua = e1.vars.u_action.index();
+    let (a, b) = (e1.forward(&e1.feed).tangents[ua].clone(), e0.forward(&e0.feed).tangents[ua].clone());
+    let cross: f64 = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+    let scale = a.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    assert!(cross > 1e-3 * scale, "m1e: the endpoint condition's tangent reaches J_A ({cross:e} of {scale:e})");
     // Static: h reads the detached one-step endpoint, which carries no tangent at all, so the
     // action JVP has no field term to lose.
     let st = setup(Variant::Static, true, 201);

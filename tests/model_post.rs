@@ -89,17 +89,19 @@ fn post_training_moves_only_the_action_flow_and_scale_and_resumes_exactly() {
     assert_eq!(first[col("step")], "1");
     assert_eq!(first[col("clip")].parse::<f64>().unwrap(), 0.0, "{text}");
 
-    let (before, p0, e0) = tensors(&nn, &source);
+    let (before, _, e0) = tensors(&nn, &source);
     let (after, p1, e1) = tensors(&nn, &train::checkpoint_path(&full));
     assert_eq!(after.cfg().variant, Variant::M3);
     let mut moved = std::collections::BTreeMap::new();
     for s in &before.store.specs {
         let r = s.id.offset..s.id.offset + s.id.len;
-        let changed = p0[r.clone()] != p1[r.clone()];
+        // Post-training starts from the weights the source plans with (its EMA); the frozen
+        // groups stay there, live and EMA alike.
+        let changed = e0[r.clone()] != p1[r.clone()];
         if s.group == groups::ACTION || s.group == groups::SCALE {
             *moved.entry(s.group.clone()).or_insert(false) |= changed;
         } else {
-            assert!(!changed, "{} ({}) is frozen", s.name, s.group);
+            assert!(!changed, "{} ({}) is frozen at the source's EMA weights", s.name, s.group);
             assert!(e0[r.clone()] == e1[r], "{} ({}): its EMA copy is the source's", s.name, s.group);
         }
     }

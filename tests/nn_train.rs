@@ -218,6 +218,42 @@ struct Run {
 
 const ROWS: usize = 45;
 
+#[test]
+fn ema_warmup_follows_the_standard_formula() {
+    use feasibleflow::nn::ema_decay;
+    // min(decay, (1 + n) / (10 + n)): 1/10, 9/18, 81/90, and 0.999 once (1 + n) / (10 + n) passes it.
+    assert_eq!(ema_decay(0.999, 0, true), 0.1);
+    assert_eq!(ema_decay(0.999, 8, true), 0.5);
+    assert_eq!(ema_decay(0.999, 80, true), 0.9);
+    assert_eq!(ema_decay(0.999, 8990, true), (8991.0f64 / 9000.0) as f32);
+    assert_eq!(ema_decay(0.999, 8991, true), 0.999);
+    assert_eq!(ema_decay(0.999, 0, false), 0.999);
+    // On the device, by hand: the parameters are set to 10, 20, 0 before updates 1, 2, 3 (the
+    // step itself moves nothing: zero gradients), the EMA starts at the initial 0:
+    // 0.1 * 0 + 0.9 * 10 = 9; 2/11 * 9 + 9/11 * 20 = 18; 3/12 * 18 + 9/12 * 0 = 4.5.
+    let nn = nn();
+    let ctx = &nn.ctx;
+    let n = 301;
+    let mut layout = ParamLayout::new();
+    layout.set_group("g");
+    layout.add("p", &[n], vec![0.0; n]);
+    let mut store = ParamStore::upload(ctx, &layout).unwrap();
+    store.enable_ema(ctx);
+    let cfg = OptimConfig::new(AdamWConfig::default())
+        .group("g", GroupSetting { ema_decay: 0.999, ..Default::default() })
+        .with_ema_warmup(true);
+    let mut prog = Program::new();
+    let opt = Optimizer::record(&nn, &mut prog, &store, cfg).unwrap();
+    store.grads.write(ctx, &vec![0.0; n]).unwrap();
+    for (step, (p, want)) in [(10.0f32, 9.0f32), (20.0, 18.0), (0.0, 4.5)].into_iter().enumerate() {
+        store.params.write(ctx, &vec![p; n]).unwrap();
+        opt.set_step(&nn, step as u64 + 1, 1e-3);
+        prog.submit(ctx);
+        let e = store.ema.as_ref().unwrap().read(ctx).unwrap();
+        assert!(e.iter().all(|&x| (x - want).abs() <= 1e-5 * want), "update {}: ema {} want {want}", step + 1, e[0]);
+    }
+}
+
 fn run_layout(seed: u64) -> (ParamLayout, Mlp) {
     let mut rng = Rng::new(seed);
     let mut layout = ParamLayout::new();

@@ -115,10 +115,17 @@ pub fn run(a: &Args) -> CliResult {
     if train_set.is_empty() || test_set.is_empty() {
         return Err(fail!("--train and --test need scenes"));
     }
-    // M3 is M2 post-trained: each m3 seed starts from the m2 run of the same seed.
-    if let Some(i) = a.variants.iter().position(|&v| v == Variant::M3) {
-        if !a.variants[..i].contains(&Variant::M2) {
-            return Err(fail!("--variants: m3 is m2 post-trained, so m2 must come before it"));
+    // M3 is M2 post-trained (m3e m2e): each seed starts from the source run of the same seed.
+    for (i, v) in a.variants.iter().enumerate() {
+        if let Some(src) = v.post_source() {
+            if !a.variants[..i].contains(&src) {
+                return Err(fail!(
+                    "--variants: {} is {} post-trained, so {} must come before it",
+                    v.name(),
+                    src.name(),
+                    src.name()
+                ));
+            }
         }
     }
     let nn = Nn::new(a.gpu.context()?);
@@ -140,8 +147,8 @@ pub fn run(a: &Args) -> CliResult {
         }
         let mut cfg = base.clone();
         let sample = &train_set[..train_set.len().min(256)];
-        if v == Variant::M3 {
-            cfg.variant = Variant::M2;
+        if let Some(src) = v.post_source() {
+            cfg.variant = src;
             let update = train::post::time_updates(&nn, sample, &cfg, 3).map_err(Fail)?;
             let updates = (fit.len() / cfg.post.batch) as f64 * cfg.post.epochs as f64;
             estimate += n as f64 * update * updates * 1.05;
@@ -172,8 +179,8 @@ pub fn run(a: &Args) -> CliResult {
         let mut cfg = base.clone();
         cfg.variant = v;
         cfg.seed = seed;
-        let source = train::checkpoint_path(&run_dir(&a.out, Variant::M2, seed));
-        if v == Variant::M3 {
+        let source = train::checkpoint_path(&run_dir(&a.out, v.post_source().unwrap_or(Variant::M2), seed));
+        if v.post_trained() {
             cfg = train::post::resolve(&Model::read_config(&source)?, &[]).map_err(Fail)?;
         }
         let resume = train::checkpoint_path(&dir).exists();
@@ -188,7 +195,7 @@ pub fn run(a: &Args) -> CliResult {
                 eprintln!("  epoch {epoch}: validation PDMS {:.1}", validation.pdms);
             }
         };
-        let s = if v == Variant::M3 {
+        let s = if v.post_trained() {
             train::post::run(&nn, &train_set, &source, &cfg, &dir, resume, None, &mut on)
         } else {
             train::run(&nn, &train_set, &cfg, &dir, resume, None, &mut on)

@@ -57,8 +57,8 @@ pub fn run(a: &Args) -> CliResult {
     for &variant in &a.variants {
         let mut cfg = crate::model::Config::preset(&a.preset).map_err(Fail)?;
         // m3 has m2's networks; its training is the post-training update.
-        cfg.variant = if variant == Variant::M3 { Variant::M2 } else { variant };
-        let (step, dispatches) = if variant == Variant::M3 {
+        cfg.variant = variant.post_source().unwrap_or(variant);
+        let (step, dispatches) = if variant.post_trained() {
             (train::post::time_updates(&nn, &samples, &cfg, a.reps).map_err(Fail)?, None)
         } else {
             let (s, (fwd, bwd)) = train::time_steps(&nn, &samples, &cfg, a.reps).map_err(Fail)?;

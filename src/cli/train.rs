@@ -41,7 +41,8 @@ pub struct Args {
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub sets: Vec<String>,
     /// Ablation variant: m0 (no field), static (field as a static condition), m1 (joint, the
-    /// default).
+    /// default), m2 (m1 with the outcome ranker and ARR); m1e, m2e: the same with the
+    /// endpoint-aware field condition. m3/m3e come from `posttrain`.
     #[arg(long)]
     pub variant: Option<Variant>,
     /// Seed of the initialisation, the mixture and every draw.

@@ -5,7 +5,8 @@
 
 use serde::{Deserialize, Serialize};
 
-/// The ablation variants of the paper (section V-C).
+/// The ablation variants of the paper (section V-C), and the endpoint-aware joint variants
+/// beside them (`e`: the action reads h(F̂_0(F_t)) instead of h(F_t); docs/MODEL.md).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum Variant {
@@ -14,25 +15,46 @@ pub enum Variant {
     /// Field reconstruction and field MeanFlow kept; the action conditioned on h of the one-step
     /// predicted field endpoint with zero tangent (no cross-JVP).
     Static,
-    /// Asymmetric Joint MeanFlow (the default).
+    /// Asymmetric Joint MeanFlow (the default): the action reads h(F_t), the cross-JVP term
+    /// through it.
     #[default]
     M1,
+    /// M1 with the endpoint-aware condition h(F̂_0(F_t)), F̂_0(F_t) = F_t - t u_F(F_t, 0, t): a
+    /// function of the field state alone (the cross-JVP and one-step inference stay), but at t = 1
+    /// the action reads a predicted field instead of noise. Not the paper's; beside it.
+    M1e,
     /// M1 with the anchor-relative ranker (outcome ranker and ARR selection).
     M2,
+    /// M1e with the anchor-relative ranker.
+    M2e,
     /// M2 post-trained by Pareto-ReinFlow (`feasibleflow posttrain`; never by `train`).
     M3,
+    /// M2e post-trained by Pareto-ReinFlow.
+    M3e,
 }
 
 impl Variant {
-    pub const ALL: [Variant; 5] = [Variant::M0, Variant::Static, Variant::M1, Variant::M2, Variant::M3];
+    pub const ALL: [Variant; 8] = [
+        Variant::M0,
+        Variant::Static,
+        Variant::M1,
+        Variant::M1e,
+        Variant::M2,
+        Variant::M2e,
+        Variant::M3,
+        Variant::M3e,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
             Variant::M0 => "m0",
             Variant::Static => "static",
             Variant::M1 => "m1",
+            Variant::M1e => "m1e",
             Variant::M2 => "m2",
+            Variant::M2e => "m2e",
             Variant::M3 => "m3",
+            Variant::M3e => "m3e",
         }
     }
 
@@ -41,14 +63,42 @@ impl Variant {
         self != Variant::M0
     }
 
-    /// Whether the action velocity reads h(F_t) with its tangent (the cross-JVP term).
+    /// Whether the action velocity reads the field state with its tangent (the cross-JVP term).
     pub fn joint(self) -> bool {
-        matches!(self, Variant::M1 | Variant::M2 | Variant::M3)
+        !matches!(self, Variant::M0 | Variant::Static)
+    }
+
+    /// Whether the action's condition is the endpoint-aware h(F̂_0(F_t)).
+    pub fn endpoint(self) -> bool {
+        matches!(self, Variant::M1e | Variant::M2e | Variant::M3e)
     }
 
     /// Whether the variant trains the outcome ranker.
     pub fn has_outcome_ranker(self) -> bool {
-        matches!(self, Variant::M2 | Variant::M3)
+        matches!(self, Variant::M2 | Variant::M2e | Variant::M3 | Variant::M3e)
+    }
+
+    /// Whether the variant is the output of post-training (never of `train`).
+    pub fn post_trained(self) -> bool {
+        matches!(self, Variant::M3 | Variant::M3e)
+    }
+
+    /// The post-trained variant of an ARR variant (m2 -> m3, m2e -> m3e).
+    pub fn post_target(self) -> Option<Variant> {
+        match self {
+            Variant::M2 => Some(Variant::M3),
+            Variant::M2e => Some(Variant::M3e),
+            _ => None,
+        }
+    }
+
+    /// The variant a post-trained one starts from (m3 -> m2, m3e -> m2e).
+    pub fn post_source(self) -> Option<Variant> {
+        match self {
+            Variant::M3 => Some(Variant::M2),
+            Variant::M3e => Some(Variant::M2e),
+            _ => None,
+        }
     }
 }
 
@@ -58,7 +108,7 @@ impl std::str::FromStr for Variant {
         Variant::ALL
             .into_iter()
             .find(|v| v.name() == s.to_ascii_lowercase())
-            .ok_or_else(|| format!("unknown variant '{s}' (m0, static, m1, m2, m3)"))
+            .ok_or_else(|| format!("unknown variant '{s}' (m0, static, m1, m1e, m2, m2e, m3, m3e)"))
     }
 }
 
@@ -107,6 +157,9 @@ pub struct ModelConfig {
     pub time_embed: usize,
     /// Behaviour modes K (GMM components).
     pub modes: usize,
+    /// The field velocity reads the scene context detached (the field losses then do not reach
+    /// the shared context encoders). A study option (docs/RESULTS.md), off in every preset.
+    pub detach_field_context: bool,
 }
 
 impl Default for ModelConfig {
@@ -121,6 +174,7 @@ impl Default for ModelConfig {
             codec_hidden: 64,
             time_embed: 16,
             modes: 8,
+            detach_field_context: false,
         }
     }
 }
@@ -155,9 +209,14 @@ pub struct TrainConfig {
     pub weight_decay: f32,
     /// Global gradient-norm clip (0: none).
     pub clip: f32,
-    /// EMA decays of the field encoder (the stop-gradient endpoint F_0) and of the ranker.
+    /// EMA decays of the field encoder (the stop-gradient endpoint F_0), of the rankers, and of
+    /// the generator (context encoders, field and action velocities, field condition, decoder:
+    /// the weights every command plans with).
     pub ema_encoder: f32,
     pub ema_ranker: f32,
+    pub ema_generator: f32,
+    /// Warm every EMA's decay up as min(decay, (1 + n) / (10 + n)) at update n.
+    pub ema_warmup: bool,
     pub lambda: Lambdas,
     /// Logit-normal sampler of t and r (MeanFlow), and the share of rows with r != t.
     pub time_mean: f64,
@@ -206,6 +265,8 @@ impl Default for TrainConfig {
             clip: 1.0,
             ema_encoder: 0.999,
             ema_ranker: 0.999,
+            ema_generator: 0.999,
+            ema_warmup: true,
             lambda: Lambdas::default(),
             time_mean: 1.0,
             time_std: 1.0,
@@ -300,6 +361,7 @@ impl Config {
                     codec_hidden: 8,
                     time_embed: 4,
                     modes: 3,
+                    ..base.model
                 },
                 train: TrainConfig {
                     batch: 3,
@@ -326,6 +388,7 @@ impl Config {
                     codec_hidden: 256,
                     time_embed: 32,
                     modes: 8,
+                    ..base.model
                 },
                 train: TrainConfig {
                     batch: 32,
@@ -433,8 +496,15 @@ impl Config {
         {
             return Err("config: train.r_neq_t and train.boundary_share in [0, 1], train.ema_encoder in [0, 1)".into());
         }
-        if !(0.0..1.0).contains(&(t.ema_ranker as f64)) || o.radius <= 0.0 || o.boundary_spacing <= 0.0 {
-            return Err("config: train.ema_ranker in [0, 1), obs.radius and obs.boundary_spacing positive".into());
+        if !(0.0..1.0).contains(&(t.ema_ranker as f64))
+            || !(0.0..1.0).contains(&(t.ema_generator as f64))
+            || o.radius <= 0.0
+            || o.boundary_spacing <= 0.0
+        {
+            return Err(
+                "config: train.ema_ranker and train.ema_generator in [0, 1), obs.radius and obs.boundary_spacing positive"
+                    .into(),
+            );
         }
         let p = &self.post;
         let (lo, hi) =

@@ -1,7 +1,8 @@
 //! How good the field is: on a scene set, the decoder's class accuracy and the ROC-AUC of
-//! P(c >= 1) against the exact b(q, 0), for the reconstructed field (the online encoder over the
-//! scene's own labelled queries) and for the one-step predicted field (F_1 - u_F(F_1, 0, 1)
-//! from the planner, which sees no label). Queries: the training pattern (skeletons, 2 supports
+//! P(c >= 1) against the exact b(q, 0), for the reconstructed field (the EMA encoder over the
+//! scene's own labelled queries: the space the field MeanFlow transports to) and for the
+//! one-step predicted field (F_1 - u_F(F_1, 0, 1) from the planner, which sees no label), both
+//! read by the same (EMA) decoder. Queries: the training pattern (skeletons, 2 supports
 //! per mode, 9 poses each; `train.queries_per_step` of them per step, seeded by the scene index),
 //! plus the expert's 9, all labelled by the GPU clearance kernel; the decoder is scored on every
 //! one of them.
@@ -70,7 +71,7 @@ pub fn evaluate(nn: &Nn, model: &Model, samples: &[Sample], seed: u64, rows: usi
     let (k, d) = (model.gmm.k, model.planner.d());
     let qe = model.cfg().train.queries_per_step;
     let per = qe + crate::feasibility::constructor::POSES_PER_POSE;
-    let (etape, eq, em, ef) = model.planner.encode_tape(rows * PLAN_STEPS, qe);
+    let (etape, eq, em, ef) = model.planner.encode_tape(rows * PLAN_STEPS, qe, crate::nn::Weights::Ema);
     let encoder =
         GpuTape::compile(nn, &etape.finish().map_err(e)?, &model.store, Mode::Forward, &|_| false, 1).map_err(e)?;
     let decoder = FieldDecoder::new(nn, model, rows * PLAN_STEPS, per).map_err(e)?;

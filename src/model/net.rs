@@ -90,6 +90,8 @@ pub struct PostVars {
     pub mode: Var,
     pub t_k: Var,
     pub h_k: Var,
+    /// t = t - r = 1 per scene row [R', 1] (endpoint-aware variants: the field velocity's clock).
+    pub t_row: Option<Var>,
     /// The explored xy increments [R' K, 16], the behaviour log-probabilities and advantages
     /// [R' K, 1] (constants).
     pub explored: Var,
@@ -312,8 +314,7 @@ impl Planner {
     }
 
     /// X [rows, context].
-    pub fn context(&self, t: &mut Tape, v: &ContextVars) -> Var {
-        let w = Weights::Live;
+    pub fn context(&self, t: &mut Tape, v: &ContextVars, w: Weights) -> Var {
         let e = self.ego.forward(t, v.ego, w);
         let a = self.agents.forward(t, v.agents, v.agent_mask, w);
         let l = self.lanes.forward(t, v.lanes, v.lane_mask, w);
@@ -330,11 +331,11 @@ impl Planner {
     }
 
     /// Decoder logits [rows per, 5] of slices f [rows, D] at `per` query poses each [rows per, 4].
-    pub fn decode(&self, t: &mut Tape, f: Var, q: Var, per: usize) -> Var {
+    pub fn decode(&self, t: &mut Tape, f: Var, q: Var, per: usize, w: Weights) -> Var {
         let c = self.codec.as_ref().expect("a field variant");
         let fr = t.repeat(f, per);
         let x = t.concat(&[fr, q]);
-        c.dec.forward(t, x, Weights::Live)
+        c.dec.forward(t, x, w)
     }
 
     /// The clock's features: embeddings of t and t - r, and the two values themselves (their
@@ -346,17 +347,45 @@ impl Planner {
     }
 
     /// u_F(F, r, t; X) from the clock's features.
-    fn field_velocity(&self, t: &mut Tape, f: Var, clock: Var, x: Var) -> Var {
+    fn field_velocity(&self, t: &mut Tape, f: Var, clock: Var, x: Var, w: Weights) -> Var {
         let inp = t.concat(&[f, clock, x]);
-        self.field_flow.as_ref().expect("a field variant").forward(t, inp, Weights::Live)
+        self.field_flow.as_ref().expect("a field variant").forward(t, inp, w)
     }
 
-    fn action_velocity(&self, t: &mut Tape, a: Var, cond: Option<Var>, clock: Var, x: Var, mode: Var) -> Var {
+    #[allow(clippy::too_many_arguments)]
+    fn action_velocity(
+        &self,
+        t: &mut Tape,
+        a: Var,
+        cond: Option<Var>,
+        clock: Var,
+        x: Var,
+        mode: Var,
+        w: Weights,
+    ) -> Var {
         let mut parts = vec![a];
         parts.extend(cond);
         parts.extend([clock, x, mode]);
         let inp = t.concat(&parts);
-        self.action_flow.forward(t, inp, Weights::Live)
+        self.action_flow.forward(t, inp, w)
+    }
+
+    /// The endpoint-aware condition's input F̂_0(F_t) = F_t - t u_F(F_t, 0, t) for the training
+    /// tape, with its full tangent along the path (V_F, dt = 1): V_F - u_F - t J, J the JVP of
+    /// u_F(F_t, 0, t) along (V_F, dt = d(t - 0) = 1). Its value is detached, so the action loss
+    /// trains h but never u_F (the field transport stays action-independent).
+    fn endpoint_estimate(&self, t: &mut Tape, ft: Var, t1: Var, tt: Var, ones: Var, x: Var) -> Var {
+        let c0 = self.clock(t, t1, t1);
+        let u0 = self.field_velocity(t, ft, c0, x, Weights::Live);
+        let fhat = t.scaled_add(ft, tt, u0, -1.0);
+        // scaled_add treats t as a constant: its tangent is V_F - t J; add -u_F (dt = 1).
+        let partial = t.tangent_of(fhat);
+        let u0c = t.no_tangent(u0);
+        let u0c = t.detach(u0c);
+        let tangent = t.scaled_add(partial, ones, u0c, -1.0);
+        let value = t.detach(fhat);
+        let value = t.no_tangent(value);
+        t.with_tangent(value, tangent)
     }
 
     fn imitation_score(&self, t: &mut Tape, x: Var, cand: Var, mode: Var, w: Weights) -> Var {
@@ -388,7 +417,7 @@ impl Planner {
         let candidate_modes = t.input("candidate modes", b * k, k, false);
         let candidate_labels = t.input("candidate labels", b, k, false);
 
-        let x = self.context(&mut t, &ctx);
+        let x = self.context(&mut t, &ctx, Weights::Live);
         // BEV semantics at sampled points.
         let xr = t.repeat(x, p);
         let si = t.concat(&[xr, sem_points]);
@@ -413,7 +442,7 @@ impl Planner {
             let f1 = t.input("field source", b, fd, false);
             // Reconstruction by the online encoder.
             let f = self.encode(&mut t, eq, em, Weights::Live);
-            let logits = self.decode(&mut t, f, dq, qd);
+            let logits = self.decode(&mut t, f, dq, qd, Weights::Live);
             t.cross_entropy_loss("codec", logits, dl, dw, true, tr.lambda.codec);
             // The stop-gradient endpoint from the EMA encoder.
             let f0 = self.encode(&mut t, eq, em, Weights::Ema);
@@ -422,7 +451,9 @@ impl Planner {
             let vf = t.scaled_add(f1, ones, f0, -1.0);
             let ft = t.scaled_add(f0, tt, vf, 1.0);
             let ft = t.with_tangent(ft, vf);
-            let uf = self.field_velocity(&mut t, ft, clock, x);
+            // The study option: the field losses do not reach the shared context.
+            let xf = if cfg.model.detach_field_context { t.detach(x) } else { x };
+            let uf = self.field_velocity(&mut t, ft, clock, xf, Weights::Live);
             // Target sg(V_F - (t - r) J_F) and the L1 loss in one kernel.
             t.meanflow_loss("field", uf, vf, h, true, true, tr.lambda.field);
             let hcond = self.field_cond.as_ref().expect("a field variant");
@@ -430,11 +461,16 @@ impl Planner {
                 Variant::Static => {
                     // The one-step endpoint F_1 - u_F(F_1, 0, 1), detached and without tangent.
                     let c1 = self.clock(&mut t, ones, ones);
-                    let u1 = self.field_velocity(&mut t, f1, c1, x);
+                    let u1 = self.field_velocity(&mut t, f1, c1, xf, Weights::Live);
                     let fhat = t.scaled_add(f1, ones, u1, -1.0);
                     let fhat = t.detach(fhat);
                     let fhat = t.no_tangent(fhat);
                     hcond.forward(&mut t, fhat, Weights::Live)
+                }
+                v if v.endpoint() => {
+                    let fhat = self.endpoint_estimate(&mut t, ft, t1, tt, ones, xf);
+                    let src = if cross { fhat } else { t.no_tangent(fhat) };
+                    hcond.forward(&mut t, src, Weights::Live)
                 }
                 _ => {
                     let src = if cross { ft } else { t.no_tangent(ft) };
@@ -450,7 +486,7 @@ impl Planner {
         let va = t.scaled_add(source, ones, action, -1.0);
         let at = t.scaled_add(action, tt, va, 1.0);
         let at = t.with_tangent(at, va);
-        let ua = self.action_velocity(&mut t, at, cond, clock, x, mode);
+        let ua = self.action_velocity(&mut t, at, cond, clock, x, mode, Weights::Live);
         t.meanflow_loss("action", ua, va, h, true, true, tr.lambda.action);
 
         // Imitation ranker on this epoch's candidates; with the outcome ranker (m2) the selection
@@ -503,8 +539,10 @@ impl Planner {
     }
 
     /// One planning step for `r` scenes: (F_t, A_t) -> (F_r, A_r) with r = t - h, and the EMA
-    /// imitation score of A_r. One step from (r, t) = (0, 1) is the paper's inference.
+    /// imitation score of A_r. One step from (r, t) = (0, 1) is the paper's inference. Every
+    /// network reads its EMA weights (what training keeps for inference).
     pub fn plan_tape(&self, r: usize) -> (Tape, PlanVars) {
+        let w = Weights::Ema;
         let (d, k) = (self.d(), self.k());
         let mut t = Tape::new();
         let ctx = self.context_inputs(&mut t, r);
@@ -514,21 +552,28 @@ impl Planner {
         let h = t.input("t - r", r, 1, false);
         let t_k = t.input("t per candidate", r * k, 1, false);
         let h_k = t.input("t - r per candidate", r * k, 1, false);
-        let x = self.context(&mut t, &ctx);
+        let x = self.context(&mut t, &ctx, w);
         let (mut field, mut field_next, mut cond) = (None, None, None);
         if self.cfg.variant.has_field() {
             let f = t.input("field state", r, PLAN_STEPS * d, false);
             let c = self.clock(&mut t, tt, h);
-            let uf = self.field_velocity(&mut t, f, c, x);
+            let uf = self.field_velocity(&mut t, f, c, x, w);
             let next = t.scaled_add(f, h, uf, -1.0);
             let hcond = self.field_cond.as_ref().expect("a field variant");
             let c = match self.cfg.variant {
                 // The endpoint estimate F_t - t u_F (at one step from t = 1: F_1 - u_F(F_1, 0, 1)).
                 Variant::Static => {
                     let fhat = t.scaled_add(f, tt, uf, -1.0);
-                    hcond.forward(&mut t, fhat, Weights::Live)
+                    hcond.forward(&mut t, fhat, w)
                 }
-                _ => hcond.forward(&mut t, f, Weights::Live),
+                // F_t - t u_F(F_t, 0, t): the interval from 0 whatever the step.
+                v if v.endpoint() => {
+                    let c0 = self.clock(&mut t, tt, tt);
+                    let u0 = self.field_velocity(&mut t, f, c0, x, w);
+                    let fhat = t.scaled_add(f, tt, u0, -1.0);
+                    hcond.forward(&mut t, fhat, w)
+                }
+                _ => hcond.forward(&mut t, f, w),
             };
             cond = Some(t.repeat(c, k));
             field = Some(f);
@@ -536,26 +581,28 @@ impl Planner {
         }
         let xk = t.repeat(x, k);
         let ck = self.clock(&mut t, t_k, h_k);
-        let ua = self.action_velocity(&mut t, action, cond, ck, xk, mode);
+        let ua = self.action_velocity(&mut t, action, cond, ck, xk, mode, w);
         let action_next = t.scaled_add(action, h_k, ua, -1.0);
-        let score = self.imitation_score(&mut t, xk, action_next, mode, Weights::Ema);
+        let score = self.imitation_score(&mut t, xk, action_next, mode, w);
         let vars =
             PlanVars { ctx, field, action, mode, t: tt, h, t_k, h_k, field_next, action_next, score, context: x };
         (t, vars)
     }
 
-    /// The online encoder over `rows` sets of `per` queries: (tape, queries [rows per, 12], mask
-    /// [rows, per], field slices [rows, D]).
-    pub fn encode_tape(&self, rows: usize, per: usize) -> (Tape, Var, Var, Var) {
+    /// The encoder (`w`: the EMA copy gives the space the field MeanFlow transports to) over
+    /// `rows` sets of `per` queries: (tape, queries [rows per, 9], mask [rows, per], field slices
+    /// [rows, D]).
+    pub fn encode_tape(&self, rows: usize, per: usize, w: Weights) -> (Tape, Var, Var, Var) {
         let mut t = Tape::new();
         let q = t.input("encoder queries", rows * per, QUERY_FEATURES, false);
         let m = t.input("encoder mask", rows, per, false);
-        let f = self.encode(&mut t, q, m, Weights::Live);
+        let f = self.encode(&mut t, q, m, w);
         (t, q, m, f)
     }
 
     /// Pareto-ReinFlow's tape over `rows` scene rows (the plan tape's action path at t = h = 1,
-    /// live weights, no imitation score): mu, its xy log-probability under the proxy policy, and
+    /// live weights: post-training starts them from the source's EMA, which m2 plans with; no
+    /// imitation score): mu, its xy log-probability under the proxy policy, and
     /// the clipped objective. Variants with the outcome ranker (and so a field) only.
     pub fn post_tape(&self, rows: usize) -> (Tape, PostVars) {
         let (d, k) = (self.d(), self.k());
@@ -571,18 +618,30 @@ impl Planner {
         let explored = t.input("explored xy", rows * k, XY_COORDS, false);
         let logp_b = t.input("behaviour log-probability", rows * k, 1, false);
         let adv = t.input("advantages", rows * k, 1, false);
-        let x = self.context(&mut t, &ctx);
-        let c = hcond.forward(&mut t, field, Weights::Live);
+        let w = Weights::Live;
+        let x = self.context(&mut t, &ctx, w);
+        let mut t_row = None;
+        let c = if self.cfg.variant.endpoint() {
+            // F̂_0 = F_1 - u_F(F_1, 0, 1), as the plan tape at one step.
+            let ones = t.input("t per scene row", rows, 1, false);
+            let c1 = self.clock(&mut t, ones, ones);
+            let u1 = self.field_velocity(&mut t, field, c1, x, w);
+            let fhat = t.scaled_add(field, ones, u1, -1.0);
+            t_row = Some(ones);
+            hcond.forward(&mut t, fhat, w)
+        } else {
+            hcond.forward(&mut t, field, w)
+        };
         let cond = Some(t.repeat(c, k));
         let xk = t.repeat(x, k);
         let ck = self.clock(&mut t, t_k, h_k);
-        let ua = self.action_velocity(&mut t, action, cond, ck, xk, mode);
+        let ua = self.action_velocity(&mut t, action, cond, ck, xk, mode, w);
         let mu = t.scaled_add(action, h_k, ua, -1.0);
         let xy = xy_columns(&mut t, mu);
         let s = t.param(scale, Weights::Live, "exploration scale");
         let logp = t.gaussian_log_prob(xy, s, explored, GaussianBounds::DEFAULT);
         t.ppo_loss("ppo", logp, logp_b, adv, PPO_EPS, 1.0);
-        let vars = PostVars { ctx, field, action, mode, t_k, h_k, explored, logp_b, adv, mu, logp };
+        let vars = PostVars { ctx, field, action, mode, t_k, h_k, t_row, explored, logp_b, adv, mu, logp };
         (t, vars)
     }
 
@@ -598,12 +657,13 @@ impl Planner {
         Some((t, x, c, tails, g))
     }
 
-    /// Decoder logits for `rows` field slices [rows, D] at `per` poses each: (tape, f, q, logits).
+    /// Decoder logits (EMA weights, as every inference tape) for `rows` field slices [rows, D]
+    /// at `per` poses each: (tape, f, q, logits).
     pub fn decode_tape(&self, rows: usize, per: usize) -> (Tape, Var, Var, Var) {
         let mut t = Tape::new();
         let f = t.input("field slices", rows, self.d(), false);
         let q = t.input("query poses", rows * per, POSE_FEATURES, false);
-        let z = self.decode(&mut t, f, q, per);
+        let z = self.decode(&mut t, f, q, per, Weights::Ema);
         (t, f, q, z)
     }
 }

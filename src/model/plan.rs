@@ -103,18 +103,12 @@ impl Planning {
         opts: PlanOptions,
     ) -> Result<Vec<Candidates>, NnError> {
         assert!(!scenes.is_empty() && scenes.len() <= self.rows, "1..=rows scenes per batch");
-        let (r, k, d) = (self.rows, model.planner.k(), model.planner.d());
+        let (k, d) = (model.planner.k(), model.planner.d());
         let fd = PLAN_STEPS * d;
-        let g = &self.tape;
-        let v = &self.vars;
-        let obs: Vec<&Observation> = scenes.iter().map(|s| s.0).collect();
-        write_context(nn, g, &v.ctx, &obs, r)?;
-        g.write(nn, v.mode, &mode_onehots(r, k))?;
         // Sources per scene: the field's, then one per mode.
-        let mut field = vec![0f32; r * fd];
-        let mut action = vec![0f32; r * k * ACTION_DIM];
-        for i in 0..r {
-            let (_, index) = scenes[i.min(scenes.len() - 1)];
+        let mut field = vec![0f32; scenes.len() * fd];
+        let mut action = vec![0f32; scenes.len() * k * ACTION_DIM];
+        for (i, &(_, index)) in scenes.iter().enumerate() {
             let mut rng = Rng::stream(opts.seed, index);
             for x in &mut field[i * fd..(i + 1) * fd] {
                 *x = rng.normal_f32();
@@ -127,7 +121,42 @@ impl Planning {
                 }
             }
         }
-        let n = opts.steps.max(1);
+        let obs: Vec<&Observation> = scenes.iter().map(|s| s.0).collect();
+        self.run_from(nn, model, &obs, &field, &action, opts.steps)
+    }
+
+    /// Candidates from given sources: `field` [scenes, 8 D] (ignored without a field) and
+    /// `action` [scenes K, 24] (mode m of scene i at row i K + m), `steps` MeanFlow steps.
+    pub fn run_from(
+        &self,
+        nn: &Nn,
+        model: &Model,
+        obs: &[&Observation],
+        field: &[f32],
+        action: &[f32],
+        steps: usize,
+    ) -> Result<Vec<Candidates>, NnError> {
+        assert!(!obs.is_empty() && obs.len() <= self.rows, "1..=rows scenes per batch");
+        let (r, k, d) = (self.rows, model.planner.k(), model.planner.d());
+        let fd = PLAN_STEPS * d;
+        let n_scenes = obs.len();
+        assert_eq!(action.len(), n_scenes * k * ACTION_DIM, "one action source per scene and mode");
+        let g = &self.tape;
+        let v = &self.vars;
+        write_context(nn, g, &v.ctx, obs, r)?;
+        g.write(nn, v.mode, &mode_onehots(r, k))?;
+        // Padding rows repeat the last scene's sources.
+        let pad = |src: &[f32], per: usize| -> Vec<f32> {
+            (0..r).flat_map(|i| src[i.min(n_scenes - 1) * per..(i.min(n_scenes - 1) + 1) * per].iter().copied()).collect()
+        };
+        let mut action = pad(action, k * ACTION_DIM);
+        let mut field = if v.field.is_some() {
+            assert_eq!(field.len(), n_scenes * fd, "one field source per scene");
+            pad(field, fd)
+        } else {
+            Vec::new()
+        };
+        let n = steps.max(1);
         let h = 1.0 / n as f32;
         g.write(nn, v.h, &vec![h; r])?;
         g.write(nn, v.h_k, &vec![h; r * k])?;
@@ -148,7 +177,7 @@ impl Planning {
         let scores = g.read(nn, v.score)?;
         let x = g.read(nn, v.context)?;
         let cw = model.cfg().model.context;
-        Ok((0..scenes.len())
+        Ok((0..n_scenes)
             .map(|i| {
                 let actions: Vec<[f64; ACTION_DIM]> =
                     (0..k).map(|m| std::array::from_fn(|j| action[(i * k + m) * ACTION_DIM + j] as f64)).collect();

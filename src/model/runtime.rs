@@ -15,8 +15,15 @@ use crate::util::Rng;
 
 /// The checkpoint's file name inside a run directory.
 pub const CHECKPOINT: &str = "checkpoint.safetensors";
-/// The metadata value that marks a planner checkpoint.
-pub const FORMAT: &str = "feasibleflow-planner-1";
+/// The metadata value that marks a planner checkpoint. Format 2 keeps an EMA of every network
+/// (warmed-up decays) and plans with it; format 1 kept one of the field encoder and the rankers
+/// only.
+pub const FORMAT: &str = "feasibleflow-planner-2";
+/// The format before the generator EMA: still loads for inference (its generator plans with its
+/// live weights), but cannot be resumed.
+pub const FORMAT_1: &str = "feasibleflow-planner-1";
+/// The groups whose EMA a format-1 checkpoint kept.
+const FORMAT_1_EMA_GROUPS: [&str; 2] = [super::net::groups::ENCODER, super::net::groups::RANKER];
 
 pub struct Model {
     pub planner: Planner,
@@ -69,12 +76,19 @@ impl Model {
         checkpoint::save(&nn.ctx, &self.store, progress.step, &meta, &extras, path)
     }
 
+    /// The checkpoint's format number (1 or 2), or an error for anything else.
+    pub fn format_of(path: &Path) -> Result<u32, NnError> {
+        match checkpoint::read_meta(path)?.get("model").map(String::as_str) {
+            Some(FORMAT) => Ok(2),
+            Some(FORMAT_1) => Ok(1),
+            _ => Err(bad(path, "not a feasibleflow planner checkpoint")),
+        }
+    }
+
     /// Reads the configuration a checkpoint was trained with (without building anything).
     pub fn read_config(path: &Path) -> Result<Config, NnError> {
+        Self::format_of(path)?;
         let meta = checkpoint::read_meta(path)?;
-        if meta.get("model").map(String::as_str) != Some(FORMAT) {
-            return Err(bad(path, "not a feasibleflow planner checkpoint"));
-        }
         let text = meta.get("config").ok_or_else(|| bad(path, "metadata has no config"))?;
         Config::resolve(None, Some(text), &[]).map_err(|e| bad(path, e))
     }
@@ -99,6 +113,12 @@ impl Model {
         let mut store = ParamStore::upload(&nn.ctx, &layout)?;
         store.enable_ema(&nn.ctx);
         let loaded = checkpoint::load(&nn.ctx, &mut store, path)?;
+        if Self::format_of(path)? == 1 {
+            // Format 1 never updated the generator's EMA (it holds the initial weights): its
+            // generator plans with the live weights.
+            let keep: Vec<&str> = FORMAT_1_EMA_GROUPS.to_vec();
+            copy_live_to_ema(nn, &store, &|g| !keep.contains(&g))?;
+        }
         let find = |name: &str| {
             loaded
                 .extras
@@ -120,4 +140,21 @@ impl Model {
         let epoch = loaded.meta.get("epoch").and_then(|e| e.parse().ok()).unwrap_or(0);
         Ok((Self { planner, store, gmm, norm }, Progress { step: loaded.step, epoch }))
     }
+}
+
+/// Copies the live weights over the EMA copy for the groups `which` selects.
+pub fn copy_live_to_ema(nn: &Nn, store: &ParamStore, which: &dyn Fn(&str) -> bool) -> Result<(), NnError> {
+    let ema = store.ema.as_ref().expect("planner stores keep an EMA");
+    let (p, mut e) = (store.params.read(&nn.ctx)?, ema.read(&nn.ctx)?);
+    for r in store.group_runs().iter().filter(|r| which(&r.group)) {
+        e[r.offset..r.offset + r.len].copy_from_slice(&p[r.offset..r.offset + r.len]);
+    }
+    ema.write(&nn.ctx, &e)
+}
+
+/// Copies the EMA weights over the live ones (every group): post-training starts its online and
+/// behaviour policies from the weights the source plans with.
+pub fn copy_ema_to_live(nn: &Nn, store: &ParamStore) -> Result<(), NnError> {
+    let ema = store.ema.as_ref().expect("planner stores keep an EMA");
+    store.params.write(&nn.ctx, &ema.read(&nn.ctx)?)
 }

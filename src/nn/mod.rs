@@ -27,7 +27,7 @@ pub mod train;
 pub use act::Activation;
 pub use kernels::Nn;
 pub use module::{LinearLayer, Mlp, MlpOptions};
-pub use optim::{AdamWConfig, GroupSetting, OptimConfig, Optimizer, lr_schedule};
+pub use optim::{AdamWConfig, GroupSetting, OptimConfig, Optimizer, ema_decay, lr_schedule};
 pub use params::{ParamId, ParamLayout, ParamSpec, ParamStore};
 pub use program::Program;
 pub use set_encoder::SetEncoder;

@@ -6,7 +6,9 @@
 //! Each group of the parameter store ([`ParamStore::group_runs`]) gets its own learning-rate
 //! scale, can be frozen (no update at all: moments and values stay as loaded), and can keep an
 //! EMA copy with its own decay. One dispatch per run and kind; bias corrections are computed in
-//! f64 on the host.
+//! f64 on the host. With `ema_warmup` the EMA's decay at update n (0-based) is
+//! min(decay, (1 + n) / (10 + n)) ([`ema_decay`]), so a short run does not keep the
+//! initialisation in its average.
 
 use std::collections::HashMap;
 
@@ -90,11 +92,30 @@ impl Default for GroupSetting {
 pub struct OptimConfig {
     pub adam: AdamWConfig,
     pub groups: HashMap<String, GroupSetting>,
+    /// Warm the EMA decays up from 0.1 (see [`ema_decay`]) instead of using them from the start.
+    pub ema_warmup: bool,
+}
+
+/// The EMA decay used at update `n` (0-based count of EMA updates before this one): `decay`, or
+/// with `warmup` the standard min(decay, (1 + n) / (10 + n)) (TensorFlow's
+/// ExponentialMovingAverage with num_updates): 0.1 at the first update, 0.5 at n = 8, 0.9 at
+/// n = 80, 0.999 from n = 8991 on. Computed in f64, rounded once.
+pub fn ema_decay(decay: f32, n: u64, warmup: bool) -> f32 {
+    if !warmup {
+        return decay;
+    }
+    let w = (1.0 + n as f64) / (10.0 + n as f64);
+    (decay as f64).min(w) as f32
 }
 
 impl OptimConfig {
     pub fn new(adam: AdamWConfig) -> Self {
-        Self { adam, groups: HashMap::new() }
+        Self { adam, groups: HashMap::new(), ema_warmup: false }
+    }
+
+    pub fn with_ema_warmup(mut self, on: bool) -> Self {
+        self.ema_warmup = on;
+        self
     }
 
     pub fn group(mut self, name: &str, setting: GroupSetting) -> Self {
@@ -124,12 +145,20 @@ struct AdamRun {
     dims: wgpu::Buffer,
 }
 
+struct EmaRun {
+    off: usize,
+    len: usize,
+    decay: f32,
+    dims: wgpu::Buffer,
+}
+
 /// The recorded optimizer: squared gradient norm into `gnorm2`, then one AdamW dispatch per
 /// trainable run, then the EMA of every run whose group has a decay.
 pub struct Optimizer {
     pub cfg: OptimConfig,
     pub gnorm2: Tensor,
     runs: Vec<AdamRun>,
+    emas: Vec<EmaRun>,
 }
 
 impl Optimizer {
@@ -159,6 +188,7 @@ impl Optimizer {
             prog.push(&nn.adamw, bind, groups(r.len));
             runs.push(AdamRun { off: r.offset, len: r.len, lr_scale: s.lr_scale, dims });
         }
+        let mut emas = Vec::new();
         for r in all.iter().filter(|r| r.len > 0) {
             let decay = cfg.setting(&r.group).ema_decay;
             if decay <= 0.0 {
@@ -172,14 +202,21 @@ impl Optimizer {
             let u = nn.uniform("ema dims", &EmaDims { n: r.len as u32, decay, off: r.offset as u32, pad1: 0 });
             let bind = nn.ema.bind(&nn.ctx, &[&ema.buf, &store.params.buf, &u]);
             prog.push(&nn.ema, bind, groups(r.len));
+            emas.push(EmaRun { off: r.offset, len: r.len, decay, dims: u });
         }
-        Ok(Self { cfg, gnorm2, runs })
+        Ok(Self { cfg, gnorm2, runs, emas })
     }
 
     /// Sets the update number (1-based) and base rate used by the next submit.
     pub fn set_step(&self, nn: &Nn, step: u64, lr: f32) {
         for r in &self.runs {
             let d = self.cfg.adam.dims(r.off, r.len, step, lr * r.lr_scale);
+            nn.ctx.queue.write_buffer(&r.dims, 0, bytemuck::bytes_of(&d));
+        }
+        // Update `step` is the EMA's update n = step - 1.
+        for r in &self.emas {
+            let decay = ema_decay(r.decay, step.saturating_sub(1), self.cfg.ema_warmup);
+            let d = EmaDims { n: r.len as u32, decay, off: r.off as u32, pad1: 0 };
             nn.ctx.queue.write_buffer(&r.dims, 0, bytemuck::bytes_of(&d));
         }
     }

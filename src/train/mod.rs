@@ -30,6 +30,10 @@ use crate::scene::Sample;
 use crate::scene::model::PLAN_STEPS;
 use crate::util::Rng;
 
+/// Why a run from before the generator EMA cannot go on.
+pub const FORMAT_1_RESUME: &str =
+    "trained before the generator EMA (planner checkpoint format 1): it still plans, but cannot be resumed; start a new run";
+
 /// What the caller hears about while training runs.
 pub enum Event<'a> {
     /// Before the first step: the plan of the run.
@@ -73,11 +77,16 @@ pub fn split(samples: &[Sample], val_scenes: usize) -> (&[Sample], &[Sample]) {
 
 fn optim(cfg: &Config) -> OptimConfig {
     let t = &cfg.train;
-    let mut o = OptimConfig::new(AdamWConfig { weight_decay: t.weight_decay, clip: t.clip, ..Default::default() });
+    let mut o = OptimConfig::new(AdamWConfig { weight_decay: t.weight_decay, clip: t.clip, ..Default::default() })
+        .with_ema_warmup(t.ema_warmup);
     let ema = |d: f32| GroupSetting { ema_decay: d, ..Default::default() };
     o = o.group(groups::RANKER, ema(t.ema_ranker));
+    o = o.group(groups::CONTEXT, ema(t.ema_generator));
+    o = o.group(groups::ACTION, ema(t.ema_generator));
     if cfg.variant.has_field() {
         o = o.group(groups::ENCODER, ema(t.ema_encoder));
+        o = o.group(groups::DECODER, ema(t.ema_generator));
+        o = o.group(groups::FIELD, ema(t.ema_generator));
     }
     // The exploration scale belongs to post-training; supervised training leaves it at sigma0.
     if cfg.variant.has_outcome_ranker() {
@@ -239,10 +248,13 @@ pub fn run(
     events: &mut dyn FnMut(Event),
 ) -> Result<Summary, String> {
     let started = Instant::now();
-    if cfg.variant == crate::model::Variant::M3 {
-        return Err(
-            "variant m3 is m2 post-trained: train --variant m2, then `feasibleflow posttrain --model RUN`".into()
-        );
+    if let Some(src) = cfg.variant.post_source() {
+        return Err(format!(
+            "variant {} is {} post-trained: train --variant {}, then `feasibleflow posttrain --model RUN`",
+            cfg.variant.name(),
+            src.name(),
+            src.name()
+        ));
     }
     let (train_set, val_set) = split(samples, cfg.train.val_scenes);
     let b = cfg.train.batch;
@@ -256,6 +268,9 @@ pub fn run(
     }
     let ckpt = checkpoint_path(out);
     let (model, progress) = if resume {
+        if Model::format_of(&ckpt).map_err(|e| e.to_string())? == 1 {
+            return Err(format!("{}: {FORMAT_1_RESUME}", ckpt.display()));
+        }
         Model::load(nn, &ckpt, Some(cfg)).map_err(|e| e.to_string())?
     } else {
         let (norm, gmm) = data::fit_source(train_set, cfg)?;
@@ -426,4 +441,76 @@ fn stopped(e: NnError, ckpt: &Path) -> String {
     let kept =
         if ckpt.exists() { format!("; the last checkpoint ({}) is kept", ckpt.display()) } else { String::new() };
     format!("training stopped: {e}{kept}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gpu::{AdapterRequest, GpuContext};
+    use crate::model::Variant;
+    use crate::model::net::groups;
+    use crate::model::runtime::copy_live_to_ema;
+    use crate::scene::synth::generate_set;
+
+    /// Every network keeps an EMA with the warmed-up decay (by hand: 0.1 at the first update,
+    /// 2/11 at the second), the scale none; planning reads the EMA weights and nothing else.
+    #[test]
+    fn every_network_keeps_a_warmed_up_ema_and_planning_reads_only_it() {
+        let nn = Nn::new(GpuContext::new(&AdapterRequest::default()).expect("an adapter"));
+        let samples = generate_set(43, 16);
+        let mut cfg = Config::preset("tiny").unwrap();
+        cfg.variant = Variant::M2e;
+        let (norm, gmm) = data::fit_source(&samples, &cfg).unwrap();
+        let model = Model::new(&nn, &cfg, gmm, norm).unwrap();
+        let items = data::prepare(&samples, &cfg, &model.norm, &model.gmm);
+        let (tape, vars) = model.planner.training_tape(cfg.train.batch, true);
+        let tape = tape.finish().unwrap();
+        let mut trainer = Trainer::new(&nn, &tape, &model.store, optim(&cfg), 4).unwrap();
+        let refs: Vec<&Sample> = samples.iter().collect();
+        let item_refs: Vec<&Item> = items.iter().collect();
+        let indices: Vec<u64> = (0..items.len() as u64).collect();
+        let mut labeler = Labeler::gpu(&nn.ctx);
+        let queries =
+            data::epoch_queries(&mut labeler, &refs, &item_refs, &indices, &model.norm, &model.gmm, &cfg, 0).unwrap();
+        let planning = Planning::new(&nn, &model, cfg.train.batch).unwrap();
+        let outcomes = OutcomePredictor::new(&nn, &model, cfg.train.batch).unwrap();
+        let cands =
+            data::epoch_candidates(&nn, &model, &planning, outcomes.as_ref(), &refs, &item_refs, &indices, 1).unwrap();
+        let inputs = StepInputs { cfg: &cfg, model: &model, samples: &samples, items: &items, queries: &queries, cands: &cands };
+        let read = |t: &crate::nn::Tensor| t.read(&nn.ctx).unwrap();
+        let ema = model.store.ema.as_ref().unwrap();
+        let mut prev_p = read(&model.store.params);
+        let mut prev_e = prev_p.clone();
+        for (step, decay) in [(0u64, 0.1f64), (1, 2.0 / 11.0)] {
+            let batch: Vec<usize> = (0..cfg.train.batch).map(|i| (i + step as usize) % items.len()).collect();
+            inputs.write(&nn, &trainer.tape, &vars, &batch, &mut Rng::new(step)).unwrap();
+            trainer.submit(&nn, 1e-2);
+            let (p, e) = (read(&model.store.params), read(ema));
+            for r in model.store.group_runs() {
+                let span = r.offset..r.offset + r.len;
+                if r.group == groups::SCALE {
+                    assert_eq!(e[span.clone()], prev_e[span], "the scale keeps no EMA");
+                    continue;
+                }
+                assert!(p[span.clone()] != prev_p[span.clone()], "{} trains", r.group);
+                for i in span {
+                    let want = decay * prev_e[i] as f64 + (1.0 - decay) * p[i] as f64;
+                    assert!((e[i] as f64 - want).abs() <= 1e-5 * (1.0 + want.abs()), "{} [{i}]: {} vs {want}", r.group, e[i]);
+                }
+            }
+            (prev_p, prev_e) = (p, e);
+        }
+        // Planning reads the EMA weights only: live weights set to garbage change nothing, the
+        // EMA set to them changes the plans.
+        let scenes: Vec<(&Observation, u64)> = items[..2].iter().zip(0..).map(|(it, i)| (&it.obs, i)).collect();
+        let opts = PlanOptions::default();
+        let before = planning.run(&nn, &model, &scenes, opts).unwrap();
+        model.store.params.write(&nn.ctx, &vec![0.25; model.store.len()]).unwrap();
+        let live_changed = planning.run(&nn, &model, &scenes, opts).unwrap();
+        assert_eq!(before[1].actions, live_changed[1].actions);
+        assert_eq!(before[1].scores, live_changed[1].scores);
+        copy_live_to_ema(&nn, &model.store, &|_| true).unwrap();
+        let ema_changed = planning.run(&nn, &model, &scenes, opts).unwrap();
+        assert!(before[1].actions != ema_changed[1].actions);
+    }
 }

@@ -1,17 +1,19 @@
 //! Pareto-ReinFlow post-training (paper section IV-E): variant m3 from an m2 run.
 //!
-//! The behaviour policy is the source checkpoint, fixed for the whole run, with the exploration
-//! scale sigma_b = `post.sigma0`; the online policy starts as a copy of it. Per update, for each
-//! of R scenes:
-//! 1. the reference: the frozen behaviour model's clean slate (one step, K candidates) and the
-//!    frozen ARR's pick among them;
-//! 2. 2K exploratory actions (`post.sources` sources per mode): the behaviour mean mu_b from the
-//!    source and the scene's field state, its xy increments perturbed by sigma_b (.) eps;
-//! 3. the exact evaluator on the 2K plans and the reference, safety-first relative feedback
+//! The behaviour policy is the source checkpoint's EMA weights (what the source plans with),
+//! fixed for the whole run, with the exploration scale sigma_b = `post.sigma0`; the online policy
+//! starts as a copy of it. Per update, for each of R scenes:
+//! 1. sources: one field state, `post.sources` action sources per mode; the behaviour means
+//!    mu_b of every (source, mode) from the same field state;
+//! 2. the reference: the frozen ARR's pick among the first clean set of K candidates (the clean
+//!    outputs of the first source of every mode, the paper's rule);
+//! 3. 2K exploratory actions: each mu_b with its xy increments perturbed by sigma_b (.) eps;
+//!    the exact evaluator on the 2K plans and the reference, safety-first relative feedback
 //!    (`pareto`) and the centred advantages alpha;
 //! 4. one AdamW step of the clipped objective on log pi_theta / pi_b over the 16 xy coordinates,
-//!    updating only the action MeanFlow and the exploration scale (every other group frozen,
-//!    the rankers included, so their EMA copies are the source's).
+//!    updating only the action MeanFlow (and its EMA, which m3 plans with) and the exploration
+//!    scale (every other group frozen, the rankers included, so their EMA copies are the
+//!    source's).
 //!
 //! Inference afterwards is unchanged: one clean step, K candidates, ARR. Every draw comes from
 //! `Rng::stream(seed ^ salt, step or epoch)`, so `--resume` from an epoch checkpoint goes on
@@ -22,15 +24,16 @@ use std::time::Instant;
 
 use super::data::{self, Item};
 use super::pareto::{Feedback, advantages};
-use super::{Event, Summary, Validation, checkpoint_path, metrics, split, validate};
+use super::{Event, FORMAT_1_RESUME, Summary, Validation, checkpoint_path, metrics, split, validate};
 use crate::eval::slate::score_slates;
 use crate::model::action::ACTION_DIM;
 use crate::model::config::{Config, Variant};
 use crate::model::net::{PostVars, groups};
 use crate::model::obs::Observation;
-use crate::model::plan::{OutcomePredictor, PlanOptions, Planning, mode_onehots, write_context};
+use crate::model::plan::{OutcomePredictor, Planning, mode_onehots, write_context};
 use crate::model::proxy::{XY_COORDS, explore, xy_of};
-use crate::model::runtime::{Model, Progress};
+use crate::model::plan::Candidates;
+use crate::model::runtime::{Model, Progress, copy_ema_to_live};
 use crate::nn::ops::policy::{GaussianBounds, PPO_EPS, reference};
 use crate::nn::tape::gpu::{GpuTape, Mode};
 use crate::nn::{AdamWConfig, GroupSetting, Nn, NnError, OptimConfig, Trainer};
@@ -42,30 +45,35 @@ use crate::util::Rng;
 mod salt {
     pub const ORDER: u64 = 0x6_0000;
     pub const STEP: u64 = 0x6_1000;
-    pub const REFERENCE: u64 = 0x6_2000;
 }
 
-/// The names of the columns post-training logs (the objective, then its diagnostics).
-pub const COLUMNS: [&str; 7] = ["ppo", "adv_mean", "active", "clip", "ref_pdms", "explore_pdms", "sigma"];
+/// The names of the columns post-training logs (the objective, then its diagnostics: `dmu` is
+/// the mean |mu_theta - mu_b| over the batch's explored xy coordinates, normalised units).
+pub const COLUMNS: [&str; 8] = ["ppo", "adv_mean", "active", "clip", "dmu", "ref_pdms", "explore_pdms", "sigma"];
 
-/// Checks that `source` can be post-trained: a planner checkpoint of variant m2.
+/// Checks that `source` can be post-trained: a planner checkpoint of variant m2 (or m2e).
 pub fn check_source(cfg: &Config, source: &Path) -> Result<(), String> {
     match cfg.variant {
-        Variant::M2 => Ok(()),
-        Variant::M3 => {
-            Err(format!("{}: already post-trained (variant m3); post-train its m2 source", source.display()))
-        }
+        v if v.post_target().is_some() => Ok(()),
+        v if v.post_trained() => Err(format!(
+            "{}: already post-trained (variant {}); post-train its {} source",
+            source.display(),
+            v.name(),
+            v.post_source().map_or("m2", |s| s.name())
+        )),
         v => Err(format!(
-            "{}: variant {} has no outcome ranker, so no ARR reference; post-training starts from an m2 run",
+            "{}: variant {} has no outcome ranker, so no ARR reference; post-training starts from an m2 (or m2e) run",
             source.display(),
             v.name()
         )),
     }
 }
 
-/// The m3 configuration of an m2 source: its own, variant m3, then `--set` overrides.
+/// The m3 configuration of an m2 source (m3e of m2e): its own, the post-trained variant, then
+/// `--set` overrides.
 pub fn resolve(source: &Config, sets: &[String]) -> Result<Config, String> {
-    let mut all = vec!["variant=\"m3\"".to_owned()];
+    let target = source.variant.post_target().unwrap_or(Variant::M3);
+    let mut all = vec![format!("variant=\"{}\"", target.name())];
     all.extend(sets.iter().cloned());
     let cfg = Config::resolve(None, Some(&source.to_toml()), &all)?;
     if cfg.model != source.model || cfg.obs != source.obs {
@@ -98,19 +106,24 @@ fn optim(cfg: &Config) -> OptimConfig {
         weight_decay: cfg.train.weight_decay,
         clip: cfg.train.clip,
         ..Default::default()
-    });
+    })
+    .with_ema_warmup(cfg.train.ema_warmup);
     for g in [groups::CONTEXT, groups::ENCODER, groups::DECODER, groups::FIELD, groups::RANKER] {
         o = o.group(g, frozen);
     }
-    o = o.group(groups::ACTION, GroupSetting::default());
+    o = o.group(groups::ACTION, GroupSetting { ema_decay: cfg.train.ema_generator, ..Default::default() });
     let scale = (p.scale_lr / p.lr) as f32;
     o.group(groups::SCALE, if scale > 0.0 { GroupSetting { lr_scale: scale, ..Default::default() } } else { frozen })
 }
 
 /// One update's host data: the tape inputs and what the progress line reports.
-struct Batch {
+pub struct Batch {
     field: Vec<f32>,
     action: Vec<f32>,
+    /// The behaviour means mu_b [R' K, 24] (row (j s + source) K + m).
+    pub mu_b: Vec<f32>,
+    /// Per scene: the first clean set of K candidates and the index ARR picked as reference.
+    pub reference_slates: Vec<(Candidates, usize)>,
     explored: Vec<f32>,
     logp_b: Vec<f32>,
     adv: Vec<f32>,
@@ -155,22 +168,19 @@ impl Ctx<'_> {
         g.write(nn, v.mode, &mode_onehots(rows, k))?;
         g.write(nn, v.t_k, &vec![1.0; rows * k])?;
         g.write(nn, v.h_k, &vec![1.0; rows * k])?;
+        if let Some(t) = v.t_row {
+            g.write(nn, t, &vec![1.0; rows])?;
+        }
         Ok(())
     }
 
     /// Steps 1-3 of the module doc for `batch`.
-    fn prepare(&self, nn: &Nn, b: &Behaviour, batch: &[usize], step: u64, epoch: u64) -> Result<Batch, String> {
+    pub fn prepare(&self, nn: &Nn, b: &Behaviour, batch: &[usize], step: u64) -> Result<Batch, String> {
         let e = |e: NnError| e.to_string();
         let (cfg, v) = (self.cfg, self.vars);
         let (s, k, fd) = (cfg.post.sources, cfg.model.modes, PLAN_STEPS * cfg.model.field);
         let mut rng = Rng::stream(cfg.seed ^ salt::STEP, step);
-        // 1. The references: the frozen ARR on the behaviour model's clean slate.
-        let scenes: Vec<(&Observation, u64)> = batch.iter().map(|&i| (&self.items[i].obs, i as u64)).collect();
-        let opts = PlanOptions { steps: 1, source_mean: false, seed: cfg.seed ^ salt::REFERENCE ^ (epoch << 24) };
-        let slate = b.planning.run(nn, &b.model, &scenes, opts).map_err(e)?;
-        let picks = b.arr.select(nn, &b.model, &slate).map_err(e)?;
-        let references: Vec<[Pose; PLAN_STEPS]> = slate.iter().zip(picks).map(|(c, a)| c.plans[a.choice]).collect();
-        // 2. Sources (one field state per scene, `s` draws per mode) and the behaviour means.
+        // 1. Sources (one field state per scene, `s` draws per mode) and the behaviour means.
         let mut field = Vec::with_capacity(batch.len() * s * fd);
         let mut action = Vec::with_capacity(batch.len() * s * k * ACTION_DIM);
         for _ in batch {
@@ -189,6 +199,19 @@ impl Ctx<'_> {
         b.tape.write(nn, v.adv, &vec![0.0; n]).map_err(e)?;
         b.tape.submit(nn, 0);
         let mu = b.tape.read(nn, v.mu).map_err(e)?;
+        // 2. The references: the frozen ARR on the first clean set of K candidates of each scene
+        // (its field state and the first source of every mode, one step of the behaviour model).
+        let obs: Vec<&Observation> = batch.iter().map(|&i| &self.items[i].obs).collect();
+        let (first_field, first_action): (Vec<f32>, Vec<f32>) = {
+            let per = s * k * ACTION_DIM;
+            let f = (0..batch.len()).flat_map(|j| field[j * s * fd..j * s * fd + fd].iter().copied()).collect();
+            let a = (0..batch.len()).flat_map(|j| action[j * per..j * per + k * ACTION_DIM].iter().copied()).collect();
+            (f, a)
+        };
+        let slate = b.planning.run_from(nn, &b.model, &obs, &first_field, &first_action, 1).map_err(e)?;
+        let picks = b.arr.select(nn, &b.model, &slate).map_err(e)?;
+        let references: Vec<[Pose; PLAN_STEPS]> = slate.iter().zip(&picks).map(|(c, a)| c.plans[a.choice]).collect();
+        let reference_slates: Vec<(Candidates, usize)> = slate.into_iter().zip(picks).map(|(c, a)| (c, a.choice)).collect();
         let sigma =
             [reference::sigma(GaussianBounds::DEFAULT.logit_of(cfg.post.sigma0), GaussianBounds::DEFAULT); XY_COORDS];
         let mut explored_actions = Vec::with_capacity(n);
@@ -230,6 +253,8 @@ impl Ctx<'_> {
         Ok(Batch {
             field,
             action,
+            mu_b: mu,
+            reference_slates,
             explored,
             logp_b,
             adv,
@@ -288,7 +313,7 @@ pub fn time_updates(nn: &Nn, samples: &[Sample], m2: &Config, reps: usize) -> Re
     let mut times = Vec::with_capacity(reps);
     for i in 0..=reps {
         let t = Instant::now();
-        let d = ctx.prepare(nn, &b, &batch, i as u64, 0)?;
+        let d = ctx.prepare(nn, &b, &batch, i as u64)?;
         update(nn, &ctx, &mut trainer, &batch, &d, cfg.post.lr as f32).map_err(|e| e.to_string())?;
         nn.ctx.wait().map_err(|e| e.to_string())?;
         if i > 0 {
@@ -313,8 +338,8 @@ pub fn run(
     events: &mut dyn FnMut(Event),
 ) -> Result<Summary, String> {
     let started = Instant::now();
-    if cfg.variant != Variant::M3 {
-        return Err("posttrain writes variant m3".into());
+    if !cfg.variant.post_trained() {
+        return Err("posttrain writes variant m3 (or m3e)".into());
     }
     let (train_set, val_set) = split(samples, cfg.train.val_scenes);
     let r = cfg.post.batch;
@@ -327,15 +352,30 @@ pub fn run(
     }
     let (behaviour, _) = Model::load(nn, source, None).map_err(|e| e.to_string())?;
     check_source(behaviour.cfg(), source)?;
+    if behaviour.cfg().variant.post_target() != Some(cfg.variant) {
+        return Err(format!(
+            "{}: variant {} post-trains into {}, not {}",
+            source.display(),
+            behaviour.cfg().variant.name(),
+            behaviour.cfg().variant.post_target().map_or("-", |v| v.name()),
+            cfg.variant.name()
+        ));
+    }
+    // The behaviour policy is what the source plans with: its EMA weights.
+    copy_ema_to_live(nn, &behaviour.store).map_err(|e| e.to_string())?;
     if behaviour.cfg().model != cfg.model || behaviour.cfg().obs != cfg.obs {
         return Err(format!("{}: its network sizes differ from the post-training run's", source.display()));
     }
     set_scale(nn, &behaviour, cfg.post.sigma0).map_err(|e| e.to_string())?;
     let ckpt = checkpoint_path(out);
     let (online, progress) = if resume {
+        if Model::format_of(&ckpt).map_err(|e| e.to_string())? == 1 {
+            return Err(format!("{}: {}", ckpt.display(), FORMAT_1_RESUME));
+        }
         Model::load(nn, &ckpt, Some(cfg)).map_err(|e| e.to_string())?
     } else {
         let (mut m, _) = Model::load(nn, source, None).map_err(|e| e.to_string())?;
+        copy_ema_to_live(nn, &m.store).map_err(|e| e.to_string())?;
         m.planner.cfg = cfg.clone();
         set_scale(nn, &m, cfg.post.sigma0).map_err(|e| e.to_string())?;
         // A new optimizer: AdamW's moments start from zero.
@@ -384,7 +424,7 @@ pub fn run(
         for s in 0..steps_per_epoch as usize {
             let batch = &order[s * r..(s + 1) * r];
             events(Event::Phase("exploring and scoring"));
-            let d = ctx.prepare(nn, &b, batch, trainer.step, epoch)?;
+            let d = ctx.prepare(nn, &b, batch, trainer.step)?;
             update(nn, &ctx, &mut trainer, batch, &d, lr).map_err(|e| e.to_string())?;
             for (a, x) in acc.iter_mut().zip([d.adv_mean, d.active, d.ref_pdms, d.explore_pdms]) {
                 *a += x;
@@ -399,11 +439,13 @@ pub fn run(
                 let logp = trainer.tape.read(nn, vars.logp).map_err(|e| e.to_string())?;
                 let f64s = |v: &[f32]| v.iter().map(|&x| x as f64).collect::<Vec<f64>>();
                 let clip = reference::clip_fraction(&f64s(&logp), &f64s(&d.logp_b), &f64s(&d.adv), PPO_EPS as f64);
+                let mu = trainer.tape.read(nn, vars.mu).map_err(|e| e.to_string())?;
+                let dmu = mean_xy_gap(&mu, &d.mu_b);
                 let sigma = read_sigma(nn, &online).map_err(|e| e.to_string())?;
                 let c = count.max(1) as f64;
                 let mut means: Vec<(String, f32)> = COLUMNS
                     .iter()
-                    .zip([ppo as f64, acc[0] / c, acc[1] / c, clip, acc[2] / c, acc[3] / c, sigma])
+                    .zip([ppo as f64, acc[0] / c, acc[1] / c, clip, dmu, acc[2] / c, acc[3] / c, sigma])
                     .map(|(n, v)| (n.to_string(), v as f32))
                     .collect();
                 means.push(("total".into(), ppo));
@@ -423,4 +465,71 @@ pub fn run(
         log.write(out)?;
     }
     Ok(Summary { steps: trainer.step, seconds: started.elapsed().as_secs_f64(), last })
+}
+
+/// Mean |a - b| over the xy coordinates of actions [N, 24] (normalised units).
+fn mean_xy_gap(a: &[f32], b: &[f32]) -> f64 {
+    let xy = |row: &[f32]| xy_of(&std::array::from_fn(|j| row[j] as f64));
+    let gaps: Vec<f64> = a
+        .chunks(ACTION_DIM)
+        .zip(b.chunks(ACTION_DIM))
+        .flat_map(|(x, y)| xy(x).into_iter().zip(xy(y)).map(|(p, q)| (p - q).abs()).collect::<Vec<_>>())
+        .collect();
+    gaps.iter().sum::<f64>() / gaps.len().max(1) as f64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gpu::{AdapterRequest, GpuContext};
+    use crate::model::arr::arr_select;
+    use crate::scene::synth::generate_set;
+
+    /// The paper's reference rule: the frozen ARR's pick among the first clean set of K
+    /// candidates, i.e. the clean one-step outputs of the first source of every mode, from the
+    /// same field state the 2K explored actions come from.
+    #[test]
+    fn the_reference_is_the_arr_pick_among_the_first_clean_candidates() {
+        let nn = Nn::new(GpuContext::new(&AdapterRequest::default()).expect("an adapter"));
+        let samples = generate_set(41, 24);
+        let dir = std::env::temp_dir().join(format!("ff-post-ref-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut cfg = Config::preset("tiny").unwrap();
+        cfg.variant = Variant::M2e;
+        super::super::run(&nn, &samples, &cfg, &dir, false, None, &mut |_| {}).unwrap();
+        let m3 = resolve(&cfg, &[]).unwrap();
+        assert_eq!(m3.variant, Variant::M3e);
+        let load = || {
+            let (m, _) = Model::load(&nn, &checkpoint_path(&dir), None).unwrap();
+            copy_ema_to_live(&nn, &m.store).unwrap();
+            m
+        };
+        let (behaviour, online) = (load(), load());
+        let items = data::prepare(&samples, &m3, &online.norm, &online.gmm);
+        let (_trainer, vars, b) = setup(&nn, &m3, behaviour, &online).unwrap();
+        let ctx = Ctx { cfg: &m3, vars: &vars, items: &items, samples: &samples };
+        let batch: Vec<usize> = (0..m3.post.batch).collect();
+        let d = ctx.prepare(&nn, &b, &batch, 5).unwrap();
+        let (s, k) = (m3.post.sources, m3.model.modes);
+        assert_eq!(d.reference_slates.len(), batch.len());
+        for (j, (slate, choice)) in d.reference_slates.iter().enumerate() {
+            // Exactly the clean outputs mu_b of source 0 of each mode (same tape weights, same
+            // inputs: agreement to f32 rounding).
+            for m in 0..k {
+                let row = &d.mu_b[((j * s) * k + m) * ACTION_DIM..((j * s) * k + m + 1) * ACTION_DIM];
+                for (a, &b) in slate.actions[m].iter().zip(row) {
+                    assert!((a - b as f64).abs() <= 1e-5, "scene {j} mode {m}: {a} vs {b}");
+                }
+            }
+            // And not those of the second source.
+            let second = &d.mu_b[((j * s + 1) * k) * ACTION_DIM..((j * s + 1) * k + 1) * ACTION_DIM];
+            assert!(slate.actions[0].iter().zip(second).any(|(a, &b)| (a - b as f64).abs() > 1e-4));
+            // The pick is ARR's on that slate.
+            let tails = b.arr.tails(&nn, &b.model, std::slice::from_ref(slate)).unwrap();
+            let pred = b.arr.predict(&nn, &b.model, std::slice::from_ref(slate), &tails).unwrap();
+            assert_eq!(*choice, arr_select(&slate.scores, &pred[0]).choice, "scene {j}");
+        }
+        std::fs::remove_dir_all(dir).unwrap();
+    }
 }
