@@ -36,6 +36,9 @@ pub struct Args {
     /// exploration, references and exact scoring; m2 and m3 plan with ARR).
     #[arg(long, value_delimiter = ',', default_values_t = [Variant::M0, Variant::Static, Variant::M1, Variant::M2, Variant::M3])]
     pub variants: Vec<Variant>,
+    /// Override one setting of the preset (dotted key = TOML value, as `train --set`); repeatable.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
 }
 
 impl std::fmt::Display for Variant {
@@ -55,7 +58,7 @@ pub fn run(a: &Args) -> CliResult {
     let nn = Nn::new(a.gpu.context()?);
     let adapter = nn.ctx.adapter.name.replace('"', "'");
     for &variant in &a.variants {
-        let mut cfg = crate::model::Config::preset(&a.preset).map_err(Fail)?;
+        let mut cfg = crate::model::Config::resolve(Some(&a.preset), None, &a.sets).map_err(Fail)?;
         // m3 has m2's networks; its training is the post-training update.
         cfg.variant = variant.post_source().unwrap_or(variant);
         let (step, dispatches) = if variant.post_trained() {
