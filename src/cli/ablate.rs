@@ -246,6 +246,7 @@ pub fn evaluate(nn: &Nn, dir: &Path, test: &[Sample], variant: Variant) -> Resul
         source_mean: false,
         seed: 0,
         select: Select::Oracle,
+        field_draws: 1,
         batch: 64,
         threads: 0,
     };

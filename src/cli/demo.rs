@@ -221,6 +221,7 @@ fn planner(args: &Args, cfg: &Config, ctx: GpuContext, dir: &Path, set: &Path) -
         source_mean: false,
         seed: args.seed,
         select: Select::Imitation,
+        field_draws: 1,
         batch: 64,
         threads: 0,
     };

@@ -59,6 +59,10 @@ pub struct PlanArgs {
     /// Selection among the K candidates.
     #[arg(long, value_enum, default_value_t = Select::Imitation)]
     pub select: Select,
+    /// Average each candidate over this many field sources F_1, the action sources held (a
+    /// study of how much the one-step action reads the field's noise; 1: the paper's inference).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=64))]
+    pub field_draws: u32,
     /// Scenes per GPU batch.
     #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u32).range(1..=4096))]
     pub batch: u32,
@@ -157,7 +161,7 @@ pub fn plan_all(nn: &Nn, model: &Model, samples: Vec<Sample>, a: &PlanArgs) -> R
     for (c, chunk) in obs.chunks(rows).enumerate() {
         let scenes: Vec<(&Observation, u64)> =
             chunk.iter().enumerate().map(|(j, o)| (o, (c * rows + j) as u64)).collect();
-        let cands = planning.run(nn, model, &scenes, opts)?;
+        let cands = planning.run_averaged(nn, model, &scenes, opts, a.field_draws as usize)?;
         if let Some(p) = &arr {
             arr_chosen.extend(p.select(nn, model, &cands)?.into_iter().map(|c| c.choice));
         }

@@ -147,6 +147,8 @@ pub struct TrainVars {
     pub rank: Option<RankInputs>,
     /// Outputs: the action velocity, its condition h (None for m0), the field velocity.
     pub u_action: Var,
+    /// J_A, the action velocity's tangent along the path, as a value (diagnostics read it).
+    pub j_action: Var,
     pub cond: Option<Var>,
     pub u_field: Option<Var>,
 }
@@ -488,6 +490,7 @@ impl Planner {
         let at = t.with_tangent(at, va);
         let ua = self.action_velocity(&mut t, at, cond, clock, x, mode, Weights::Live);
         t.meanflow_loss("action", ua, va, h, true, true, tr.lambda.action);
+        let j_action = t.tangent_of(ua);
 
         // Imitation ranker on this epoch's candidates; with the outcome ranker (m2) the selection
         // loss is L_rank = 1/2 [L_anchor + 1/3 (L_g + L_TTC + L_EP)].
@@ -532,6 +535,7 @@ impl Planner {
             candidate_tails,
             rank,
             u_action: ua,
+            j_action,
             cond,
             u_field,
         };

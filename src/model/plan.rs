@@ -13,6 +13,9 @@ use crate::nn::{Nn, NnError, Var};
 use crate::scene::model::{PLAN_STEPS, Pose};
 use crate::util::Rng;
 
+/// Salt of the extra field sources of `Planning::run_averaged`.
+pub const FIELD_DRAW_SALT: u64 = 0xf1_d2a3;
+
 /// How sources are drawn and how many steps are taken.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct PlanOptions {
@@ -123,6 +126,66 @@ impl Planning {
         }
         let obs: Vec<&Observation> = scenes.iter().map(|s| s.0).collect();
         self.run_from(nn, model, &obs, &field, &action, opts.steps)
+    }
+
+    /// `run` with each scene's actions (and imitation scores, field endpoints) averaged over
+    /// `draws` field sources, the action sources held: draw 0 is `run`'s own field source, draw
+    /// d > 0 comes from `Rng::stream(seed ^ FIELD_DRAW_SALT ^ d, scene)`. A study of how much
+    /// the one-step action depends on F_1 (docs/RESULTS.md), not the paper's inference.
+    pub fn run_averaged(
+        &self,
+        nn: &Nn,
+        model: &Model,
+        scenes: &[(&Observation, u64)],
+        opts: PlanOptions,
+        draws: usize,
+    ) -> Result<Vec<Candidates>, NnError> {
+        let mut acc = self.run(nn, model, scenes, opts)?;
+        if draws <= 1 || !model.cfg().variant.has_field() {
+            return Ok(acc);
+        }
+        let (k, fd) = (model.planner.k(), PLAN_STEPS * model.planner.d());
+        // The action sources of `run`: its field draw comes first in each scene's stream.
+        let mut action = vec![0f32; scenes.len() * k * ACTION_DIM];
+        for (i, &(_, index)) in scenes.iter().enumerate() {
+            let mut rng = Rng::stream(opts.seed, index);
+            (0..fd).for_each(|_| {
+                rng.normal_f32();
+            });
+            for m in 0..k {
+                let a = if opts.source_mean { model.gmm.mean(m).to_vec() } else { model.gmm.sample(m, &mut rng) };
+                let o = (i * k + m) * ACTION_DIM;
+                for (dst, src) in action[o..o + ACTION_DIM].iter_mut().zip(&a) {
+                    *dst = *src as f32;
+                }
+            }
+        }
+        let obs: Vec<&Observation> = scenes.iter().map(|s| s.0).collect();
+        for d in 1..draws as u64 {
+            let field: Vec<f32> = scenes
+                .iter()
+                .flat_map(|&(_, index)| {
+                    let mut rng = Rng::stream(opts.seed ^ FIELD_DRAW_SALT ^ d, index);
+                    (0..fd).map(move |_| rng.normal_f32())
+                })
+                .collect();
+            let c = self.run_from(nn, model, &obs, &field, &action, opts.steps)?;
+            for (a, b) in acc.iter_mut().zip(c) {
+                for (x, y) in a.actions.iter_mut().zip(&b.actions) {
+                    x.iter_mut().zip(y).for_each(|(p, q)| *p += q);
+                }
+                a.scores.iter_mut().zip(&b.scores).for_each(|(p, q)| *p += q);
+                a.field.iter_mut().zip(&b.field).for_each(|(p, q)| *p += q);
+            }
+        }
+        let n = draws as f64;
+        for c in &mut acc {
+            c.actions.iter_mut().flatten().for_each(|x| *x /= n);
+            c.scores.iter_mut().for_each(|x| *x /= n as f32);
+            c.field.iter_mut().for_each(|x| *x /= n as f32);
+            c.plans = c.actions.iter().map(|a| model.norm.poses(a)).collect();
+        }
+        Ok(acc)
     }
 
     /// Candidates from given sources: `field` [scenes, 8 D] (ignored without a field) and

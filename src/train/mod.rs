@@ -376,35 +376,68 @@ pub fn run(
     Ok(Summary { steps: trainer.step, seconds: started.elapsed().as_secs_f64(), last })
 }
 
+/// A fresh or loaded model with one epoch's inputs prepared on the first scenes of `samples`:
+/// what `time_steps` and `cross_term` run training tapes on.
+struct Probe {
+    model: Model,
+    items: Vec<Item>,
+    queries: Vec<QueryCache>,
+    cands: Vec<CandidateCache>,
+}
+
+impl Probe {
+    fn new(nn: &Nn, samples: &[Sample], cfg: &Config, model: Option<Model>) -> Result<Self, String> {
+        let b = cfg.train.batch;
+        if samples.len() < b.max(cfg.model.modes) {
+            return Err(format!("a training step needs at least {} scenes", b.max(cfg.model.modes)));
+        }
+        let model = match model {
+            Some(m) => m,
+            None => {
+                let (norm, gmm) = data::fit_source(samples, cfg)?;
+                Model::new(nn, cfg, gmm, norm).map_err(|e| e.to_string())?
+            }
+        };
+        let items = data::prepare(samples, cfg, &model.norm, &model.gmm);
+        let planning = Planning::new(nn, &model, b).map_err(|e| e.to_string())?;
+        let refs: Vec<&Sample> = samples.iter().collect();
+        let item_refs: Vec<&Item> = items.iter().collect();
+        let indices: Vec<u64> = (0..items.len() as u64).collect();
+        let queries = if cfg.variant.has_field() {
+            let mut labeler = Labeler::gpu(&nn.ctx);
+            data::epoch_queries(&mut labeler, &refs, &item_refs, &indices, &model.norm, &model.gmm, cfg, 0)
+                .map_err(|e| e.to_string())?
+        } else {
+            Vec::new()
+        };
+        let outcomes = OutcomePredictor::new(nn, &model, b).map_err(|e| e.to_string())?;
+        let cands =
+            data::epoch_candidates(nn, &model, &planning, outcomes.as_ref(), &refs, &item_refs, &indices, cfg.seed)?;
+        Ok(Self { model, items, queries, cands })
+    }
+
+    fn inputs<'a>(&'a self, cfg: &'a Config, samples: &'a [Sample]) -> StepInputs<'a> {
+        StepInputs {
+            cfg,
+            model: &self.model,
+            samples,
+            items: &self.items,
+            queries: &self.queries,
+            cands: &self.cands,
+        }
+    }
+}
+
 /// Seconds per training step (median of `reps` waited steps after one warm-up) and the step's
 /// dispatch counts, on the first scenes of `samples` with a fresh model: what `bench plan`
 /// reports per variant.
 pub fn time_steps(nn: &Nn, samples: &[Sample], cfg: &Config, reps: usize) -> Result<(f64, (usize, usize)), String> {
     let b = cfg.train.batch;
-    if samples.len() < b.max(cfg.model.modes) {
-        return Err(format!("timing a step needs at least {} scenes", b.max(cfg.model.modes)));
-    }
-    let (norm, gmm) = data::fit_source(samples, cfg)?;
-    let model = Model::new(nn, cfg, gmm, norm).map_err(|e| e.to_string())?;
-    let items = data::prepare(samples, cfg, &model.norm, &model.gmm);
-    let (tape, vars) = model.planner.training_tape(b, true);
+    let probe = Probe::new(nn, samples, cfg, None)?;
+    let (tape, vars) = probe.model.planner.training_tape(b, true);
     let tape = tape.finish().map_err(|e| e.to_string())?;
-    let mut trainer = Trainer::new(nn, &tape, &model.store, optim(cfg), 4).map_err(|e| e.to_string())?;
-    let planning = Planning::new(nn, &model, b).map_err(|e| e.to_string())?;
-    let refs: Vec<&Sample> = samples.iter().collect();
-    let item_refs: Vec<&Item> = items.iter().collect();
-    let indices: Vec<u64> = (0..items.len() as u64).collect();
-    let queries = if cfg.variant.has_field() {
-        let mut labeler = Labeler::gpu(&nn.ctx);
-        data::epoch_queries(&mut labeler, &refs, &item_refs, &indices, &model.norm, &model.gmm, cfg, 0)
-            .map_err(|e| e.to_string())?
-    } else {
-        Vec::new()
-    };
-    let outcomes = OutcomePredictor::new(nn, &model, b).map_err(|e| e.to_string())?;
-    let cands =
-        data::epoch_candidates(nn, &model, &planning, outcomes.as_ref(), &refs, &item_refs, &indices, cfg.seed)?;
-    let inputs = StepInputs { cfg, model: &model, samples, items: &items, queries: &queries, cands: &cands };
+    let mut trainer = Trainer::new(nn, &tape, &probe.model.store, optim(cfg), 4).map_err(|e| e.to_string())?;
+    let inputs = probe.inputs(cfg, samples);
     let batch: Vec<usize> = (0..b).collect();
     let mut times = Vec::with_capacity(reps);
     for i in 0..=reps {
@@ -435,6 +468,83 @@ pub fn time_steps(nn: &Nn, samples: &[Sample], cfg: &Config, reps: usize) -> Res
         }
     }
     Ok((times[times.len() / 2], trainer.dispatches()))
+}
+
+/// How much the cross term weighs in the action's MeanFlow target, on training batches of a
+/// trained joint model (live weights, as training sees them): per batch, C = J_A - J_A without
+/// the field tangent into the condition (the term d u_A / d h . d h / d F . V_F), over the rows
+/// with t > r (where the target reads J_A at all).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CrossTerm {
+    pub batches: usize,
+    /// Rows with t > r, of all rows.
+    pub rows_share: f64,
+    /// Mean over batches of |(t - r) C| / |V_A| (Frobenius norms over those rows): how far the
+    /// cross term moves the target against its first term.
+    pub target_ratio: f64,
+    /// Mean over batches of |C| / |J_A without the cross term|.
+    pub jvp_ratio: f64,
+    /// Mean over batches of |(t - r) C| / |(t - r) J_A|: the cross term's share of the JVP's
+    /// contribution to the target.
+    pub target_jvp_share: f64,
+}
+
+pub fn cross_term(nn: &Nn, model: Model, samples: &[Sample], batches: usize) -> Result<CrossTerm, String> {
+    let cfg = model.cfg().clone();
+    if !cfg.variant.joint() {
+        return Err(format!("variant {} has no cross term (a joint variant: m1, m1e, m2, m2e)", cfg.variant.name()));
+    }
+    let e = |e: NnError| e.to_string();
+    let b = cfg.train.batch;
+    let probe = Probe::new(nn, samples, &cfg, Some(model))?;
+    let compile = |cross: bool| -> Result<(GpuTape, TrainVars), String> {
+        let (t, v) = probe.model.planner.training_tape(b, cross);
+        let t = t.finish().map_err(e)?;
+        let g = GpuTape::compile(nn, &t, &probe.model.store, crate::nn::tape::gpu::Mode::Forward, &|_| false, 1)
+            .map_err(e)?;
+        Ok((g, v))
+    };
+    let (with, vw) = compile(true)?;
+    let (without, vo) = compile(false)?;
+    let inputs = probe.inputs(&cfg, samples);
+    let n = (samples.len() / b).min(batches).max(1);
+    let mut out = CrossTerm { batches: n, ..Default::default() };
+    let norm = |x: &[f64]| x.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let (mut rows_on, mut rows_all) = (0usize, 0usize);
+    for i in 0..n {
+        let batch: Vec<usize> = (i * b..(i + 1) * b).collect();
+        let read = |g: &GpuTape, v: &TrainVars| -> Result<(Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>), String> {
+            inputs.write(nn, g, v, &batch, &mut Rng::stream(cfg.seed ^ salt::STEP, i as u64)).map_err(e)?;
+            g.submit(nn, 0);
+            Ok((g.read(nn, v.j_action).map_err(e)?, g.read(nn, v.h).map_err(e)?, g.read(nn, v.source).map_err(e)?, g.read(nn, v.action).map_err(e)?))
+        };
+        let (jw, h, a1, a0) = read(&with, &vw)?;
+        let (jo, _, _, _) = read(&without, &vo)?;
+        let (mut c, mut tc, mut va, mut jn, mut tj) = (vec![], vec![], vec![], vec![], vec![]);
+        for r in (0..b).filter(|&r| h[r] > 0.0) {
+            for j in r * ACTION_DIM..(r + 1) * ACTION_DIM {
+                let cross = (jw[j] - jo[j]) as f64;
+                c.push(cross);
+                tc.push(h[r] as f64 * cross);
+                va.push((a1[j] - a0[j]) as f64);
+                jn.push(jo[j] as f64);
+                tj.push(h[r] as f64 * jw[j] as f64);
+            }
+        }
+        rows_on += c.len() / ACTION_DIM;
+        rows_all += b;
+        if !c.is_empty() {
+            out.target_ratio += norm(&tc) / norm(&va).max(1e-12);
+            out.jvp_ratio += norm(&c) / norm(&jn).max(1e-12);
+            out.target_jvp_share += norm(&tc) / norm(&tj).max(1e-12);
+        }
+    }
+    let nb = n as f64;
+    out.target_ratio /= nb;
+    out.jvp_ratio /= nb;
+    out.target_jvp_share /= nb;
+    out.rows_share = rows_on as f64 / rows_all.max(1) as f64;
+    Ok(out)
 }
 
 fn stopped(e: NnError, ckpt: &Path) -> String {
