@@ -211,3 +211,48 @@ fn shape_errors_are_sticky_one_line_errors() {
     let _ = t.pool(x, m, false);
     assert!(t.finish().unwrap_err().to_string().contains("pool input rows"));
 }
+
+/// A mean-pooling set encoder applies phi's last (affine) layer after the pooling: the same
+/// function as pooling phi's outputs, values and tangents, for every set with a kept element
+/// (an empty set gives rho(b) instead of rho(0)).
+#[test]
+fn mean_set_encoder_pools_before_its_last_affine_layer() {
+    let mut rng = Rng::new(31);
+    let mut layout = ParamLayout::new();
+    let set = SetEncoder::new(&mut layout, "set", &[5, 18, 12], &[12, 7], MlpOptions::plain(Activation::Silu), false, &mut rng);
+    for v in layout.values.iter_mut() {
+        *v += rng.normal_f32() * 0.1;
+    }
+    assert!(set.phi.last_layer_is_affine());
+    let build = |fast: bool| {
+        let mut t = Tape::new();
+        let x = t.input("set", B * N, 5, true);
+        let mask = t.input("mask", B, N, false);
+        let y = if fast {
+            set.forward(&mut t, x, mask, Weights::Live)
+        } else {
+            let h = set.phi.forward(&mut t, x, Weights::Live);
+            let pooled = t.pool(h, mask, false);
+            set.rho.forward(&mut t, pooled, Weights::Live)
+        };
+        (t.finish().unwrap(), x, mask, y)
+    };
+    let (fast, x, mask, y) = build(true);
+    let (slow, x2, mask2, y2) = build(false);
+    let mut m: Vec<f64> = (0..B * N).map(|_| rng.chance(0.6) as u8 as f64).collect();
+    for s in 0..B {
+        m[s * N] = 1.0;
+    }
+    let (xv, xt) = (rand32(&mut rng, B * N * 5), rand32(&mut rng, B * N * 5));
+    let params = to_f64(&layout.values);
+    let run = |t: &Tape, x, mask| {
+        let mut f = Feed::new();
+        f.set(x, xv.clone()).set_tangent(x, xt.clone()).set(mask, m.clone());
+        CpuTape::new(t).forward(&params, &params, &f, None).unwrap()
+    };
+    let (a, b) = (run(&fast, x, mask), run(&slow, x2, mask2));
+    // f64 on both sides: the two orders differ by rounding alone.
+    close("values", &a.values[y.index()], &b.values[y2.index()], 1e-12);
+    close("tangents", &a.tangents[y.index()], &b.tangents[y2.index()], 1e-12);
+    assert!(fast.nodes().len() == slow.nodes().len(), "the same ops, reordered");
+}

@@ -143,8 +143,28 @@ impl Mlp {
 
     /// Records the forward of x [B, inp] -> [B, out].
     pub fn forward(&self, tape: &mut Tape, x: Var, weights: Weights) -> Var {
-        let mut h = if self.in_pad > 0 { tape.pad_columns(x, 4) } else { x };
-        for ((layer, norm), &skip) in self.layers.iter().zip(&self.norms).zip(&self.skip) {
+        let h = self.forward_until(tape, x, weights, self.layers.len());
+        self.forward_from(tape, h, weights, self.layers.len())
+    }
+
+    /// Layers `0 .. end` of x [B, inp] (the input padded as `forward` does): the hidden
+    /// features `forward_from(.., end)` continues from.
+    pub fn forward_until(&self, tape: &mut Tape, x: Var, weights: Weights, end: usize) -> Var {
+        let h = if self.in_pad > 0 { tape.pad_columns(x, 4) } else { x };
+        self.layers_between(tape, h, weights, 0..end)
+    }
+
+    /// Layers `start ..` of hidden features h (the output of layer `start - 1`), then the kept
+    /// output columns.
+    pub fn forward_from(&self, tape: &mut Tape, h: Var, weights: Weights, start: usize) -> Var {
+        let h = self.layers_between(tape, h, weights, start..self.layers.len());
+        let full = self.layers.last().map_or(0, |l| l.out);
+        if self.out_keep < full { tape.columns(h, 0, self.out_keep) } else { h }
+    }
+
+    fn layers_between(&self, tape: &mut Tape, mut h: Var, weights: Weights, range: std::ops::Range<usize>) -> Var {
+        for l in range {
+            let (layer, norm, skip) = (&self.layers[l], &self.norms[l], self.skip[l]);
             let inp = h;
             h = match norm {
                 Some(ln) => {
@@ -155,7 +175,14 @@ impl Mlp {
                 None => tape.linear(h, layer, weights, "mlp.linear"),
             };
         }
-        let full = self.layers.last().map_or(0, |l| l.out);
-        if self.out_keep < full { tape.columns(h, 0, self.out_keep) } else { h }
+        h
+    }
+
+    /// Whether the last layer is affine (no activation, residual or norm), so that it commutes
+    /// with a mean over rows: mean_n (h_n W + b) = (mean_n h_n) W + b.
+    pub fn last_layer_is_affine(&self) -> bool {
+        let l = self.layers.len() - 1;
+        let last = &self.layers[l];
+        last.act == Activation::Identity && !last.residual && self.norms[l].is_none() && !self.skip[l]
     }
 }

@@ -34,7 +34,19 @@ impl SetEncoder {
     }
 
     /// Records the encoding of the sets x [S N, in] under mask [S, N].
+    ///
+    /// With mean pooling, phi's last (affine) layer is applied after the pooling, once per set
+    /// instead of once per element: mean_n (h_n W + b) = (mean_n h_n) W + b is the same function
+    /// (up to rounding) for N times fewer multiply-adds in that layer, forward, tangent and
+    /// backward. (A set with no kept element then encodes as rho(b) rather than rho(0).)
     pub fn forward(&self, tape: &mut Tape, x: Var, mask: Var, weights: Weights) -> Var {
+        if !self.max_pool && self.phi.last_layer_is_affine() {
+            let last = self.phi.layers.len() - 1;
+            let h = self.phi.forward_until(tape, x, weights, last);
+            let pooled = tape.pool(h, mask, false);
+            let z = self.phi.forward_from(tape, pooled, weights, last);
+            return self.rho.forward(tape, z, weights);
+        }
         let h = self.phi.forward(tape, x, weights);
         let pooled = tape.pool(h, mask, self.max_pool);
         self.rho.forward(tape, pooled, weights)
