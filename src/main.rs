@@ -33,6 +33,8 @@ enum Command {
     Train(cli::train::Args),
     /// Post-train an m2 planner with Pareto-ReinFlow (variant m3).
     Posttrain(cli::posttrain::Args),
+    /// Write a run's planning weights (EMA) as a weights-only file (to ship a model).
+    Export(cli::export::Args),
     /// Plan a scene set with a trained planner (selected plans, optionally all K candidates).
     Plan(cli::plan::Args),
     /// Plan a scene set and score the plans (PDM score, the paper's table).
@@ -62,6 +64,7 @@ fn main() {
         Command::Score(a) => cli::score::run(a),
         Command::Train(a) => cli::train::run(a),
         Command::Posttrain(a) => cli::posttrain::run(a),
+        Command::Export(a) => cli::export::run(a),
         Command::Plan(a) => cli::plan::run(a),
         Command::Eval(a) => cli::plan::eval(a),
         Command::Ablate(a) => cli::ablate::run(a),

@@ -8,6 +8,7 @@ pub mod bench_plan;
 pub mod bench_render;
 pub mod bench_score;
 pub mod demo;
+pub mod export;
 pub mod r#gen;
 pub mod import;
 pub mod info;

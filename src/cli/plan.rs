@@ -101,6 +101,10 @@ pub struct EvalArgs {
     /// predicted (one MeanFlow step from noise). Variants with a field only.
     #[arg(long)]
     pub field: bool,
+    /// Also measure the cross term on this many training batches of the scenes (joint
+    /// variants): its weight in the action's MeanFlow target against V_A and against the JVP.
+    #[arg(long, value_name = "BATCHES")]
+    pub cross_term: Option<usize>,
 }
 
 /// The checkpoint of `--model` (a run directory or the file itself).
@@ -320,6 +324,18 @@ pub fn eval(a: &EvalArgs) -> CliResult {
             f.accuracy_reconstructed, f.auc_reconstructed
         );
         println!("| predicted (one step from noise) | {:.3} | {:.3} |", f.accuracy_predicted, f.auc_predicted);
+    }
+    if let Some(n) = a.cross_term {
+        let (m, _) = Model::load(&nn, &checkpoint_of(&a.plan.model), None)?;
+        let c = crate::train::cross_term(&nn, m, &p.samples, n).map_err(Fail)?;
+        println!(
+            "Cross term on {} batches (rows with t > r: {:.0} %): |(t - r) C| / |V_A| = {:.4}, |C| / |J_A without it| = {:.3}, share of the JVP's part of the target = {:.3}",
+            c.batches,
+            100.0 * c.rows_share,
+            c.target_ratio,
+            c.jvp_ratio,
+            c.target_jvp_share
+        );
     }
     if let Some(out) = &a.out {
         let e = |e: std::io::Error| fail!("{}: {e}", out.display());

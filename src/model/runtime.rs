@@ -57,23 +57,54 @@ impl Model {
         &self.planner.cfg
     }
 
-    /// Writes the full checkpoint (weights, EMA, moments, mixture, normalisation, config).
-    pub fn save(&self, nn: &Nn, progress: Progress, path: &Path) -> Result<(), NnError> {
+    /// The mixture and normalisation, as the checkpoint's extra tensors.
+    fn extras(&self) -> [ExtraTensor; 4] {
         let [means, spread, weights] = self.gmm.to_flat();
         let k = self.gmm.k;
-        let extras = [
+        [
             ExtraTensor { name: "gmm.means".into(), shape: vec![k, ACTION_DIM], data: means },
             ExtraTensor { name: "gmm.spread".into(), shape: vec![k, ACTION_DIM], data: spread },
             ExtraTensor { name: "gmm.weights".into(), shape: vec![k], data: weights },
             ExtraTensor { name: "action.norm".into(), shape: vec![2, ACTION_DIM], data: self.norm.to_flat() },
-        ];
+        ]
+    }
+
+    /// Writes the full checkpoint (weights, EMA, moments, mixture, normalisation, config).
+    pub fn save(&self, nn: &Nn, progress: Progress, path: &Path) -> Result<(), NnError> {
         let meta = [
             ("model", FORMAT.to_owned()),
             ("config", self.cfg().to_toml()),
             ("variant", self.cfg().variant.name().to_owned()),
             ("epoch", progress.epoch.to_string()),
         ];
-        checkpoint::save(&nn.ctx, &self.store, progress.step, &meta, &extras, path)
+        checkpoint::save(&nn.ctx, &self.store, progress.step, &meta, &self.extras(), path)
+    }
+
+    /// Writes the weights the planner plans with (its EMA copy) as a weights-only file: no
+    /// moments, no live weights, with the mixture, normalisation and config, and `notes` (e.g.
+    /// the commit and command that made it) as metadata. `plan`, `eval`, `render --model` and
+    /// `demo --model` read it like a run; it cannot be resumed.
+    pub fn export(&self, nn: &Nn, progress: Progress, notes: &[(String, String)], path: &Path) -> Result<(), NnError> {
+        let mut meta = vec![
+            ("model", FORMAT.to_owned()),
+            ("config", self.cfg().to_toml()),
+            ("variant", self.cfg().variant.name().to_owned()),
+            ("epoch", progress.epoch.to_string()),
+            ("step", progress.step.to_string()),
+        ];
+        let reserved = ["model", "config", "variant", "epoch", "step", "format"];
+        for (k, v) in notes {
+            if reserved.contains(&k.as_str()) {
+                return Err(bad(path, format!("note key '{k}' is reserved")));
+            }
+            meta.push((k.as_str(), v.clone()));
+        }
+        checkpoint::save_weights_with(&nn.ctx, &self.store, checkpoint::Source::Ema, &meta, &self.extras(), path)
+    }
+
+    /// Whether `path` is a weights-only file (`export`), not a resumable checkpoint.
+    pub fn is_weights_file(path: &Path) -> Result<bool, NnError> {
+        Ok(checkpoint::read_meta(path)?.get("format").map(String::as_str) == Some(checkpoint::WEIGHTS_FORMAT))
     }
 
     /// The checkpoint's format number (1 or 2), or an error for anything else.
@@ -112,7 +143,12 @@ impl Model {
         let planner = Planner::new(&cfg, &mut layout, &mut Rng::new(0));
         let mut store = ParamStore::upload(&nn.ctx, &layout)?;
         store.enable_ema(&nn.ctx);
-        let loaded = checkpoint::load(&nn.ctx, &mut store, path)?;
+        let loaded = if Self::is_weights_file(path)? {
+            // EMA weights only: they load as the live weights, and the EMA restarts from them.
+            checkpoint::load_weights(&nn.ctx, &mut store, path)?
+        } else {
+            checkpoint::load(&nn.ctx, &mut store, path)?
+        };
         if Self::format_of(path)? == 1 {
             // Format 1 never updated the generator's EMA (it holds the initial weights): its
             // generator plans with the live weights.

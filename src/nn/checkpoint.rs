@@ -124,6 +124,9 @@ fn canonical(bytes: &[u8]) -> Result<Vec<u8>, String> {
     Ok(out)
 }
 
+/// The `format` metadata of a weights-only file (`save_weights`).
+pub const WEIGHTS_FORMAT: &str = "feasibleflow-weights-1";
+
 /// Writes a full checkpoint: parameters, EMA (when the store has one), AdamW moments, `extras`,
 /// `step` and `meta`.
 pub fn save(
@@ -168,14 +171,33 @@ pub fn save_weights(
     meta: &[(&str, String)],
     path: &Path,
 ) -> Result<(), NnError> {
+    save_weights_with(ctx, store, source, meta, &[], path)
+}
+
+/// `save_weights` with `extras` beside the weights (a model's non-parameter tensors).
+pub fn save_weights_with(
+    ctx: &GpuContext,
+    store: &ParamStore,
+    source: Source,
+    meta: &[(&str, String)],
+    extras: &[ExtraTensor],
+    path: &Path,
+) -> Result<(), NnError> {
     let t = match source {
         Source::Live => &store.params,
         Source::Ema => store.ema.as_ref().ok_or_else(|| err(path, "the store has no EMA copy to export"))?,
     };
     let data = t.read(ctx)?;
-    let named = store.specs.iter().map(|s| (s.name.clone(), export(s, &data), s.export_shape())).collect();
+    let mut named: Vec<(String, Vec<u8>, Vec<usize>)> =
+        store.specs.iter().map(|s| (s.name.clone(), export(s, &data), s.export_shape())).collect();
+    for x in extras {
+        if x.data.len() != x.shape.iter().product::<usize>() {
+            return Err(err(path, format!("extra tensor {} does not match its shape", x.name)));
+        }
+        named.push((format!("{EXTRA_PREFIX}{}", x.name), bytemuck::cast_slice(&x.data).to_vec(), x.shape.clone()));
+    }
     let mut md: HashMap<String, String> = meta.iter().map(|(k, v)| (k.to_string(), v.clone())).collect();
-    md.insert("format".into(), "feasibleflow-weights-1".into());
+    md.insert("format".into(), WEIGHTS_FORMAT.into());
     write_file(path, named, md)
 }
 

@@ -453,7 +453,13 @@ pub fn time_steps(nn: &Nn, samples: &[Sample], cfg: &Config, reps: usize) -> Res
     times.sort_by(f64::total_cmp);
     if std::env::var_os("FEASIBLEFLOW_PROFILE").is_some() {
         let mut by: Vec<(&str, f64, usize)> = Vec::new();
-        for (label, s) in trainer.tape.profile(nn, 3).map_err(|e| e.to_string())? {
+        let each = trainer.tape.profile(nn, 3).map_err(|e| e.to_string())?;
+        let mut top: Vec<(usize, &str, f64)> = each.iter().enumerate().map(|(i, (l, s))| (i, *l, *s)).collect();
+        top.sort_by(|a, b| b.2.total_cmp(&a.2));
+        for (i, l, s) in top.iter().take(16) {
+            eprintln!("dispatch {i} {l}: {:.2} ms", s * 1e3);
+        }
+        for (label, s) in each {
             match by.iter_mut().find(|b| b.0 == label) {
                 Some(b) => {
                     b.1 += s;
