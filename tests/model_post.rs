@@ -57,7 +57,7 @@ fn post_training_moves_only_the_action_flow_and_scale_and_resumes_exactly() {
     let mut cfg = Config::preset("tiny").unwrap();
     cfg.variant = Variant::M2;
     train::run(&nn, &samples, &cfg, &src, false, None, &mut |_| {}).unwrap();
-    let source = train::checkpoint_path(&src);
+    let source = train::RunDir::new(&src).checkpoint();
     let mut m3 = post::resolve(&cfg, &["post.scale_lr=3e-3".into(), "post.lr=1e-4".into()]).unwrap();
     m3.post.epochs = 2;
     assert_eq!(m3.variant, Variant::M3);
@@ -68,8 +68,10 @@ fn post_training_moves_only_the_action_flow_and_scale_and_resumes_exactly() {
     post::run(&nn, &samples, &source, &m3, &full, false, None, &mut |_| {}).unwrap();
     post::run(&nn, &samples, &source, &m3, &half, false, Some(1), &mut |_| {}).unwrap();
     post::run(&nn, &samples, &source, &m3, &half, true, None, &mut |_| {}).unwrap();
-    let (a, b) =
-        (std::fs::read(train::checkpoint_path(&full)).unwrap(), std::fs::read(train::checkpoint_path(&half)).unwrap());
+    let (a, b) = (
+        std::fs::read(train::RunDir::new(&full).checkpoint()).unwrap(),
+        std::fs::read(train::RunDir::new(&half).checkpoint()).unwrap(),
+    );
     assert!(a == b, "a stopped and resumed post-training run equals the uninterrupted one");
     // The logs agree except for the measured speed.
     let rows = |d: &Path| -> Vec<String> {
@@ -90,7 +92,7 @@ fn post_training_moves_only_the_action_flow_and_scale_and_resumes_exactly() {
     assert_eq!(first[col("clip")].parse::<f64>().unwrap(), 0.0, "{text}");
 
     let (before, p0, e0) = tensors(&nn, &source);
-    let (after, p1, e1) = tensors(&nn, &train::checkpoint_path(&full));
+    let (after, p1, e1) = tensors(&nn, &train::RunDir::new(&full).checkpoint());
     assert_eq!(after.cfg().variant, Variant::M3);
     let mut moved = std::collections::BTreeMap::new();
     for s in &before.store.specs {

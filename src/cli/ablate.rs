@@ -106,7 +106,7 @@ pub fn run(a: &Args) -> CliResult {
         Some(p) => Some(std::fs::read_to_string(p).map_err(|e| fail!("{}: {e}", p.display()))?),
         None => None,
     };
-    let base = Config::resolve(Some(&a.preset), text.as_deref(), &a.sets).map_err(Fail)?;
+    let base = Config::resolve(Some(&a.preset), text.as_deref(), &a.sets)?;
     if a.out.is_file() {
         return Err(fail!("--out {} is a file, not a directory", a.out.display()));
     }
@@ -142,13 +142,13 @@ pub fn run(a: &Args) -> CliResult {
         let sample = &train_set[..train_set.len().min(256)];
         if v == Variant::M3 {
             cfg.variant = Variant::M2;
-            let update = train::post::time_updates(&nn, sample, &cfg, 3).map_err(Fail)?;
+            let update = train::post::time_updates(&nn, sample, &cfg, 3)?;
             let updates = (fit.len() / cfg.post.batch) as f64 * cfg.post.epochs as f64;
             estimate += n as f64 * update * updates * 1.05;
             continue;
         }
         cfg.variant = v;
-        let (step, _) = train::time_steps(&nn, sample, &cfg, 3).map_err(Fail)?;
+        let (step, _) = train::time_steps(&nn, sample, &cfg, 3)?;
         estimate += n as f64 * step * steps * 1.15;
     }
     eprintln!(
@@ -172,14 +172,14 @@ pub fn run(a: &Args) -> CliResult {
         let mut cfg = base.clone();
         cfg.variant = v;
         cfg.seed = seed;
-        let source = train::checkpoint_path(&run_dir(&a.out, Variant::M2, seed));
+        let source = train::RunDir::new(&run_dir(&a.out, Variant::M2, seed)).checkpoint();
         if v == Variant::M3 {
-            cfg = train::post::resolve(&Model::read_config(&source)?, &[]).map_err(Fail)?;
+            cfg = train::post::resolve(&Model::read_config(&source)?, &[])?;
         }
-        let resume = train::checkpoint_path(&dir).exists();
+        let resume = train::RunDir::new(&dir).checkpoint().exists();
         if !resume {
             std::fs::create_dir_all(&dir).map_err(|e| fail!("{}: {e}", dir.display()))?;
-            super::train::write_atomic(&dir.join(super::train::CONFIG_FILE), cfg.to_toml().as_bytes())?;
+            crate::train::run_dir::write_atomic(&train::RunDir::new(&dir).config(), cfg.to_toml().as_bytes())?;
         }
         eprintln!("[{}/{}] {} seed {seed}{}", i + 1, todo.len(), v.name(), if resume { " (resuming)" } else { "" });
         let t = Instant::now();
@@ -192,8 +192,7 @@ pub fn run(a: &Args) -> CliResult {
             train::post::run(&nn, &train_set, &source, &cfg, &dir, resume, None, &mut on)
         } else {
             train::run(&nn, &train_set, &cfg, &dir, resume, None, &mut on)
-        }
-        .map_err(Fail)?;
+        }?;
         let by = evaluate(&nn, &dir, &test_set, v)?;
         write_selectors(&dir.join(SELECTORS_FILE), &by)?;
         let scores = by.into_iter().next().expect("the variant's selector").1;
@@ -230,7 +229,7 @@ fn select_name(s: Select) -> &'static str {
 /// The test scores of a run's plans (one step, sources of seed 0) under each of its selectors,
 /// all on the one slate of K candidates per scene.
 pub fn evaluate(nn: &Nn, dir: &Path, test: &[Sample], variant: Variant) -> Result<Vec<(Select, Vec<PlanScore>)>, Fail> {
-    let (model, _) = Model::load(nn, &train::checkpoint_path(dir), None)?;
+    let (model, _) = Model::load(nn, &train::RunDir::new(dir).checkpoint(), None)?;
     let args = PlanArgs {
         gpu: GpuArgs::default(),
         model: dir.to_path_buf(),
@@ -323,7 +322,7 @@ fn write_ranker_check(
         moved.iter().filter(|d| **d < 0.0).count(),
         if moved.is_empty() { 0.0 } else { moved.iter().sum::<f64>() / moved.len() as f64 },
     );
-    super::train::write_atomic(path, text.as_bytes())
+    Ok(crate::train::run_dir::write_atomic(path, text.as_bytes())?)
 }
 
 fn write_selectors(path: &Path, rows: &[(Select, Vec<PlanScore>)]) -> Result<(), Fail> {
@@ -333,7 +332,7 @@ fn write_selectors(path: &Path, rows: &[(Select, Vec<PlanScore>)]) -> Result<(),
         text +=
             &format!("{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4}\n", select_name(*sel), m[0], m[1], m[2], m[3], m[4], m[5]);
     }
-    super::train::write_atomic(path, text.as_bytes())
+    Ok(crate::train::run_dir::write_atomic(path, text.as_bytes())?)
 }
 
 /// selector -> mean row (x100) of a selectors.csv.
@@ -480,7 +479,7 @@ fn write_results(out: &Path, variants: &[Variant], seeds: u64, test: &[Sample], 
     for (v, p) in &per_seed {
         table += &format!("- {v}: {}\n", p.iter().map(|x| format!("{x:.1}")).collect::<Vec<_>>().join(", "));
     }
-    super::train::write_atomic(&out.join("results.md"), table.as_bytes())?;
+    crate::train::run_dir::write_atomic(&out.join("results.md"), table.as_bytes())?;
     let png = out.join("pdms.png");
     crate::render::plot::bar_chart("test PDMS per variant (mean, sd over seeds)", &bars)
         .save_png(&png)

@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use super::{CliResult, Fail, GpuArgs};
+use super::{CliResult, GpuArgs};
 use crate::fail;
 use crate::model::Model;
 use crate::model::config::Variant;
@@ -38,12 +38,6 @@ pub struct Args {
     pub variants: Vec<Variant>,
 }
 
-impl std::fmt::Display for Variant {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
 pub fn run(a: &Args) -> CliResult {
     if a.batch == 0 || a.reps == 0 || a.scenes_generated == 0 {
         return Err(fail!("--batch, --reps and --scenes-generated must be positive"));
@@ -55,18 +49,18 @@ pub fn run(a: &Args) -> CliResult {
     let nn = Nn::new(a.gpu.context()?);
     let adapter = nn.ctx.adapter.name.replace('"', "'");
     for &variant in &a.variants {
-        let mut cfg = crate::model::Config::preset(&a.preset).map_err(Fail)?;
+        let mut cfg = crate::model::Config::preset(&a.preset)?;
         // m3 has m2's networks; its training is the post-training update.
         cfg.variant = if variant == Variant::M3 { Variant::M2 } else { variant };
         let (step, dispatches) = if variant == Variant::M3 {
-            (train::post::time_updates(&nn, &samples, &cfg, a.reps).map_err(Fail)?, None)
+            (train::post::time_updates(&nn, &samples, &cfg, a.reps)?, None)
         } else {
-            let (s, (fwd, bwd)) = train::time_steps(&nn, &samples, &cfg, a.reps).map_err(Fail)?;
+            let (s, (fwd, bwd)) = train::time_steps(&nn, &samples, &cfg, a.reps)?;
             (s, Some(fwd + bwd))
         };
         // Planning throughput with the same (untrained) networks: the cost does not depend on
         // the weights.
-        let (norm, gmm) = train::data::fit_source(&samples, &cfg).map_err(Fail)?;
+        let (norm, gmm) = train::data::fit_source(&samples, &cfg)?;
         let model = Model::new(&nn, &cfg, gmm, norm)?;
         let rows = a.batch.min(samples.len());
         let planning = Planning::new(&nn, &model, rows)?;

@@ -20,7 +20,6 @@ use crate::gpu::GpuContext;
 use crate::model::Model;
 use crate::model::config::Config;
 use crate::model::plan::PlanOptions;
-use crate::model::runtime::CHECKPOINT;
 use crate::nn::Nn;
 use crate::render::View;
 use crate::render::bulk::{RenderOptions, render_set};
@@ -187,7 +186,7 @@ fn planner(args: &Args, cfg: &Config, ctx: GpuContext, dir: &Path, set: &Path) -
     eprintln!("generated {} training scenes (seed {train_seed})", train_set.len());
     let run = dir.join("model");
     std::fs::create_dir(&run).map_err(|e| crate::fail!("cannot create {}: {e}", run.display()))?;
-    super::train::write_atomic(&run.join(super::train::CONFIG_FILE), cfg.to_toml().as_bytes())?;
+    crate::train::run_dir::write_atomic(&crate::train::RunDir::new(&run).config(), cfg.to_toml().as_bytes())?;
     let nn = Nn::new(ctx);
     let bar = progress(1, "train");
     let mut on = |e: Event| match e {
@@ -206,12 +205,12 @@ fn planner(args: &Args, cfg: &Config, ctx: GpuContext, dir: &Path, set: &Path) -
         }
         Event::Phase(_) => {}
     };
-    let summary = train::run(&nn, &train_set, cfg, &run, false, None, &mut on).map_err(Fail)?;
+    let summary = train::run(&nn, &train_set, cfg, &run, false, None, &mut on)?;
     bar.finish_and_clear();
     eprintln!("trained {} steps in {:.1} s", summary.steps, summary.seconds);
     drop(train_set);
 
-    let (model, _) = Model::load(&nn, &run.join(CHECKPOINT), Some(cfg))?;
+    let (model, _) = Model::load(&nn, &crate::train::RunDir::new(&run).checkpoint(), Some(cfg))?;
     let samples = crate::scene::io::read_all(set)?;
     let plan_args = PlanArgs {
         gpu: args.gpu.clone(),

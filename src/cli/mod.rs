@@ -19,6 +19,7 @@ pub mod render;
 pub mod render_model;
 pub mod score;
 pub mod train;
+pub mod training;
 
 use std::fmt;
 

@@ -13,7 +13,6 @@ use crate::fail;
 use crate::model::Model;
 use crate::model::obs::Observation;
 use crate::model::plan::{Candidates, OutcomePredictor, PlanOptions, Planning};
-use crate::model::runtime::CHECKPOINT;
 use crate::nn::Nn;
 use crate::scene::Sample;
 use crate::scene::model::{PLAN_STEPS, Pose};
@@ -101,7 +100,7 @@ pub struct EvalArgs {
 
 /// The checkpoint of `--model` (a run directory or the file itself).
 pub fn checkpoint_of(model: &Path) -> PathBuf {
-    if model.is_dir() { model.join(CHECKPOINT) } else { model.to_path_buf() }
+    crate::train::RunDir::checkpoint_of(model)
 }
 
 /// Every scene's candidates and the index selected.
@@ -302,8 +301,7 @@ pub fn eval(a: &EvalArgs) -> CliResult {
     println!("|-------|-------|-------|-------|-------|-------|");
     println!("| {:>5.1} | {:>5.1} | {:>5.1} | {:>5.1} | {:>5.1} | {:>5.1} |", m[0], m[1], m[2], m[3], m[4], m[5]);
     if a.field {
-        let f = crate::model::field_eval::evaluate(&nn, &model, &p.samples, a.plan.seed, a.plan.batch as usize)
-            .map_err(Fail)?;
+        let f = crate::model::field_eval::evaluate(&nn, &model, &p.samples, a.plan.seed, a.plan.batch as usize)?;
         println!(
             "Field on {} queries ({:.1} % with c >= 1): decoder accuracy / ROC-AUC of P(c >= 1) vs b(q, 0)",
             f.queries,

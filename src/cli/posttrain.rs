@@ -2,12 +2,11 @@
 
 use std::path::PathBuf;
 
-use super::train::{CONFIG_FILE, events, open_run, training_bar};
-use super::{CliResult, Fail, GpuArgs};
+use super::training::{events, open_run, training_bar};
+use super::{CliResult, GpuArgs};
 use crate::fail;
 use crate::model::Model;
-use crate::model::config::Config;
-use crate::train::{self, post};
+use crate::train::{RunDir, post};
 
 /// Post-train an m2 planner with Pareto-ReinFlow (variant m3).
 ///
@@ -45,7 +44,7 @@ pub struct Args {
 }
 
 pub fn run(a: &Args) -> CliResult {
-    let source = super::plan::checkpoint_of(&a.model);
+    let source = RunDir::checkpoint_of(&a.model);
     if !source.exists() {
         return Err(fail!(
             "{}: no planner checkpoint there (train one with `feasibleflow train --variant m2`)",
@@ -53,39 +52,22 @@ pub fn run(a: &Args) -> CliResult {
         ));
     }
     let src_cfg = Model::read_config(&source)?;
-    post::check_source(&src_cfg, &source).map_err(Fail)?;
+    post::check_source(&src_cfg, &source)?;
     if let Some(bad) = a.sets.iter().find(|s| !s.trim_start().starts_with("post.")) {
         return Err(fail!("--set {bad}: posttrain takes post.* settings only (the rest is the source's)"));
     }
-    let cfg = post::resolve(&src_cfg, &a.sets).map_err(Fail)?;
-    if a.out.is_file() {
-        return Err(fail!("--out {} is a file, not a run directory", a.out.display()));
-    }
+    let cfg = post::resolve(&src_cfg, &a.sets)?;
+    let run = RunDir::new(&a.out);
+    run.check_not_file()?;
     if a.resume {
-        let path = a.out.join(CONFIG_FILE);
-        let text = std::fs::read_to_string(&path).map_err(|e| fail!("--resume: {}: {e}", path.display()))?;
-        let own = Config::resolve(None, Some(&text), &[]).map_err(|e| fail!("{}: {e}", path.display()))?;
-        if own != cfg {
-            return Err(fail!(
-                "--resume uses the run's own {}; this source and these options would change it",
-                path.display()
-            ));
-        }
-        if !train::checkpoint_path(&a.out).exists() {
-            return Err(fail!("--resume: {} has no checkpoint yet", a.out.display()));
-        }
-    } else if a.out.is_dir()
-        && std::fs::read_dir(&a.out).map_err(|e| fail!("{}: {e}", a.out.display()))?.next().is_some()
-    {
-        return Err(fail!(
-            "{} is not empty (use --resume to continue the run there, or another --out)",
-            a.out.display()
-        ));
+        run.resume_config(Some(&cfg), "this source and these options would change it")?;
+    } else {
+        run.check_new()?;
     }
     if a.out.canonicalize().ok().is_some_and(|o| source.canonicalize().ok().is_some_and(|s| s.starts_with(&o))) {
         return Err(fail!("--out {} holds the source checkpoint; post-train into another directory", a.out.display()));
     }
-    let (samples, nn) = open_run(&a.scenes, &a.gpu, &a.out, a.resume, &cfg)?;
+    let (samples, nn) = open_run(&a.scenes, &a.gpu, &run, a.resume, &cfg)?;
     let bar = training_bar("posttrain");
     let what = |train: usize, val: usize, steps: u64| {
         format!(
@@ -97,14 +79,14 @@ pub fn run(a: &Args) -> CliResult {
         )
     };
     let mut on = events(&bar, "m3", what, "updates", ", ARR selection");
-    let summary = post::run(&nn, &samples, &source, &cfg, &a.out, a.resume, a.stop_after, &mut on).map_err(Fail)?;
+    let summary = post::run(&nn, &samples, &source, &cfg, &a.out, a.resume, a.stop_after, &mut on)?;
     bar.finish_and_clear();
     eprintln!(
         "post-trained {} updates in {:.1} s; last validation PDMS {:.1}; checkpoint {}",
         summary.steps,
         summary.seconds,
         summary.last.pdms,
-        train::checkpoint_path(&a.out).display()
+        run.checkpoint().display()
     );
     Ok(())
 }

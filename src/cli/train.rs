@@ -2,11 +2,11 @@
 
 use std::path::{Path, PathBuf};
 
+use super::training::{events, open_run, training_bar};
 use super::{CliResult, Fail, GpuArgs};
 use crate::fail;
 use crate::model::config::{Config, PRESETS, Variant};
-use crate::nn::Nn;
-use crate::train::{self, Event};
+use crate::train::{self, RunDir};
 
 /// Train the FeasibleFlow planner (supervised: field codec, joint MeanFlow, imitation ranker).
 ///
@@ -56,8 +56,6 @@ pub struct Args {
     pub stop_after: Option<u64>,
 }
 
-pub const CONFIG_FILE: &str = "config.toml";
-
 /// The configuration of the arguments (preset, file, sets, then --variant and --seed).
 pub fn resolve(
     preset: Option<&str>,
@@ -77,7 +75,7 @@ pub fn resolve(
     if let Some(s) = seed {
         sets.push(format!("seed={s}"));
     }
-    Config::resolve(preset, text.as_deref(), &sets).map_err(Fail)
+    Ok(Config::resolve(preset, text.as_deref(), &sets)?)
 }
 
 pub fn run(a: &Args) -> CliResult {
@@ -86,38 +84,30 @@ pub fn run(a: &Args) -> CliResult {
             return Err(fail!("unknown preset '{p}' ({})", PRESETS.join(", ")));
         }
     }
+    let run = RunDir::new(&a.out);
     let cfg = if a.resume {
-        let path = a.out.join(CONFIG_FILE);
-        let text = std::fs::read_to_string(&path).map_err(|e| fail!("--resume: {}: {e}", path.display()))?;
-        let own = Config::resolve(None, Some(&text), &[]).map_err(|e| fail!("{}: {e}", path.display()))?;
         let asked =
             a.preset.is_some() || a.config.is_some() || !a.sets.is_empty() || a.variant.is_some() || a.seed.is_some();
-        if asked {
-            let cfg =
-                resolve(a.preset.as_deref().or(Some(&own.preset)), a.config.as_deref(), &a.sets, a.variant, a.seed)?;
-            if cfg != own {
-                return Err(fail!("--resume uses the run's own {}; the options given would change it", path.display()));
+        let asked = match asked {
+            true => {
+                let own = run.own_config()?;
+                Some(resolve(
+                    a.preset.as_deref().or(Some(&own.preset)),
+                    a.config.as_deref(),
+                    &a.sets,
+                    a.variant,
+                    a.seed,
+                )?)
             }
-        }
-        if !train::checkpoint_path(&a.out).exists() {
-            return Err(fail!("--resume: {} has no checkpoint yet", a.out.display()));
-        }
-        own
+            false => None,
+        };
+        run.resume_config(asked.as_ref(), "the options given would change it")?
     } else {
         let cfg = resolve(a.preset.as_deref(), a.config.as_deref(), &a.sets, a.variant, a.seed)?;
-        if a.out.is_file() {
-            return Err(fail!("--out {} is a file, not a run directory", a.out.display()));
-        }
-        if a.out.is_dir() && std::fs::read_dir(&a.out).map_err(|e| fail!("{}: {e}", a.out.display()))?.next().is_some()
-        {
-            return Err(fail!(
-                "{} is not empty (use --resume to continue the run there, or another --out)",
-                a.out.display()
-            ));
-        }
+        run.check_new()?;
         cfg
     };
-    let (samples, nn) = open_run(&a.scenes, &a.gpu, &a.out, a.resume, &cfg)?;
+    let (samples, nn) = open_run(&a.scenes, &a.gpu, &run, a.resume, &cfg)?;
     let bar = training_bar("train");
     let prefix = cfg.variant.name();
     let what = |train: usize, val: usize, steps: u64| {
@@ -127,90 +117,14 @@ pub fn run(a: &Args) -> CliResult {
         )
     };
     let mut on = events(&bar, prefix, what, "steps", "");
-    let summary = train::run(&nn, &samples, &cfg, &a.out, a.resume, a.stop_after, &mut on).map_err(Fail)?;
+    let summary = train::run(&nn, &samples, &cfg, &a.out, a.resume, a.stop_after, &mut on)?;
     bar.finish_and_clear();
     eprintln!(
         "trained {} steps in {:.1} s; last validation PDMS {:.1}; checkpoint {}",
         summary.steps,
         summary.seconds,
         summary.last.pdms,
-        train::checkpoint_path(&a.out).display()
+        run.checkpoint().display()
     );
     Ok(())
-}
-
-/// The scenes, the device, and (for a new run) the run directory with its config.toml: what a
-/// training command does once its options are checked.
-pub fn open_run(
-    scenes: &Path,
-    gpu: &GpuArgs,
-    out: &Path,
-    resume: bool,
-    cfg: &Config,
-) -> Result<(Vec<crate::scene::Sample>, Nn), Fail> {
-    let samples = crate::scene::io::read_all(scenes).map_err(|e| fail!("{}: {e}", scenes.display()))?;
-    if samples.is_empty() {
-        return Err(fail!("{} holds no scenes", scenes.display()));
-    }
-    let nn = Nn::new(gpu.context()?);
-    if !resume {
-        std::fs::create_dir_all(out).map_err(|e| fail!("{}: {e}", out.display()))?;
-        write_atomic(&out.join(CONFIG_FILE), cfg.to_toml().as_bytes())?;
-    }
-    Ok((samples, nn))
-}
-
-/// The progress bar of a training command.
-pub fn training_bar(name: &str) -> indicatif::ProgressBar {
-    let bar = super::progress(1, name);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg}")
-            .expect("valid template")
-            .progress_chars("=> "),
-    );
-    bar
-}
-
-/// The handler of a training run's events on `bar`: `what` (train scenes, held out, steps per
-/// epoch) opens the run, steps are counted in `unit`, `after` follows each validation line.
-/// Headless (no terminal) the bar is hidden, so progress goes out as lines.
-pub fn events<'a>(
-    bar: &'a indicatif::ProgressBar,
-    prefix: &'a str,
-    what: impl Fn(usize, usize, u64) -> String + 'a,
-    unit: &'a str,
-    after: &'a str,
-) -> impl FnMut(Event) + 'a {
-    move |e: Event| match e {
-        Event::Start { train, val, steps_per_epoch, total_steps, first_step } => {
-            bar.set_length(total_steps);
-            bar.set_position(first_step);
-            bar.set_prefix(prefix.to_owned());
-            eprintln!("{}", what(train, val, steps_per_epoch));
-        }
-        Event::Phase(p) => bar.set_message(p.to_owned()),
-        Event::Step { step, total, losses, steps_per_s } => {
-            bar.set_position(step);
-            let l: Vec<String> = losses.iter().map(|(n, v)| format!("{n} {v:.3}")).collect();
-            let msg = format!("{} | {steps_per_s:.2} {unit}/s", l.join(" "));
-            if bar.is_hidden() {
-                eprintln!("{} {step}/{total}: {msg}", unit.trim_end_matches('s'));
-            }
-            bar.set_message(msg);
-        }
-        Event::Epoch { epoch, validation: v } => {
-            let line = format!(
-                "epoch {epoch}: validation PDMS {:.1} (NC {:.1} DAC {:.1} TTC {:.1} Comf {:.1} EP {:.1}) on {} scenes{after}",
-                v.pdms, v.nc, v.dac, v.ttc, v.comfort, v.ep, v.scenes
-            );
-            if bar.is_hidden() { eprintln!("{line}") } else { bar.println(line) }
-        }
-    }
-}
-
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), Fail> {
-    use std::io::Write;
-    let mut f = crate::util::AtomicFile::create(path).map_err(|e| fail!("{}: {e}", path.display()))?;
-    f.write_all(bytes).map_err(|e| fail!("{}: {e}", path.display()))?;
-    f.commit().map_err(|e| fail!("{}: {e}", path.display()))
 }

@@ -53,13 +53,40 @@ impl Variant {
 }
 
 impl std::str::FromStr for Variant {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = ConfigError;
+    fn from_str(s: &str) -> Result<Self, ConfigError> {
         Variant::ALL
             .into_iter()
             .find(|v| v.name() == s.to_ascii_lowercase())
-            .ok_or_else(|| format!("unknown variant '{s}' (m0, static, m1, m2, m3)"))
+            .ok_or_else(|| ConfigError::UnknownVariant(s.to_owned()))
     }
+}
+
+impl std::fmt::Display for Variant {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// A configuration that cannot be built: each one line, naming the setting.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum ConfigError {
+    #[error("unknown preset '{0}' ({presets})", presets = PRESETS.join(", "))]
+    UnknownPreset(String),
+    #[error("unknown variant '{0}' (m0, static, m1, m2, m3)")]
+    UnknownVariant(String),
+    /// TOML that does not parse or does not fit the settings (the parser's message, one line).
+    #[error("config: {0}")]
+    Toml(String),
+    #[error("--set {0}: expected key=value")]
+    NotKeyValue(String),
+    #[error("--set {0}: no such setting")]
+    NoSuchSetting(String),
+    #[error("--set {0}: empty key")]
+    EmptyKey(String),
+    /// A setting outside the range its consumers rely on: which, and the range.
+    #[error("config: {0}")]
+    OutOfRange(String),
 }
 
 /// What the observation holds (model/obs.rs).
@@ -272,7 +299,7 @@ pub const PRESETS: [&str; 4] = ["tiny", "demo", "cpu", "paper"];
 
 impl Config {
     /// A named preset.
-    pub fn preset(name: &str) -> Result<Self, String> {
+    pub fn preset(name: &str) -> Result<Self, ConfigError> {
         let base = Config {
             preset: name.to_owned(),
             variant: Variant::M1,
@@ -343,33 +370,31 @@ impl Config {
                 post: PostConfig { epochs: 10, batch: 32, ..base.post },
                 ..base
             },
-            _ => return Err(format!("unknown preset '{name}' ({})", PRESETS.join(", "))),
+            _ => return Err(ConfigError::UnknownPreset(name.to_owned())),
         })
     }
 
     /// A preset, then the TOML text over it (its `preset` key, if any, picks the base), then
     /// the `key=value` overrides.
-    pub fn resolve(preset: Option<&str>, toml_text: Option<&str>, sets: &[String]) -> Result<Self, String> {
+    pub fn resolve(preset: Option<&str>, toml_text: Option<&str>, sets: &[String]) -> Result<Self, ConfigError> {
         let mut value = match toml_text {
             Some(text) => {
-                let v: toml::Table =
-                    toml::from_str(text).map_err(|e| format!("config: {}", one_line(&e.to_string())))?;
+                let v: toml::Table = toml::from_str(text).map_err(|e| ConfigError::Toml(one_line(&e.to_string())))?;
                 let base = preset.or(v.get("preset").and_then(|p| p.as_str())).unwrap_or("cpu");
-                let mut b = to_table(&Config::preset(base)?)?;
+                let mut b = to_table(&Config::preset(base)?);
                 merge(&mut b, v);
                 if let Some(p) = preset {
                     b.insert("preset".into(), toml::Value::String(p.to_owned()));
                 }
                 b
             }
-            None => to_table(&Config::preset(preset.unwrap_or("cpu"))?)?,
+            None => to_table(&Config::preset(preset.unwrap_or("cpu"))?),
         };
         for s in sets {
-            let (key, val) = s.split_once('=').ok_or_else(|| format!("--set {s}: expected key=value"))?;
+            let (key, val) = s.split_once('=').ok_or_else(|| ConfigError::NotKeyValue(s.clone()))?;
             set_dotted(&mut value, key.trim(), parse_value(val.trim()))?;
         }
-        let cfg: Config =
-            value.try_into().map_err(|e: toml::de::Error| format!("config: {}", one_line(&e.to_string())))?;
+        let cfg: Config = value.try_into().map_err(|e: toml::de::Error| ConfigError::Toml(one_line(&e.to_string())))?;
         cfg.validate()?;
         Ok(cfg)
     }
@@ -380,7 +405,8 @@ impl Config {
     }
 
     /// Ranges every consumer relies on.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let range = |what: String| Err(ConfigError::OutOfRange(what));
         let m = &self.model;
         let t = &self.train;
         let o = &self.obs;
@@ -407,43 +433,43 @@ impl Config {
             ("obs.boundary_points", o.boundary_points),
         ];
         if let Some((k, _)) = positive.iter().find(|(_, v)| *v == 0) {
-            return Err(format!("config: {k} must be at least 1"));
+            return range(format!("{k} must be at least 1"));
         }
         if m.time_embed == 0 || m.time_embed % 2 != 0 {
-            return Err("config: model.time_embed must be a positive even number".into());
+            return range("model.time_embed must be a positive even number".into());
         }
         if m.modes > 64 {
-            return Err("config: model.modes must be at most 64".into());
+            return range("model.modes must be at most 64".into());
         }
         if t.decoder_queries > t.queries_per_step {
-            return Err("config: train.decoder_queries must be at most train.queries_per_step".into());
+            return range("train.decoder_queries must be at most train.queries_per_step".into());
         }
         let most = crate::feasibility::constructor::queries_per_step(m.modes);
         if t.queries_per_step > most {
-            return Err(format!("config: train.queries_per_step must be at most {most} (27 per mode)"));
+            return range(format!("train.queries_per_step must be at most {most} (27 per mode)"));
         }
         let finite =
             [t.lr, t.warmup_epochs, t.lr_floor, t.time_mean, t.time_std, t.r_neq_t, o.radius, o.boundary_spacing];
         if finite.iter().any(|v| !v.is_finite()) || !(t.lr > 0.0) || t.time_std <= 0.0 {
-            return Err("config: train.lr and train.time_std must be positive and finite".into());
+            return range("train.lr and train.time_std must be positive and finite".into());
         }
         if !(0.0..=1.0).contains(&t.r_neq_t)
             || !(0.0..=1.0).contains(&t.boundary_share)
             || !(0.0..1.0).contains(&(t.ema_encoder as f64))
         {
-            return Err("config: train.r_neq_t and train.boundary_share in [0, 1], train.ema_encoder in [0, 1)".into());
+            return range("train.r_neq_t and train.boundary_share in [0, 1], train.ema_encoder in [0, 1)".into());
         }
         if !(0.0..1.0).contains(&(t.ema_ranker as f64)) || o.radius <= 0.0 || o.boundary_spacing <= 0.0 {
-            return Err("config: train.ema_ranker in [0, 1), obs.radius and obs.boundary_spacing positive".into());
+            return range("train.ema_ranker in [0, 1), obs.radius and obs.boundary_spacing positive".into());
         }
         let p = &self.post;
         let (lo, hi) =
             (crate::nn::ops::policy::GaussianBounds::DEFAULT.min, crate::nn::ops::policy::GaussianBounds::DEFAULT.max);
         if !(p.lr > 0.0 && p.lr.is_finite() && p.scale_lr >= 0.0 && p.scale_lr.is_finite()) {
-            return Err("config: post.lr must be positive and post.scale_lr non-negative, both finite".into());
+            return range("post.lr must be positive and post.scale_lr non-negative, both finite".into());
         }
         if !(p.sigma0 > lo as f64 && p.sigma0 < hi as f64) {
-            return Err(format!("config: post.sigma0 must lie strictly inside the scale's bounds ({lo}, {hi})"));
+            return range(format!("post.sigma0 must lie strictly inside the scale's bounds ({lo}, {hi})"));
         }
         Ok(())
     }
@@ -453,8 +479,8 @@ fn one_line(s: &str) -> String {
     s.split_whitespace().collect::<Vec<_>>().join(" ")
 }
 
-fn to_table(c: &Config) -> Result<toml::Table, String> {
-    toml::Table::try_from(c).map_err(|e| e.to_string())
+fn to_table(c: &Config) -> toml::Table {
+    toml::Table::try_from(c).expect("a config serialises")
 }
 
 /// Overlays `over` onto `base`, table by table.
@@ -477,23 +503,23 @@ fn parse_value(text: &str) -> toml::Value {
         .unwrap_or_else(|| toml::Value::String(text.to_owned()))
 }
 
-fn set_dotted(t: &mut toml::Table, key: &str, v: toml::Value) -> Result<(), String> {
+fn set_dotted(t: &mut toml::Table, key: &str, v: toml::Value) -> Result<(), ConfigError> {
     let mut parts = key.split('.').peekable();
     let mut cur = t;
     while let Some(p) = parts.next() {
         if parts.peek().is_none() {
             if !cur.contains_key(p) {
-                return Err(format!("--set {key}: no such setting"));
+                return Err(ConfigError::NoSuchSetting(key.to_owned()));
             }
             cur.insert(p.to_owned(), v);
             return Ok(());
         }
         cur = match cur.get_mut(p) {
             Some(toml::Value::Table(next)) => next,
-            _ => return Err(format!("--set {key}: no such setting")),
+            _ => return Err(ConfigError::NoSuchSetting(key.to_owned())),
         };
     }
-    Err(format!("--set {key}: empty key"))
+    Err(ConfigError::EmptyKey(key.to_owned()))
 }
 
 #[cfg(test)]
@@ -524,9 +550,9 @@ mod tests {
             (Some("[train]\nbatchh = 3\n"), vec![]),
             (Some("[train\n"), vec![]),
         ] {
-            let e = Config::resolve(None, toml, &sets).unwrap_err();
+            let e = Config::resolve(None, toml, &sets).unwrap_err().to_string();
             assert!(!e.contains('\n') && !e.is_empty(), "{e}");
         }
-        assert!(Config::resolve(Some("huge"), None, &[]).unwrap_err().contains("unknown preset"));
+        assert!(Config::resolve(Some("huge"), None, &[]).unwrap_err().to_string().contains("unknown preset"));
     }
 }

@@ -6,6 +6,7 @@
 //! plus the expert's 9, all labelled by the GPU clearance kernel; the decoder is scored on every
 //! one of them.
 
+use super::error::ModelError;
 use super::net::QUERY_FEATURES;
 use super::obs::Observation;
 use super::plan::{FieldDecoder, PlanOptions, Planning, pose_features, tails};
@@ -13,8 +14,8 @@ use super::runtime::Model;
 use crate::feasibility::NUM_CLASSES;
 use crate::feasibility::constructor::{SUPPORTS_PER_MODE, construct, label_all};
 use crate::feasibility::labeler::Labeler;
+use crate::nn::Nn;
 use crate::nn::tape::gpu::{GpuTape, Mode};
-use crate::nn::{Nn, NnError};
 use crate::scene::Sample;
 use crate::scene::model::{PLAN_STEPS, Pose};
 use crate::util::Rng;
@@ -61,20 +62,24 @@ pub fn roc_auc(scores: &[f32], labels: &[bool]) -> f64 {
     (rank_sum - pos * (pos + 1.0) / 2.0) / (pos * neg)
 }
 
-pub fn evaluate(nn: &Nn, model: &Model, samples: &[Sample], seed: u64, rows: usize) -> Result<FieldMetrics, String> {
-    let e = |e: NnError| e.to_string();
+pub fn evaluate(
+    nn: &Nn,
+    model: &Model,
+    samples: &[Sample],
+    seed: u64,
+    rows: usize,
+) -> Result<FieldMetrics, ModelError> {
     if !model.cfg().variant.has_field() {
-        return Err(format!("variant {} has no field", model.cfg().variant.name()));
+        return Err(ModelError::NoField(model.cfg().variant.name()));
     }
     let rows = rows.min(samples.len()).max(1);
     let (k, d) = (model.gmm.k, model.planner.d());
     let qe = model.cfg().train.queries_per_step;
     let per = qe + crate::feasibility::constructor::POSES_PER_POSE;
     let (etape, eq, em, ef) = model.planner.encode_tape(rows * PLAN_STEPS, qe);
-    let encoder =
-        GpuTape::compile(nn, &etape.finish().map_err(e)?, &model.store, Mode::Forward, &|_| false, 1).map_err(e)?;
-    let decoder = FieldDecoder::new(nn, model, rows * PLAN_STEPS, per).map_err(e)?;
-    let planning = Planning::new(nn, model, rows).map_err(e)?;
+    let encoder = GpuTape::compile(nn, &etape.finish()?, &model.store, Mode::Forward, &|_| false, 1)?;
+    let decoder = FieldDecoder::new(nn, model, rows * PLAN_STEPS, per)?;
+    let planning = Planning::new(nn, model, rows)?;
     let mut labeler = Labeler::gpu(&nn.ctx);
     let skeletons: Vec<[Pose; PLAN_STEPS]> = (0..k).map(|m| model.norm.poses(model.gmm.mean(m))).collect();
     let (mut p_rec, mut p_pred, mut labels) = (Vec::new(), Vec::new(), Vec::new());
@@ -96,7 +101,7 @@ pub fn evaluate(nn: &Nn, model: &Model, samples: &[Sample], seed: u64, rows: usi
             })
             .collect();
         let refs: Vec<&Sample> = chunk.iter().collect();
-        let classes = label_all(&mut labeler, &refs, &queries).map_err(|e| e.to_string())?;
+        let classes = label_all(&mut labeler, &refs, &queries)?;
         // Encoder inputs and the decoder's poses (padding rows repeat the last scene).
         let mut enc = vec![0f32; rows * PLAN_STEPS * qe * QUERY_FEATURES];
         let mut mask = vec![0f32; rows * PLAN_STEPS * qe];
@@ -130,20 +135,20 @@ pub fn evaluate(nn: &Nn, model: &Model, samples: &[Sample], seed: u64, rows: usi
                 }
             }
         }
-        encoder.write(nn, eq, &enc).map_err(e)?;
-        encoder.write(nn, em, &mask).map_err(e)?;
+        encoder.write(nn, eq, &enc)?;
+        encoder.write(nn, em, &mask)?;
         encoder.submit(nn, 0);
-        let f_rec = encoder.read(nn, ef).map_err(e)?;
+        let f_rec = encoder.read(nn, ef)?;
         let obs: Vec<Observation> = chunk.iter().map(|s| Observation::new(s, &model.cfg().obs)).collect();
         let scenes: Vec<(&Observation, u64)> = obs.iter().zip(first as u64..).collect();
-        let cands = planning.run(nn, model, &scenes, PlanOptions { steps: 1, source_mean: false, seed }).map_err(e)?;
+        let cands = planning.run(nn, model, &scenes, PlanOptions { steps: 1, source_mean: false, seed })?;
         let mut f_pred = vec![0f32; rows * PLAN_STEPS * d];
         for r in 0..rows {
             let f = &cands[r.min(cands.len() - 1)].field;
             f_pred[r * PLAN_STEPS * d..(r + 1) * PLAN_STEPS * d].copy_from_slice(f);
         }
-        let pr = decoder.probabilities(nn, &f_rec, &poses).map_err(e)?;
-        let pp = decoder.probabilities(nn, &f_pred, &poses).map_err(e)?;
+        let pr = decoder.probabilities(nn, &f_rec, &poses)?;
+        let pp = decoder.probabilities(nn, &f_pred, &poses)?;
         let n = chunk.len() * PLAN_STEPS * per;
         for i in 0..n {
             let c = truth[i] as usize;

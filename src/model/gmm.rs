@@ -3,6 +3,7 @@
 //! diagonal spread per component. Training draws A_1 from the component nearest the expert;
 //! inference draws one source per component (or takes the means).
 
+use super::error::ModelError;
 use crate::util::Rng;
 
 /// Smallest per-coordinate spread of a component (normalized units): a component of identical
@@ -29,13 +30,13 @@ fn d2(a: &[f64], b: &[f64]) -> f64 {
 
 impl Gmm {
     /// Fits `k` components to `data` (rows of `dim`); needs at least `k` rows.
-    pub fn fit(data: &[Vec<f64>], k: usize, seed: u64) -> Result<Self, String> {
+    pub fn fit(data: &[Vec<f64>], k: usize, seed: u64) -> Result<Self, ModelError> {
         if k == 0 || data.len() < k {
-            return Err(format!("the action mixture needs at least {k} training trajectories, got {}", data.len()));
+            return Err(ModelError::TooFewTrajectories { need: k, got: data.len() });
         }
         let dim = data[0].len();
         if data.iter().any(|r| r.len() != dim || r.iter().any(|v| !v.is_finite())) {
-            return Err("the action mixture needs finite actions of one width".into());
+            return Err(ModelError::BadActions);
         }
         let mut rng = Rng::new(seed);
         // k-means++: each next centre drawn with probability proportional to d^2.

@@ -6,6 +6,7 @@
 pub mod action;
 pub mod arr;
 pub mod config;
+pub mod error;
 pub mod field_eval;
 pub mod field_grid;
 pub mod gmm;
@@ -16,5 +17,6 @@ pub mod proxy;
 pub mod runtime;
 
 pub use config::{Config, Variant};
+pub use error::ModelError;
 pub use net::Planner;
 pub use runtime::Model;

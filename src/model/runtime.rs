@@ -13,8 +13,6 @@ use crate::nn::checkpoint::{self, ExtraTensor};
 use crate::nn::{Nn, NnError, ParamLayout, ParamStore};
 use crate::util::Rng;
 
-/// The checkpoint's file name inside a run directory.
-pub const CHECKPOINT: &str = "checkpoint.safetensors";
 /// The metadata value that marks a planner checkpoint.
 pub const FORMAT: &str = "feasibleflow-planner-1";
 
@@ -76,7 +74,7 @@ impl Model {
             return Err(bad(path, "not a feasibleflow planner checkpoint"));
         }
         let text = meta.get("config").ok_or_else(|| bad(path, "metadata has no config"))?;
-        Config::resolve(None, Some(text), &[]).map_err(|e| bad(path, e))
+        Config::resolve(None, Some(text), &[]).map_err(|e| bad(path, e.to_string()))
     }
 
     /// Loads a checkpoint: the networks of its config, every tensor checked by name and shape.

@@ -3,6 +3,7 @@
 //! poses; labelled by the GPU labeler) and the candidates the imitation ranker learns to rank
 //! (one-step generations of the current model, labelled by their ADE to the expert).
 
+use super::error::TrainError;
 use crate::eval::slate::score_slates;
 use crate::feasibility::constructor::{FieldQueries, POSES_PER_POSE, SUPPORTS_PER_MODE, construct};
 use crate::feasibility::labeler::Labeler;
@@ -16,7 +17,7 @@ use crate::model::net::{POSE_FEATURES, QUERY_FEATURES};
 use crate::model::obs::Observation;
 use crate::model::plan::{Candidates, OutcomePredictor, PlanOptions, Planning, pose_features};
 use crate::model::runtime::Model;
-use crate::nn::{Nn, NnError};
+use crate::nn::Nn;
 use crate::scene::Sample;
 use crate::scene::model::{PLAN_STEPS, Pose};
 use crate::util::Rng;
@@ -44,10 +45,10 @@ pub struct Item {
 }
 
 /// The action normalisation and mixture of a training set.
-pub fn fit_source(samples: &[Sample], cfg: &Config) -> Result<(ActionNorm, Gmm), String> {
+pub fn fit_source(samples: &[Sample], cfg: &Config) -> Result<(ActionNorm, Gmm), TrainError> {
     let raw: Vec<[f64; ACTION_DIM]> = samples.iter().map(|s| raw_action(&s.expert_plan())).collect();
     if raw.iter().flatten().any(|v| !v.is_finite()) {
-        return Err("an expert plan is not finite".into());
+        return Err(TrainError::ExpertNotFinite);
     }
     let norm = ActionNorm::fit(&raw);
     let data: Vec<Vec<f64>> = raw.iter().map(|a| norm.normalize(a).to_vec()).collect();
@@ -209,15 +210,14 @@ pub fn epoch_candidates(
     items: &[&Item],
     indices: &[u64],
     seed: u64,
-) -> Result<Vec<CandidateCache>, String> {
+) -> Result<Vec<CandidateCache>, TrainError> {
     let mut out = Vec::with_capacity(items.len());
     let opts = PlanOptions { steps: 1, source_mean: false, seed };
-    let e = |e: NnError| e.to_string();
     for (chunk, idx) in items.chunks(planning.rows()).zip(indices.chunks(planning.rows())) {
         let scenes: Vec<(&Observation, u64)> = chunk.iter().zip(idx).map(|(it, &i)| (&it.obs, i)).collect();
-        let cands: Vec<Candidates> = planning.run(nn, model, &scenes, opts).map_err(e)?;
+        let cands: Vec<Candidates> = planning.run(nn, model, &scenes, opts)?;
         let tails = match outcomes {
-            Some(o) => o.tails(nn, model, &cands).map_err(e)?,
+            Some(o) => o.tails(nn, model, &cands)?,
             None => Vec::new(),
         };
         let mut tails = tails.into_iter();
@@ -230,7 +230,7 @@ pub fn epoch_candidates(
         }
     }
     if outcomes.is_some() {
-        let exact = score_slates(samples, 0, |i| out[i].plans.clone()).map_err(|e| e.to_string())?;
+        let exact = score_slates(samples, 0, |i| out[i].plans.clone())?;
         for (c, s) in out.iter_mut().zip(exact) {
             c.outcomes = s.iter().map(Outcome::exact).collect();
         }

@@ -4,14 +4,13 @@
 //! atomically at every epoch end, so an interrupted run leaves the last complete ones.
 
 use std::io::Write;
-use std::path::{Path, PathBuf};
 
 use super::Validation;
+use super::error::TrainError;
+use super::run_dir::RunDir;
 use crate::render::plot::line_chart;
 use crate::util::AtomicFile;
 
-pub const FILE: &str = "metrics.csv";
-pub const PLOT: &str = "losses.png";
 const VAL_COLUMNS: [&str; 6] = ["val_nc", "val_dac", "val_ttc", "val_comfort", "val_ep", "val_pdms"];
 
 pub struct Log {
@@ -35,22 +34,22 @@ fn header(names: &[String]) -> String {
 
 impl Log {
     /// A new log, or (when resuming) the run's rows so far.
-    pub fn open(out: &Path, resume: bool, names: Vec<String>) -> Result<Self, String> {
+    pub fn open(run: &RunDir, resume: bool, names: Vec<String>) -> Result<Self, TrainError> {
         let header = header(&names);
         let mut log =
             Self { names, header, lines: Vec::new(), series: Vec::new(), plot: ("training losses".into(), true) };
-        let path = out.join(FILE);
+        let path = run.metrics();
         if resume && path.exists() {
-            let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+            let text = std::fs::read_to_string(&path).map_err(TrainError::io(&path))?;
             let mut it = text.lines();
             if it.next() != Some(log.header.as_str()) {
-                return Err(format!("{}: its columns are not this run's", path.display()));
+                return Err(TrainError::MetricsColumns(path));
             }
             for line in it {
                 let f: Vec<&str> = line.split(',').collect();
                 if f.first() == Some(&"train") {
                     let step =
-                        f.get(1).and_then(|s| s.parse().ok()).ok_or_else(|| format!("{}: bad row", path.display()))?;
+                        f.get(1).and_then(|s| s.parse().ok()).ok_or_else(|| TrainError::MetricsRow(path.clone()))?;
                     let v = f[4..4 + log.names.len() + 1].iter().map(|x| x.parse().unwrap_or(f64::NAN)).collect();
                     log.series.push((step, v));
                 }
@@ -82,16 +81,15 @@ impl Log {
         self.lines.push(row.join(","));
     }
 
-    /// Writes metrics.csv and losses.png into `out`.
-    pub fn write(&self, out: &Path) -> Result<(), String> {
-        let err = |p: PathBuf, e: std::io::Error| format!("{}: {e}", p.display());
-        let path = out.join(FILE);
-        let mut f = AtomicFile::create(&path).map_err(|e| err(path.clone(), e))?;
-        writeln!(f, "{}", self.header).map_err(|e| err(path.clone(), e))?;
+    /// Writes metrics.csv and losses.png into the run.
+    pub fn write(&self, run: &RunDir) -> Result<(), TrainError> {
+        let path = run.metrics();
+        let mut f = AtomicFile::create(&path).map_err(TrainError::io(&path))?;
+        writeln!(f, "{}", self.header).map_err(TrainError::io(&path))?;
         for l in &self.lines {
-            writeln!(f, "{l}").map_err(|e| err(path.clone(), e))?;
+            writeln!(f, "{l}").map_err(TrainError::io(&path))?;
         }
-        f.commit().map_err(|e| err(path.clone(), e))?;
+        f.commit().map_err(TrainError::io(&path))?;
         let mut names = self.names.clone();
         names.push("total".into());
         let series: Vec<(String, Vec<(f64, f64)>)> = names
@@ -99,7 +97,7 @@ impl Log {
             .enumerate()
             .map(|(i, n)| (n.clone(), self.series.iter().map(|(s, v)| (*s as f64, v[i])).collect()))
             .collect();
-        let png = out.join(PLOT);
-        line_chart(&self.plot.0, "step", &series, self.plot.1).save_png(&png).map_err(|e| err(png, e))
+        let png = run.plot();
+        line_chart(&self.plot.0, "step", &series, self.plot.1).save_png(&png).map_err(TrainError::io(&png))
     }
 }

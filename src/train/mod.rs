@@ -1,34 +1,39 @@
-//! Supervised training of the planner: the objective lambda_A L_A + lambda_F L_F + lambda_C L_codec
-//! + lambda_S L_sem + lambda_R L_anchor with AdamW (warm-up, then cosine), one command buffer per
-//! step; per epoch the field queries are redrawn and labelled and the ranker's candidates are
-//! regenerated; a validation PDMS on held-out training scenes, metrics.csv, a loss-curve PNG and
-//! an atomic checkpoint close every epoch. A run resumes exactly from its last checkpoint
-//! (everything random is a stream of (seed, epoch or step)).
+//! Training the planner. One loop (`epochs`) owns the run directory (`RunDir`), resumption,
+//! the epochs, logging (metrics.csv, losses.png), validation and the atomic checkpoint at every
+//! epoch end; what a step does is a `Step`: supervised training (`supervised`: the objective
+//! lambda_A L_A + lambda_F L_F + lambda_C L_codec + lambda_S L_sem + lambda_R L_anchor with
+//! AdamW, field queries and candidates redrawn per epoch) or Pareto-ReinFlow post-training
+//! (`post`). A run resumes exactly from its last checkpoint (everything random is a stream of
+//! (seed, epoch or step)).
 
 pub mod data;
+pub mod epochs;
+pub mod error;
 pub mod metrics;
 pub mod pareto;
 pub mod post;
+pub mod run_dir;
+pub mod supervised;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Instant;
 
-use data::{CandidateCache, Item, QueryCache, salt};
+pub use epochs::Step;
+pub use error::TrainError;
+pub use run_dir::RunDir;
+pub use supervised::time_steps;
+
+use data::salt;
+use epochs::Schedule;
+use supervised::{Supervised, fresh_model};
 
 use crate::eval::slate::score_slates;
-use crate::feasibility::labeler::Labeler;
-use crate::model::action::ACTION_DIM;
-use crate::model::arr::{Outcome, RankInputs};
-use crate::model::config::Config;
-use crate::model::net::{TrainVars, groups};
-use crate::model::obs::{Observation, sem_points};
-use crate::model::plan::{OutcomePredictor, PlanOptions, Planning, write_context};
-use crate::model::runtime::{CHECKPOINT, Model, Progress};
-use crate::nn::tape::gpu::GpuTape;
-use crate::nn::{AdamWConfig, GroupSetting, Nn, NnError, OptimConfig, Trainer, lr_schedule};
+use crate::model::config::{Config, Variant};
+use crate::model::obs::Observation;
+use crate::model::plan::{OutcomePredictor, PlanOptions, Planning};
+use crate::model::runtime::{Model, Progress};
+use crate::nn::Nn;
 use crate::scene::Sample;
-use crate::scene::model::PLAN_STEPS;
-use crate::util::Rng;
 
 /// What the caller hears about while training runs.
 pub enum Event<'a> {
@@ -60,152 +65,35 @@ pub struct Summary {
     pub last: Validation,
 }
 
-/// The run directory's files.
-pub fn checkpoint_path(out: &Path) -> PathBuf {
-    out.join(CHECKPOINT)
-}
-
 /// Training scenes held out for validation: the last `n` of the set (at most a fifth of it).
 pub fn split(samples: &[Sample], val_scenes: usize) -> (&[Sample], &[Sample]) {
     let n = val_scenes.min(samples.len() / 5);
     samples.split_at(samples.len() - n)
 }
 
-fn optim(cfg: &Config) -> OptimConfig {
-    let t = &cfg.train;
-    let mut o = OptimConfig::new(AdamWConfig { weight_decay: t.weight_decay, clip: t.clip, ..Default::default() });
-    let ema = |d: f32| GroupSetting { ema_decay: d, ..Default::default() };
-    o = o.group(groups::RANKER, ema(t.ema_ranker));
-    if cfg.variant.has_field() {
-        o = o.group(groups::ENCODER, ema(t.ema_encoder));
-    }
-    // The exploration scale belongs to post-training; supervised training leaves it at sigma0.
-    if cfg.variant.has_outcome_ranker() {
-        o = o.group(groups::SCALE, GroupSetting { trainable: false, ..Default::default() });
-    }
-    o
-}
-
-fn logit_normal(rng: &mut Rng, mean: f64, std: f64) -> f64 {
-    1.0 / (1.0 + (-(mean + std * rng.normal())).exp())
-}
-
-/// The host side of one training step: every input of the training tape for `batch`.
-struct StepInputs<'a> {
-    cfg: &'a Config,
-    model: &'a Model,
-    samples: &'a [Sample],
-    items: &'a [Item],
-    queries: &'a [QueryCache],
-    cands: &'a [CandidateCache],
-}
-
-impl StepInputs<'_> {
-    fn write(&self, nn: &Nn, g: &GpuTape, v: &TrainVars, batch: &[usize], rng: &mut Rng) -> Result<(), NnError> {
-        let (cfg, tr) = (self.cfg, &self.cfg.train);
-        let (b, k) = (batch.len(), self.cfg.model.modes);
-        let obs: Vec<&Observation> = batch.iter().map(|&i| &self.items[i].obs).collect();
-        write_context(nn, g, &v.ctx, &obs, b)?;
-        let p = tr.sem_points;
-        let (mut sp, mut sl) = (Vec::with_capacity(b * p * 2), Vec::with_capacity(b * p));
-        for &i in batch {
-            let (f, l) = sem_points(&self.samples[i], &self.items[i].region, p, rng);
-            sp.extend(f);
-            sl.extend(l);
-        }
-        g.write(nn, v.sem_points, &sp)?;
-        g.write(nn, v.sem_labels, &sl)?;
-        g.write(nn, v.sem_weights, &vec![1.0 / (b * p) as f32; b * p])?;
-        let (mut ts, mut hs) = (Vec::with_capacity(b), Vec::with_capacity(b));
-        for _ in 0..b {
-            let (x, y) = (logit_normal(rng, tr.time_mean, tr.time_std), logit_normal(rng, tr.time_mean, tr.time_std));
-            let (t, r) = if rng.chance(tr.boundary_share) {
-                (1.0, 0.0)
-            } else {
-                let t = x.max(y);
-                (t, if rng.chance(tr.r_neq_t) { x.min(y) } else { t })
-            };
-            ts.push(t as f32);
-            hs.push((t - r) as f32);
-        }
-        g.write(nn, v.t, &ts)?;
-        g.write(nn, v.h, &hs)?;
-        g.write(nn, v.ones, &vec![1.0; b])?;
-        let (mut a0, mut a1, mut mode) = (Vec::new(), Vec::new(), vec![0f32; b * k]);
-        for (r, &i) in batch.iter().enumerate() {
-            let it = &self.items[i];
-            a0.extend(it.action.iter().map(|&x| x as f32));
-            a1.extend(self.model.gmm.sample(it.mode, rng).iter().map(|&x| x as f32));
-            mode[r * k + it.mode] = 1.0;
-        }
-        g.write(nn, v.action, &a0)?;
-        g.write(nn, v.source, &a1)?;
-        g.write(nn, v.mode, &mode)?;
-        if let Some(eq) = v.enc_queries {
-            let cat = |f: &dyn Fn(&QueryCache) -> &Vec<f32>| -> Vec<f32> {
-                batch.iter().flat_map(|&i| f(&self.queries[i]).iter().copied()).collect()
-            };
-            g.write(nn, eq, &cat(&|q| &q.encoder))?;
-            g.write(nn, v.enc_mask.expect("with the queries"), &cat(&|q| &q.encoder_mask))?;
-            g.write(nn, v.dec_queries.expect("with the queries"), &cat(&|q| &q.decoder))?;
-            let labels = cat(&|q| &q.decoder_labels);
-            g.write(nn, v.dec_weights.expect("with the queries"), &vec![1.0 / labels.len() as f32; labels.len()])?;
-            g.write(nn, v.dec_labels.expect("with the queries"), &labels)?;
-            let fd = PLAN_STEPS * cfg.model.field;
-            let noise: Vec<f32> = (0..b * fd).map(|_| rng.normal_f32()).collect();
-            g.write(nn, v.field_noise.expect("with the queries"), &noise)?;
-        }
-        let (mut ca, mut cm, mut cl) = (Vec::new(), vec![0f32; b * k * k], vec![0f32; b * k]);
-        for (r, &i) in batch.iter().enumerate() {
-            let c = &self.cands[i];
-            for (m, a) in c.actions.iter().enumerate() {
-                ca.extend(a.iter().map(|&x| x as f32));
-                cm[(r * k + m) * k + m] = 1.0;
-            }
-            cl[r * k + c.best] = 1.0;
-        }
-        debug_assert_eq!(ca.len(), b * k * ACTION_DIM);
-        g.write(nn, v.candidates, &ca)?;
-        g.write(nn, v.candidate_modes, &cm)?;
-        g.write(nn, v.candidate_labels, &cl)?;
-        if let Some(tv) = v.candidate_tails {
-            let tails: Vec<f32> = batch.iter().flat_map(|&i| self.cands[i].tails.iter().flatten().copied()).collect();
-            g.write(nn, tv, &tails)?;
-        }
-        if let Some(r) = &v.rank {
-            let labels: Vec<Outcome> = batch.iter().flat_map(|&i| self.cands[i].outcomes.iter().copied()).collect();
-            let [lg, lt, le] = RankInputs::values(&labels);
-            g.write(nn, r.g, &lg)?;
-            g.write(nn, r.ttc, &lt)?;
-            g.write(nn, r.ep, &le)?;
-        }
-        Ok(())
-    }
-}
-
-/// Plans the validation scenes (one step; the variant's selection: ARR with `arr`, else
-/// imitation) and scores the picks.
+/// Plans the validation scenes `samples` (observations `obs`; one step; the variant's
+/// selection: ARR with `arr`, else imitation) and scores the picks.
 pub fn validate(
     nn: &Nn,
     model: &Model,
     planning: &Planning,
     arr: Option<&OutcomePredictor>,
     samples: &[Sample],
-    items: &[Item],
+    obs: &[Observation],
     seed: u64,
-) -> Result<Validation, String> {
+) -> Result<Validation, TrainError> {
     if samples.is_empty() {
         return Ok(Validation::default());
     }
     let mut plans = Vec::with_capacity(samples.len());
     let opts = PlanOptions { steps: 1, source_mean: false, seed: seed ^ salt::VALIDATION };
-    for (c, chunk) in items.chunks(planning.rows()).enumerate() {
+    for (c, chunk) in obs.chunks(planning.rows()).enumerate() {
         let scenes: Vec<(&Observation, u64)> =
-            chunk.iter().enumerate().map(|(j, it)| (&it.obs, (c * planning.rows() + j) as u64)).collect();
-        let cands = planning.run(nn, model, &scenes, opts).map_err(|e| e.to_string())?;
+            chunk.iter().enumerate().map(|(j, o)| (o, (c * planning.rows() + j) as u64)).collect();
+        let cands = planning.run(nn, model, &scenes, opts)?;
         match arr {
             Some(p) => {
-                let choices = p.select(nn, model, &cands).map_err(|e| e.to_string())?;
+                let choices = p.select(nn, model, &cands)?;
                 plans.extend(cands.iter().zip(choices).map(|(c, a)| c.plans[a.choice]));
             }
             None => plans.extend(cands.iter().map(|c| c.plans[c.imitation_choice()])),
@@ -213,7 +101,7 @@ pub fn validate(
     }
     let refs: Vec<&Sample> = samples.iter().collect();
     let scores: Vec<crate::eval::PlanScore> =
-        score_slates(&refs, 0, |i| vec![plans[i]]).map_err(|e| e.to_string())?.into_iter().map(|s| s[0]).collect();
+        score_slates(&refs, 0, |i| vec![plans[i]])?.into_iter().map(|s| s[0]).collect();
     let n = scores.len() as f64;
     let mean = |f: &dyn Fn(&crate::eval::PlanScore) -> f64| 100.0 * scores.iter().map(f).sum::<f64>() / n;
     Ok(Validation {
@@ -237,193 +125,42 @@ pub fn run(
     resume: bool,
     stop_after: Option<u64>,
     events: &mut dyn FnMut(Event),
-) -> Result<Summary, String> {
+) -> Result<Summary, TrainError> {
     let started = Instant::now();
-    if cfg.variant == crate::model::Variant::M3 {
-        return Err(
-            "variant m3 is m2 post-trained: train --variant m2, then `feasibleflow posttrain --model RUN`".into()
-        );
+    if cfg.variant == Variant::M3 {
+        return Err(TrainError::M3ByTrain);
     }
     let (train_set, val_set) = split(samples, cfg.train.val_scenes);
     let b = cfg.train.batch;
     if train_set.len() < b.max(cfg.model.modes) {
-        return Err(format!(
-            "{} training scenes (after holding out {} for validation); need at least the batch ({b}) and the modes ({})",
-            train_set.len(),
-            val_set.len(),
-            cfg.model.modes
-        ));
+        return Err(TrainError::TooFewScenes {
+            train: train_set.len(),
+            val: val_set.len(),
+            batch: b,
+            modes: cfg.model.modes,
+        });
     }
-    let ckpt = checkpoint_path(out);
+    let run = RunDir::new(out);
     let (model, progress) = if resume {
-        Model::load(nn, &ckpt, Some(cfg)).map_err(|e| e.to_string())?
+        Model::load(nn, &run.checkpoint(), Some(cfg))?
     } else {
-        let (norm, gmm) = data::fit_source(train_set, cfg)?;
-        // Rounded to the checkpoint's f32 now, so a resumed run sees the very same numbers.
-        let [m, s, w] = gmm.to_flat();
-        let gmm =
-            crate::model::gmm::Gmm::from_flat(gmm.k, gmm.dim, &m, &s, &w).ok_or("the action mixture is not finite")?;
-        let norm = crate::model::action::ActionNorm::from_flat(&norm.to_flat())
-            .ok_or("the action normalisation is not finite")?;
-        (Model::new(nn, cfg, gmm, norm).map_err(|e| e.to_string())?, Progress::default())
+        (fresh_model(nn, train_set, cfg)?, Progress::default())
     };
-    let steps_per_epoch = (train_set.len() / b) as u64;
-    let total = steps_per_epoch * cfg.train.epochs as u64;
-    if progress.step % steps_per_epoch != 0 || progress.step > total {
-        return Err(format!("the checkpoint is at step {}, not at an epoch boundary of this run", progress.step));
-    }
-    let warmup = (cfg.train.warmup_epochs * steps_per_epoch as f64).round() as u64;
-    let items = data::prepare(train_set, cfg, &model.norm, &model.gmm);
-    let val_items = data::prepare(val_set, cfg, &model.norm, &model.gmm);
-    let (tape, vars) = model.planner.training_tape(b, true);
-    let tape = tape.finish().map_err(|e| e.to_string())?;
     let history = cfg.train.log_every.max(1) * 2;
-    let mut trainer = Trainer::new(nn, &tape, &model.store, optim(cfg), history).map_err(|e| e.to_string())?;
-    trainer.step = progress.step;
-    let planning = Planning::new(nn, &model, b).map_err(|e| e.to_string())?;
-    let outcomes = OutcomePredictor::new(nn, &model, b).map_err(|e| e.to_string())?;
-    let mut labeler = Labeler::gpu(&nn.ctx);
-    let mut log = metrics::Log::open(out, resume, tape.losses().iter().map(|l| l.name.clone()).collect())?;
-    events(Event::Start {
-        train: train_set.len(),
-        val: val_set.len(),
-        steps_per_epoch,
-        total_steps: total,
-        first_step: progress.step,
-    });
-    let train_refs: Vec<&Sample> = train_set.iter().collect();
-    let item_refs: Vec<&Item> = items.iter().collect();
-    let indices: Vec<u64> = (0..items.len() as u64).collect();
-    let mut last = Validation::default();
-    let lambdas: Vec<f32> = tape.losses().iter().map(|l| l.weight).collect();
-    let end = stop_after.map_or(cfg.train.epochs as u64, |e| e.min(cfg.train.epochs as u64));
-    for epoch in progress.step / steps_per_epoch..end {
-        events(Event::Phase("labelling field queries"));
-        let queries = if cfg.variant.has_field() {
-            data::epoch_queries(&mut labeler, &train_refs, &item_refs, &indices, &model.norm, &model.gmm, cfg, epoch)
-                .map_err(|e| e.to_string())?
-        } else {
-            Vec::new()
-        };
-        events(Event::Phase("generating candidates"));
-        let cands = data::epoch_candidates(
-            nn,
-            &model,
-            &planning,
-            outcomes.as_ref(),
-            &train_refs,
-            &item_refs,
-            &indices,
-            cfg.seed ^ salt::CANDIDATES ^ (epoch << 24),
-        )?;
-        let mut order: Vec<usize> = (0..items.len()).collect();
-        let mut orng = Rng::stream(cfg.seed ^ salt::ORDER, epoch);
-        for i in (1..order.len()).rev() {
-            order.swap(i, orng.below(i + 1));
-        }
-        let inputs =
-            StepInputs { cfg, model: &model, samples: train_set, items: &items, queries: &queries, cands: &cands };
-        let mut since = (trainer.step, Instant::now());
-        for s in 0..steps_per_epoch as usize {
-            let batch = &order[s * b..(s + 1) * b];
-            let mut rng = Rng::stream(cfg.seed ^ salt::STEP, trainer.step);
-            inputs.write(nn, &trainer.tape, &vars, batch, &mut rng).map_err(|e| e.to_string())?;
-            let lr = lr_schedule(trainer.step, warmup, total, cfg.train.lr, cfg.train.lr * cfg.train.lr_floor) as f32;
-            trainer.submit(nn, lr);
-            let step = trainer.step;
-            if step % cfg.train.log_every as u64 == 0 || step % steps_per_epoch == 0 {
-                let rows = trainer.read_losses(nn).map_err(|e| stopped(e, &ckpt))?;
-                let recent: Vec<&(u64, Vec<f32>)> = rows.iter().filter(|r| r.0 > since.0).collect();
-                let n = recent.len().max(1) as f32;
-                // Reported per loss (unweighted); the total is the weighted sum.
-                let mut means: Vec<(String, f32)> = tape
-                    .losses()
-                    .iter()
-                    .enumerate()
-                    .map(|(i, l)| (l.name.clone(), recent.iter().map(|r| r.1[i]).sum::<f32>() / n))
-                    .collect();
-                let total_loss: f32 = means.iter().zip(&lambdas).map(|(m, w)| m.1 * w).sum();
-                means.push(("total".into(), total_loss));
-                let rate = (step - since.0) as f64 / since.1.elapsed().as_secs_f64().max(1e-9);
-                log.step(step, epoch + 1, lr, &means, rate);
-                events(Event::Step { step, total, losses: &means, steps_per_s: rate });
-                since = (step, Instant::now());
-            }
-        }
-        events(Event::Phase("validating"));
-        last = validate(nn, &model, &planning, outcomes.as_ref(), val_set, &val_items, cfg.seed)?;
-        log.validation(trainer.step, epoch + 1, &last);
-        events(Event::Epoch { epoch: epoch + 1, validation: &last });
-        model.save(nn, Progress { step: trainer.step, epoch: epoch + 1 }, &ckpt).map_err(|e| e.to_string())?;
-        log.write(out)?;
-    }
-    // The optimizer's steps and the EMA live in the store the trainer updated.
-    Ok(Summary { steps: trainer.step, seconds: started.elapsed().as_secs_f64(), last })
-}
-
-/// Seconds per training step (median of `reps` waited steps after one warm-up) and the step's
-/// dispatch counts, on the first scenes of `samples` with a fresh model: what `bench plan`
-/// reports per variant.
-pub fn time_steps(nn: &Nn, samples: &[Sample], cfg: &Config, reps: usize) -> Result<(f64, (usize, usize)), String> {
-    let b = cfg.train.batch;
-    if samples.len() < b.max(cfg.model.modes) {
-        return Err(format!("timing a step needs at least {} scenes", b.max(cfg.model.modes)));
-    }
-    let (norm, gmm) = data::fit_source(samples, cfg)?;
-    let model = Model::new(nn, cfg, gmm, norm).map_err(|e| e.to_string())?;
-    let items = data::prepare(samples, cfg, &model.norm, &model.gmm);
-    let (tape, vars) = model.planner.training_tape(b, true);
-    let tape = tape.finish().map_err(|e| e.to_string())?;
-    let mut trainer = Trainer::new(nn, &tape, &model.store, optim(cfg), 4).map_err(|e| e.to_string())?;
-    let planning = Planning::new(nn, &model, b).map_err(|e| e.to_string())?;
-    let refs: Vec<&Sample> = samples.iter().collect();
-    let item_refs: Vec<&Item> = items.iter().collect();
-    let indices: Vec<u64> = (0..items.len() as u64).collect();
-    let queries = if cfg.variant.has_field() {
-        let mut labeler = Labeler::gpu(&nn.ctx);
-        data::epoch_queries(&mut labeler, &refs, &item_refs, &indices, &model.norm, &model.gmm, cfg, 0)
-            .map_err(|e| e.to_string())?
-    } else {
-        Vec::new()
+    let mut step = Supervised::new(nn, cfg, model, train_set, progress.step, history)?;
+    let schedule = Schedule {
+        train: train_set,
+        val: val_set,
+        batch: b,
+        epochs: cfg.train.epochs as u64,
+        log_every: cfg.train.log_every as u64,
+        order_seed: cfg.seed ^ salt::ORDER,
+        seed: cfg.seed,
+        progress,
+        resume,
+        stop_after,
+        started,
     };
-    let outcomes = OutcomePredictor::new(nn, &model, b).map_err(|e| e.to_string())?;
-    let cands =
-        data::epoch_candidates(nn, &model, &planning, outcomes.as_ref(), &refs, &item_refs, &indices, cfg.seed)?;
-    let inputs = StepInputs { cfg, model: &model, samples, items: &items, queries: &queries, cands: &cands };
-    let batch: Vec<usize> = (0..b).collect();
-    let mut times = Vec::with_capacity(reps);
-    for i in 0..=reps {
-        let mut rng = Rng::stream(cfg.seed ^ salt::STEP, i as u64);
-        inputs.write(nn, &trainer.tape, &vars, &batch, &mut rng).map_err(|e| e.to_string())?;
-        let t = Instant::now();
-        trainer.submit(nn, 1e-4);
-        nn.ctx.wait().map_err(|e| e.to_string())?;
-        if i > 0 {
-            times.push(t.elapsed().as_secs_f64());
-        }
-    }
-    times.sort_by(f64::total_cmp);
-    if std::env::var_os("FEASIBLEFLOW_PROFILE").is_some() {
-        let mut by: Vec<(&str, f64, usize)> = Vec::new();
-        for (label, s) in trainer.tape.profile(nn, 3).map_err(|e| e.to_string())? {
-            match by.iter_mut().find(|b| b.0 == label) {
-                Some(b) => {
-                    b.1 += s;
-                    b.2 += 1;
-                }
-                None => by.push((label, s, 1)),
-            }
-        }
-        by.sort_by(|a, b| b.1.total_cmp(&a.1));
-        for (label, s, n) in by {
-            eprintln!("profile {label}: {:.2} ms in {n} dispatches", s * 1e3);
-        }
-    }
-    Ok((times[times.len() / 2], trainer.dispatches()))
-}
-
-fn stopped(e: NnError, ckpt: &Path) -> String {
-    let kept =
-        if ckpt.exists() { format!("; the last checkpoint ({}) is kept", ckpt.display()) } else { String::new() };
-    format!("training stopped: {e}{kept}")
+    // The optimizer's steps and the EMA live in the store the trainer updates.
+    epochs::run(nn, &mut step, schedule, &run, events)
 }

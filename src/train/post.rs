@@ -21,11 +21,15 @@ use std::path::Path;
 use std::time::Instant;
 
 use super::data::{self, Item};
+use super::epochs::{self, Schedule, Step};
+use super::error::TrainError;
 use super::pareto::{Feedback, advantages};
-use super::{Event, Summary, Validation, checkpoint_path, metrics, split, validate};
+use super::run_dir::RunDir;
+use super::{Event, Summary, split};
 use crate::eval::slate::score_slates;
 use crate::model::action::ACTION_DIM;
 use crate::model::config::{Config, Variant};
+use crate::model::error::ModelError;
 use crate::model::net::{PostVars, groups};
 use crate::model::obs::Observation;
 use crate::model::plan::{OutcomePredictor, PlanOptions, Planning, mode_onehots, write_context};
@@ -49,27 +53,21 @@ mod salt {
 pub const COLUMNS: [&str; 7] = ["ppo", "adv_mean", "active", "clip", "ref_pdms", "explore_pdms", "sigma"];
 
 /// Checks that `source` can be post-trained: a planner checkpoint of variant m2.
-pub fn check_source(cfg: &Config, source: &Path) -> Result<(), String> {
+pub fn check_source(cfg: &Config, source: &Path) -> Result<(), TrainError> {
     match cfg.variant {
         Variant::M2 => Ok(()),
-        Variant::M3 => {
-            Err(format!("{}: already post-trained (variant m3); post-train its m2 source", source.display()))
-        }
-        v => Err(format!(
-            "{}: variant {} has no outcome ranker, so no ARR reference; post-training starts from an m2 run",
-            source.display(),
-            v.name()
-        )),
+        Variant::M3 => Err(TrainError::AlreadyPostTrained(source.to_path_buf())),
+        v => Err(TrainError::NoArrReference { path: source.to_path_buf(), variant: v.name() }),
     }
 }
 
 /// The m3 configuration of an m2 source: its own, variant m3, then `--set` overrides.
-pub fn resolve(source: &Config, sets: &[String]) -> Result<Config, String> {
+pub fn resolve(source: &Config, sets: &[String]) -> Result<Config, TrainError> {
     let mut all = vec!["variant=\"m3\"".to_owned()];
     all.extend(sets.iter().cloned());
     let cfg = Config::resolve(None, Some(&source.to_toml()), &all)?;
     if cfg.model != source.model || cfg.obs != source.obs {
-        return Err("posttrain: the network sizes come from the source checkpoint and cannot change".into());
+        return Err(TrainError::PostSizesFixed);
     }
     Ok(cfg)
 }
@@ -128,14 +126,53 @@ struct Behaviour {
     arr: OutcomePredictor,
 }
 
-struct Ctx<'a> {
+/// Post-training of the online model on the training split `samples` against the fixed
+/// behaviour side.
+pub struct Post<'a> {
     cfg: &'a Config,
-    vars: &'a PostVars,
-    items: &'a [Item],
+    online: Model,
+    trainer: Trainer,
+    vars: PostVars,
+    behaviour: Behaviour,
+    items: Vec<Item>,
     samples: &'a [Sample],
+    /// The last update's host data (its clip fraction is reported) and the sums of
+    /// (mean advantage, active share, reference PDMS, explored PDMS) over the updates since
+    /// the last report.
+    last: Option<Batch>,
+    acc: [f64; 4],
+    count: usize,
 }
 
-impl Ctx<'_> {
+impl<'a> Post<'a> {
+    /// The online trainer, the tape's variables and the behaviour side, for `cfg.post.batch`
+    /// scenes, at optimizer step `step`.
+    fn new(
+        nn: &Nn,
+        cfg: &'a Config,
+        behaviour: Model,
+        online: Model,
+        samples: &'a [Sample],
+        step: u64,
+    ) -> Result<Self, TrainError> {
+        let r = cfg.post.batch;
+        let items = data::prepare(samples, cfg, &online.norm, &online.gmm);
+        let (tape, vars) = online.planner.post_tape(r * cfg.post.sources);
+        let tape = tape.finish()?;
+        let history = cfg.post.log_every.max(1) * 2;
+        let mut trainer = Trainer::new(nn, &tape, &online.store, optim(cfg), history)?;
+        trainer.step = step;
+        let what = || "the post-training source".to_owned();
+        let behaviour = Behaviour {
+            tape: GpuTape::compile(nn, &tape, &behaviour.store, Mode::Forward, &|_| false, 1)?,
+            planning: Planning::new(nn, &behaviour, r)?,
+            arr: OutcomePredictor::new(nn, &behaviour, r)?
+                .ok_or_else(|| ModelError::NoOutcomeRanker { what: what(), variant: behaviour.cfg().variant.name() })?,
+            model: behaviour,
+        };
+        Ok(Self { cfg, online, trainer, vars, behaviour, items, samples, last: None, acc: [0.0; 4], count: 0 })
+    }
+
     /// Writes the scene rows (each scene repeated `sources` times) and the constant clock.
     fn write_common(
         &self,
@@ -145,7 +182,7 @@ impl Ctx<'_> {
         field: &[f32],
         action: &[f32],
     ) -> Result<(), NnError> {
-        let v = self.vars;
+        let v = &self.vars;
         let (s, k) = (self.cfg.post.sources, self.cfg.model.modes);
         let rows = batch.len() * s;
         let obs: Vec<&Observation> = batch.iter().flat_map(|&i| std::iter::repeat_n(&self.items[i].obs, s)).collect();
@@ -159,16 +196,15 @@ impl Ctx<'_> {
     }
 
     /// Steps 1-3 of the module doc for `batch`.
-    fn prepare(&self, nn: &Nn, b: &Behaviour, batch: &[usize], step: u64, epoch: u64) -> Result<Batch, String> {
-        let e = |e: NnError| e.to_string();
-        let (cfg, v) = (self.cfg, self.vars);
+    fn prepare(&self, nn: &Nn, batch: &[usize], step: u64, epoch: u64) -> Result<Batch, TrainError> {
+        let (cfg, v, b) = (self.cfg, &self.vars, &self.behaviour);
         let (s, k, fd) = (cfg.post.sources, cfg.model.modes, PLAN_STEPS * cfg.model.field);
         let mut rng = Rng::stream(cfg.seed ^ salt::STEP, step);
         // 1. The references: the frozen ARR on the behaviour model's clean slate.
         let scenes: Vec<(&Observation, u64)> = batch.iter().map(|&i| (&self.items[i].obs, i as u64)).collect();
         let opts = PlanOptions { steps: 1, source_mean: false, seed: cfg.seed ^ salt::REFERENCE ^ (epoch << 24) };
-        let slate = b.planning.run(nn, &b.model, &scenes, opts).map_err(e)?;
-        let picks = b.arr.select(nn, &b.model, &slate).map_err(e)?;
+        let slate = b.planning.run(nn, &b.model, &scenes, opts)?;
+        let picks = b.arr.select(nn, &b.model, &slate)?;
         let references: Vec<[Pose; PLAN_STEPS]> = slate.iter().zip(picks).map(|(c, a)| c.plans[a.choice]).collect();
         // 2. Sources (one field state per scene, `s` draws per mode) and the behaviour means.
         let mut field = Vec::with_capacity(batch.len() * s * fd);
@@ -183,12 +219,12 @@ impl Ctx<'_> {
             }
         }
         let n = batch.len() * s * k;
-        self.write_common(nn, &b.tape, batch, &field, &action).map_err(e)?;
-        b.tape.write(nn, v.explored, &vec![0.0; n * XY_COORDS]).map_err(e)?;
-        b.tape.write(nn, v.logp_b, &vec![0.0; n]).map_err(e)?;
-        b.tape.write(nn, v.adv, &vec![0.0; n]).map_err(e)?;
+        self.write_common(nn, &b.tape, batch, &field, &action)?;
+        b.tape.write(nn, v.explored, &vec![0.0; n * XY_COORDS])?;
+        b.tape.write(nn, v.logp_b, &vec![0.0; n])?;
+        b.tape.write(nn, v.adv, &vec![0.0; n])?;
         b.tape.submit(nn, 0);
-        let mu = b.tape.read(nn, v.mu).map_err(e)?;
+        let mu = b.tape.read(nn, v.mu)?;
         let sigma =
             [reference::sigma(GaussianBounds::DEFAULT.logit_of(cfg.post.sigma0), GaussianBounds::DEFAULT); XY_COORDS];
         let mut explored_actions = Vec::with_capacity(n);
@@ -200,9 +236,9 @@ impl Ctx<'_> {
             explored_actions.push(a);
         }
         // The behaviour log-probabilities of the explored actions, by the same kernels.
-        b.tape.write(nn, v.explored, &explored).map_err(e)?;
+        b.tape.write(nn, v.explored, &explored)?;
         b.tape.submit(nn, 0);
-        let logp_b = b.tape.read(nn, v.logp).map_err(e)?;
+        let logp_b = b.tape.read(nn, v.logp)?;
         // 3. Exact feedback: the 2K explored plans and the reference per scene.
         let per = s * k;
         let plans: Vec<Vec<[Pose; PLAN_STEPS]>> = (0..batch.len())
@@ -214,7 +250,7 @@ impl Ctx<'_> {
             })
             .collect();
         let refs: Vec<&Sample> = batch.iter().map(|&i| &self.samples[i]).collect();
-        let scores = score_slates(&refs, 0, |j| plans[j].clone()).map_err(|e| e.to_string())?;
+        let scores = score_slates(&refs, 0, |j| plans[j].clone())?;
         let (mut adv, mut adv_sum, mut active, mut ref_pdms, mut explore_pdms) =
             (Vec::with_capacity(n), 0.0, 0.0, 0.0, 0.0);
         for sc in &scores {
@@ -239,58 +275,91 @@ impl Ctx<'_> {
             explore_pdms: 100.0 * explore_pdms / r,
         })
     }
+
+    /// One update after the host work: the inputs written and the step submitted.
+    fn update(&mut self, nn: &Nn, batch: &[usize], d: &Batch, lr: f32) -> Result<(), NnError> {
+        let v = &self.vars;
+        self.write_common(nn, &self.trainer.tape, batch, &d.field, &d.action)?;
+        self.trainer.tape.write(nn, v.explored, &d.explored)?;
+        self.trainer.tape.write(nn, v.logp_b, &d.logp_b)?;
+        self.trainer.tape.write(nn, v.adv, &d.adv)?;
+        self.trainer.submit(nn, lr);
+        Ok(())
+    }
 }
 
-/// The online trainer, the tape's variables and the behaviour side, for `cfg.post.batch` scenes.
-fn setup(nn: &Nn, cfg: &Config, behaviour: Model, online: &Model) -> Result<(Trainer, PostVars, Behaviour), String> {
-    let e = |e: NnError| e.to_string();
-    let r = cfg.post.batch;
-    let (tape, vars) = online.planner.post_tape(r * cfg.post.sources);
-    let tape = tape.finish().map_err(e)?;
-    let history = cfg.post.log_every.max(1) * 2;
-    let trainer = Trainer::new(nn, &tape, &online.store, optim(cfg), history).map_err(e)?;
-    let b = Behaviour {
-        tape: GpuTape::compile(nn, &tape, &behaviour.store, Mode::Forward, &|_| false, 1).map_err(e)?,
-        planning: Planning::new(nn, &behaviour, r).map_err(e)?,
-        arr: OutcomePredictor::new(nn, &behaviour, r).map_err(e)?.ok_or("the source has no outcome ranker")?,
-        model: behaviour,
-    };
-    Ok((trainer, vars, b))
-}
+impl Step for Post<'_> {
+    fn model(&self) -> &Model {
+        &self.online
+    }
 
-/// One update after the host work: the inputs written and the step submitted.
-fn update(nn: &Nn, ctx: &Ctx, trainer: &mut Trainer, batch: &[usize], d: &Batch, lr: f32) -> Result<(), NnError> {
-    let v = ctx.vars;
-    ctx.write_common(nn, &trainer.tape, batch, &d.field, &d.action)?;
-    trainer.tape.write(nn, v.explored, &d.explored)?;
-    trainer.tape.write(nn, v.logp_b, &d.logp_b)?;
-    trainer.tape.write(nn, v.adv, &d.adv)?;
-    trainer.submit(nn, lr);
-    Ok(())
+    fn position(&self) -> u64 {
+        self.trainer.step
+    }
+
+    fn columns(&self) -> Vec<String> {
+        COLUMNS.iter().map(|s| s.to_string()).collect()
+    }
+
+    /// The objective is also the "total" column; a linear plot, since advantages go negative.
+    fn plot(&self) -> (&'static str, bool) {
+        ("post-training: objective, advantages, shares, PDMS (x100), sigma", false)
+    }
+
+    fn step(&mut self, nn: &Nn, epoch: u64, batch: &[usize], events: &mut dyn FnMut(Event)) -> Result<f32, TrainError> {
+        events(Event::Phase("exploring and scoring"));
+        let d = self.prepare(nn, batch, self.trainer.step, epoch)?;
+        let lr = self.cfg.post.lr as f32;
+        self.update(nn, batch, &d, lr)?;
+        for (a, x) in self.acc.iter_mut().zip([d.adv_mean, d.active, d.ref_pdms, d.explore_pdms]) {
+            *a += x;
+        }
+        self.count += 1;
+        self.last = Some(d);
+        Ok(lr)
+    }
+
+    fn report(&mut self, nn: &Nn, since: u64) -> Result<Vec<(String, f32)>, TrainError> {
+        let rows = self.trainer.read_losses(nn)?;
+        let recent: Vec<&(u64, Vec<f32>)> = rows.iter().filter(|x| x.0 > since).collect();
+        let ppo = recent.iter().map(|x| x.1[0]).sum::<f32>() / recent.len().max(1) as f32;
+        // The clip fraction of this step's batch (its ratio before the update).
+        let d = self.last.as_ref().expect("a report follows an update");
+        let logp = self.trainer.tape.read(nn, self.vars.logp)?;
+        let f64s = |v: &[f32]| v.iter().map(|&x| x as f64).collect::<Vec<f64>>();
+        let clip = reference::clip_fraction(&f64s(&logp), &f64s(&d.logp_b), &f64s(&d.adv), PPO_EPS as f64);
+        let sigma = read_sigma(nn, &self.online)?;
+        let (acc, c) = (self.acc, self.count.max(1) as f64);
+        let mut means: Vec<(String, f32)> = COLUMNS
+            .iter()
+            .zip([ppo as f64, acc[0] / c, acc[1] / c, clip, acc[2] / c, acc[3] / c, sigma])
+            .map(|(n, v)| (n.to_string(), v as f32))
+            .collect();
+        means.push(("total".into(), ppo));
+        self.acc = [0.0; 4];
+        self.count = 0;
+        Ok(means)
+    }
 }
 
 /// Seconds per post-training update (median of `reps` after one warm-up: the references,
 /// exploration, exact scoring and the step) for an m2 configuration `m2`, on a fresh model
 /// and the first scenes of `samples`: what `ablate` estimates m3 with.
-pub fn time_updates(nn: &Nn, samples: &[Sample], m2: &Config, reps: usize) -> Result<f64, String> {
+pub fn time_updates(nn: &Nn, samples: &[Sample], m2: &Config, reps: usize) -> Result<f64, TrainError> {
     let cfg = resolve(m2, &[])?;
-    let r = cfg.post.batch;
-    if samples.len() < r.max(m2.model.modes) {
-        return Err(format!("timing an update needs at least {} scenes", r.max(m2.model.modes)));
+    let need = cfg.post.batch.max(m2.model.modes);
+    if samples.len() < need {
+        return Err(TrainError::TooFewToTime { what: "timing an update", need });
     }
     let (norm, gmm) = data::fit_source(samples, m2)?;
-    let fresh = || Model::new(nn, m2, gmm.clone(), norm.clone()).map_err(|e| e.to_string());
-    let (behaviour, online) = (fresh()?, fresh()?);
-    let items = data::prepare(samples, &cfg, &online.norm, &online.gmm);
-    let (mut trainer, vars, b) = setup(nn, &cfg, behaviour, &online)?;
-    let ctx = Ctx { cfg: &cfg, vars: &vars, items: &items, samples };
-    let batch: Vec<usize> = (0..r).collect();
+    let fresh = || Model::new(nn, m2, gmm.clone(), norm.clone());
+    let mut post = Post::new(nn, &cfg, fresh()?, fresh()?, samples, 0)?;
+    let batch: Vec<usize> = (0..cfg.post.batch).collect();
     let mut times = Vec::with_capacity(reps);
     for i in 0..=reps {
         let t = Instant::now();
-        let d = ctx.prepare(nn, &b, &batch, i as u64, 0)?;
-        update(nn, &ctx, &mut trainer, &batch, &d, cfg.post.lr as f32).map_err(|e| e.to_string())?;
-        nn.ctx.wait().map_err(|e| e.to_string())?;
+        post.step(nn, 0, &batch, &mut |_| {})?;
+        nn.ctx.wait()?;
         if i > 0 {
             times.push(t.elapsed().as_secs_f64());
         }
@@ -311,116 +380,51 @@ pub fn run(
     resume: bool,
     stop_after: Option<u64>,
     events: &mut dyn FnMut(Event),
-) -> Result<Summary, String> {
+) -> Result<Summary, TrainError> {
     let started = Instant::now();
     if cfg.variant != Variant::M3 {
-        return Err("posttrain writes variant m3".into());
+        return Err(TrainError::PostNotM3);
     }
     let (train_set, val_set) = split(samples, cfg.train.val_scenes);
     let r = cfg.post.batch;
     if train_set.len() < r {
-        return Err(format!(
-            "{} training scenes (after {} held out); need at least post.batch ({r})",
-            train_set.len(),
-            val_set.len()
-        ));
+        return Err(TrainError::TooFewPostScenes { train: train_set.len(), val: val_set.len(), batch: r });
     }
-    let (behaviour, _) = Model::load(nn, source, None).map_err(|e| e.to_string())?;
+    let (behaviour, _) = Model::load(nn, source, None)?;
     check_source(behaviour.cfg(), source)?;
     if behaviour.cfg().model != cfg.model || behaviour.cfg().obs != cfg.obs {
-        return Err(format!("{}: its network sizes differ from the post-training run's", source.display()));
+        return Err(TrainError::SourceSizes(source.to_path_buf()));
     }
-    set_scale(nn, &behaviour, cfg.post.sigma0).map_err(|e| e.to_string())?;
-    let ckpt = checkpoint_path(out);
+    set_scale(nn, &behaviour, cfg.post.sigma0)?;
+    let run = RunDir::new(out);
     let (online, progress) = if resume {
-        Model::load(nn, &ckpt, Some(cfg)).map_err(|e| e.to_string())?
+        Model::load(nn, &run.checkpoint(), Some(cfg))?
     } else {
-        let (mut m, _) = Model::load(nn, source, None).map_err(|e| e.to_string())?;
+        let (mut m, _) = Model::load(nn, source, None)?;
         m.planner.cfg = cfg.clone();
-        set_scale(nn, &m, cfg.post.sigma0).map_err(|e| e.to_string())?;
+        set_scale(nn, &m, cfg.post.sigma0)?;
         // A new optimizer: AdamW's moments start from zero.
         let zeros = vec![0f32; m.store.len()];
-        m.store.m.write(&nn.ctx, &zeros).map_err(|e| e.to_string())?;
-        m.store.v.write(&nn.ctx, &zeros).map_err(|e| e.to_string())?;
+        m.store.m.write(&nn.ctx, &zeros)?;
+        m.store.v.write(&nn.ctx, &zeros)?;
         (m, Progress::default())
     };
     if online.gmm.to_flat() != behaviour.gmm.to_flat() {
-        return Err(format!("{} was not post-trained from {}", ckpt.display(), source.display()));
+        return Err(TrainError::NotFromSource { run: run.checkpoint(), source_run: source.to_path_buf() });
     }
-    let steps_per_epoch = (train_set.len() / r) as u64;
-    let total = steps_per_epoch * cfg.post.epochs as u64;
-    if progress.step % steps_per_epoch != 0 || progress.step > total {
-        return Err(format!("the checkpoint is at step {}, not at an epoch boundary of this run", progress.step));
-    }
-    let items = data::prepare(train_set, cfg, &online.norm, &online.gmm);
-    let val_items = data::prepare(val_set, cfg, &online.norm, &online.gmm);
-    let (mut trainer, vars, b) = setup(nn, cfg, behaviour, &online)?;
-    trainer.step = progress.step;
-    let val_planning = Planning::new(nn, &online, r).map_err(|e| e.to_string())?;
-    let val_arr = OutcomePredictor::new(nn, &online, r).map_err(|e| e.to_string())?;
-    // The objective is also the "total" column; a linear plot, since advantages go negative.
-    let mut log = metrics::Log::open(out, resume, COLUMNS.iter().map(|s| s.to_string()).collect())?
-        .plot_as("post-training: objective, advantages, shares, PDMS (x100), sigma", false);
-    events(Event::Start {
-        train: train_set.len(),
-        val: val_set.len(),
-        steps_per_epoch,
-        total_steps: total,
-        first_step: progress.step,
-    });
-    let ctx = Ctx { cfg, vars: &vars, items: &items, samples: train_set };
-    let mut last = Validation::default();
-    let end = stop_after.map_or(cfg.post.epochs as u64, |e| e.min(cfg.post.epochs as u64));
-    let lr = cfg.post.lr as f32;
-    for epoch in progress.step / steps_per_epoch..end {
-        let mut order: Vec<usize> = (0..items.len()).collect();
-        let mut orng = Rng::stream(cfg.seed ^ salt::ORDER, epoch);
-        for i in (1..order.len()).rev() {
-            order.swap(i, orng.below(i + 1));
-        }
-        let mut since = (trainer.step, Instant::now());
-        let mut acc = [0.0f64; 4];
-        let mut count = 0usize;
-        for s in 0..steps_per_epoch as usize {
-            let batch = &order[s * r..(s + 1) * r];
-            events(Event::Phase("exploring and scoring"));
-            let d = ctx.prepare(nn, &b, batch, trainer.step, epoch)?;
-            update(nn, &ctx, &mut trainer, batch, &d, lr).map_err(|e| e.to_string())?;
-            for (a, x) in acc.iter_mut().zip([d.adv_mean, d.active, d.ref_pdms, d.explore_pdms]) {
-                *a += x;
-            }
-            count += 1;
-            let step = trainer.step;
-            if step % cfg.post.log_every as u64 == 0 || step % steps_per_epoch == 0 {
-                let rows = trainer.read_losses(nn).map_err(|e| e.to_string())?;
-                let recent: Vec<&(u64, Vec<f32>)> = rows.iter().filter(|x| x.0 > since.0).collect();
-                let ppo = recent.iter().map(|x| x.1[0]).sum::<f32>() / recent.len().max(1) as f32;
-                // The clip fraction of this step's batch (its ratio before the update).
-                let logp = trainer.tape.read(nn, vars.logp).map_err(|e| e.to_string())?;
-                let f64s = |v: &[f32]| v.iter().map(|&x| x as f64).collect::<Vec<f64>>();
-                let clip = reference::clip_fraction(&f64s(&logp), &f64s(&d.logp_b), &f64s(&d.adv), PPO_EPS as f64);
-                let sigma = read_sigma(nn, &online).map_err(|e| e.to_string())?;
-                let c = count.max(1) as f64;
-                let mut means: Vec<(String, f32)> = COLUMNS
-                    .iter()
-                    .zip([ppo as f64, acc[0] / c, acc[1] / c, clip, acc[2] / c, acc[3] / c, sigma])
-                    .map(|(n, v)| (n.to_string(), v as f32))
-                    .collect();
-                means.push(("total".into(), ppo));
-                let rate = (step - since.0) as f64 / since.1.elapsed().as_secs_f64().max(1e-9);
-                log.step(step, epoch + 1, lr, &means, rate);
-                events(Event::Step { step, total, losses: &means, steps_per_s: rate });
-                since = (step, Instant::now());
-                acc = [0.0; 4];
-                count = 0;
-            }
-        }
-        events(Event::Phase("validating"));
-        last = validate(nn, &online, &val_planning, val_arr.as_ref(), val_set, &val_items, cfg.seed)?;
-        log.validation(trainer.step, epoch + 1, &last);
-        events(Event::Epoch { epoch: epoch + 1, validation: &last });
-        online.save(nn, Progress { step: trainer.step, epoch: epoch + 1 }, &ckpt).map_err(|e| e.to_string())?;
-        log.write(out)?;
-    }
-    Ok(Summary { steps: trainer.step, seconds: started.elapsed().as_secs_f64(), last })
+    let mut post = Post::new(nn, cfg, behaviour, online, train_set, progress.step)?;
+    let schedule = Schedule {
+        train: train_set,
+        val: val_set,
+        batch: r,
+        epochs: cfg.post.epochs as u64,
+        log_every: cfg.post.log_every as u64,
+        order_seed: cfg.seed ^ salt::ORDER,
+        seed: cfg.seed,
+        progress,
+        resume,
+        stop_after,
+        started,
+    };
+    epochs::run(nn, &mut post, schedule, &run, events)
 }

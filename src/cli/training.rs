@@ -1,0 +1,79 @@
+//! What `train` and `posttrain` share: opening the run (scenes, device, config.toml), the
+//! progress bar and the handler of the training loop's events.
+
+use std::path::Path;
+
+use super::{Fail, GpuArgs};
+use crate::fail;
+use crate::model::config::Config;
+use crate::nn::Nn;
+use crate::scene::Sample;
+use crate::train::{Event, RunDir};
+
+/// The scenes, the device, and (for a new run) the run directory with its config.toml: what a
+/// training command does once its options are checked.
+pub fn open_run(
+    scenes: &Path,
+    gpu: &GpuArgs,
+    run: &RunDir,
+    resume: bool,
+    cfg: &Config,
+) -> Result<(Vec<Sample>, Nn), Fail> {
+    let samples = crate::scene::io::read_all(scenes).map_err(|e| fail!("{}: {e}", scenes.display()))?;
+    if samples.is_empty() {
+        return Err(fail!("{} holds no scenes", scenes.display()));
+    }
+    let nn = Nn::new(gpu.context()?);
+    if !resume {
+        run.create(cfg)?;
+    }
+    Ok((samples, nn))
+}
+
+/// The progress bar of a training command.
+pub fn training_bar(name: &str) -> indicatif::ProgressBar {
+    let bar = super::progress(1, name);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg}")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
+    bar
+}
+
+/// The handler of a training run's events on `bar`: `what` (train scenes, held out, steps per
+/// epoch) opens the run, steps are counted in `unit`, `after` follows each validation line.
+/// Headless (no terminal) the bar is hidden, so progress goes out as lines.
+pub fn events<'a>(
+    bar: &'a indicatif::ProgressBar,
+    prefix: &'a str,
+    what: impl Fn(usize, usize, u64) -> String + 'a,
+    unit: &'a str,
+    after: &'a str,
+) -> impl FnMut(Event) + 'a {
+    move |e: Event| match e {
+        Event::Start { train, val, steps_per_epoch, total_steps, first_step } => {
+            bar.set_length(total_steps);
+            bar.set_position(first_step);
+            bar.set_prefix(prefix.to_owned());
+            eprintln!("{}", what(train, val, steps_per_epoch));
+        }
+        Event::Phase(p) => bar.set_message(p.to_owned()),
+        Event::Step { step, total, losses, steps_per_s } => {
+            bar.set_position(step);
+            let l: Vec<String> = losses.iter().map(|(n, v)| format!("{n} {v:.3}")).collect();
+            let msg = format!("{} | {steps_per_s:.2} {unit}/s", l.join(" "));
+            if bar.is_hidden() {
+                eprintln!("{} {step}/{total}: {msg}", unit.trim_end_matches('s'));
+            }
+            bar.set_message(msg);
+        }
+        Event::Epoch { epoch, validation: v } => {
+            let line = format!(
+                "epoch {epoch}: validation PDMS {:.1} (NC {:.1} DAC {:.1} TTC {:.1} Comf {:.1} EP {:.1}) on {} scenes{after}",
+                v.pdms, v.nc, v.dac, v.ttc, v.comfort, v.ep, v.scenes
+            );
+            if bar.is_hidden() { eprintln!("{line}") } else { bar.println(line) }
+        }
+    }
+}

@@ -1,0 +1,96 @@
+//! What training, post-training and the ablation study report: every failure one line that
+//! names its file, setting or step.
+
+use std::path::{Path, PathBuf};
+
+use crate::eval::scene::SceneError;
+use crate::gpu::GpuError;
+use crate::model::config::ConfigError;
+use crate::model::error::ModelError;
+use crate::nn::NnError;
+use crate::scene::io::SceneIoError;
+
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    #[error(transparent)]
+    Nn(#[from] NnError),
+    #[error(transparent)]
+    Gpu(#[from] GpuError),
+    #[error(transparent)]
+    Scene(#[from] SceneError),
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error(transparent)]
+    SceneIo(#[from] SceneIoError),
+    /// A configuration file of a run (or given to one) that does not resolve.
+    #[error("{}: {source}", path.display())]
+    RunConfig { path: PathBuf, source: ConfigError },
+    #[error("{}: {source}", path.display())]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("variant m3 is m2 post-trained: train --variant m2, then `feasibleflow posttrain --model RUN`")]
+    M3ByTrain,
+    #[error("posttrain writes variant m3")]
+    PostNotM3,
+    #[error(
+        "{train} training scenes (after holding out {val} for validation); need at least the batch ({batch}) and the modes ({modes})"
+    )]
+    TooFewScenes { train: usize, val: usize, batch: usize, modes: usize },
+    #[error("{train} training scenes (after {val} held out); need at least post.batch ({batch})")]
+    TooFewPostScenes { train: usize, val: usize, batch: usize },
+    #[error("{what} needs at least {need} scenes")]
+    TooFewToTime { what: &'static str, need: usize },
+    #[error("an expert plan is not finite")]
+    ExpertNotFinite,
+    #[error("the action {0} is not finite")]
+    SourceNotFinite(&'static str),
+    #[error("the checkpoint is at step {0}, not at an epoch boundary of this run")]
+    NotAtEpochBoundary(u64),
+    /// The device failed mid-run; the last epoch's checkpoint, when there is one, is whole.
+    #[error("training stopped: {source}{}", kept(checkpoint))]
+    Stopped { source: NnError, checkpoint: Option<PathBuf> },
+    #[error("{}: its columns are not this run's", .0.display())]
+    MetricsColumns(PathBuf),
+    #[error("{}: bad row", .0.display())]
+    MetricsRow(PathBuf),
+    #[error("--out {} is a file, not a run directory", .0.display())]
+    OutIsFile(PathBuf),
+    #[error("{} is not empty (use --resume to continue the run there, or another --out)", .0.display())]
+    NotEmpty(PathBuf),
+    #[error("--resume: {} has no checkpoint yet", .0.display())]
+    NoCheckpointYet(PathBuf),
+    #[error("--resume: {}: {source}", path.display())]
+    NoRunConfig { path: PathBuf, source: std::io::Error },
+    #[error("--resume uses the run's own {}; {why}", path.display())]
+    ResumeChanges { path: PathBuf, why: &'static str },
+    #[error("{}: already post-trained (variant m3); post-train its m2 source", .0.display())]
+    AlreadyPostTrained(PathBuf),
+    #[error(
+        "{}: variant {variant} has no outcome ranker, so no ARR reference; post-training starts from an m2 run",
+        path.display()
+    )]
+    NoArrReference { path: PathBuf, variant: &'static str },
+    #[error("posttrain: the network sizes come from the source checkpoint and cannot change")]
+    PostSizesFixed,
+    #[error("{}: its network sizes differ from the post-training run's", .0.display())]
+    SourceSizes(PathBuf),
+    #[error("{} was not post-trained from {}", run.display(), source_run.display())]
+    NotFromSource { run: PathBuf, source_run: PathBuf },
+    /// A table of the ablation study that is not what the study writes.
+    #[error("{}: not {what}", path.display())]
+    NotATable { path: PathBuf, what: &'static str },
+    #[error("--variants: m3 is m2 post-trained, so m2 must come before it")]
+    M3BeforeM2,
+}
+
+fn kept(checkpoint: &Option<PathBuf>) -> String {
+    checkpoint.as_ref().map_or(String::new(), |c| format!("; the last checkpoint ({}) is kept", c.display()))
+}
+
+impl TrainError {
+    /// An I/O failure on `path`.
+    pub fn io(path: &Path) -> impl FnOnce(std::io::Error) -> Self + '_ {
+        move |source| TrainError::Io { path: path.to_path_buf(), source }
+    }
+}

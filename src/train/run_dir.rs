@@ -1,0 +1,117 @@
+//! A run directory: the one place that names its files. `train` and `posttrain` write
+//! config.toml (the resolved configuration), checkpoint.safetensors (after every epoch),
+//! metrics.csv and losses.png; `ablate` adds its test tables to each run it trains.
+
+use std::path::{Path, PathBuf};
+
+use super::error::TrainError;
+use crate::model::config::Config;
+
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct RunDir {
+    dir: PathBuf,
+}
+
+impl RunDir {
+    const CONFIG: &'static str = "config.toml";
+    const CHECKPOINT: &'static str = "checkpoint.safetensors";
+    const METRICS: &'static str = "metrics.csv";
+    const PLOT: &'static str = "losses.png";
+    const EVAL: &'static str = "eval.csv";
+    const SELECTORS: &'static str = "selectors.csv";
+    const RANKER: &'static str = "ranker.csv";
+
+    pub fn new(dir: impl Into<PathBuf>) -> Self {
+        Self { dir: dir.into() }
+    }
+
+    /// The checkpoint a `--model` argument names: a run directory's, or the file itself.
+    pub fn checkpoint_of(model: &Path) -> PathBuf {
+        if model.is_dir() { Self::new(model).checkpoint() } else { model.to_path_buf() }
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.dir
+    }
+
+    pub fn config(&self) -> PathBuf {
+        self.dir.join(Self::CONFIG)
+    }
+
+    pub fn checkpoint(&self) -> PathBuf {
+        self.dir.join(Self::CHECKPOINT)
+    }
+
+    pub fn metrics(&self) -> PathBuf {
+        self.dir.join(Self::METRICS)
+    }
+
+    pub fn plot(&self) -> PathBuf {
+        self.dir.join(Self::PLOT)
+    }
+
+    /// `ablate`: the test scores of the run's plans under its own selector.
+    pub fn eval(&self) -> PathBuf {
+        self.dir.join(Self::EVAL)
+    }
+
+    /// `ablate`: the mean test scores under each selector on the run's one slate.
+    pub fn selectors(&self) -> PathBuf {
+        self.dir.join(Self::SELECTORS)
+    }
+
+    /// `ablate`: the outcome ranker against the exact values on the test slates.
+    pub fn ranker(&self) -> PathBuf {
+        self.dir.join(Self::RANKER)
+    }
+
+    /// Refuses a file where the directory should be.
+    pub fn check_not_file(&self) -> Result<(), TrainError> {
+        if self.dir.is_file() { Err(TrainError::OutIsFile(self.dir.clone())) } else { Ok(()) }
+    }
+
+    /// A new run needs a new or empty directory.
+    pub fn check_new(&self) -> Result<(), TrainError> {
+        self.check_not_file()?;
+        if self.dir.is_dir() && std::fs::read_dir(&self.dir).map_err(TrainError::io(&self.dir))?.next().is_some() {
+            return Err(TrainError::NotEmpty(self.dir.clone()));
+        }
+        Ok(())
+    }
+
+    /// The run's own configuration (its config.toml).
+    pub fn own_config(&self) -> Result<Config, TrainError> {
+        let path = self.config();
+        let text =
+            std::fs::read_to_string(&path).map_err(|source| TrainError::NoRunConfig { path: path.clone(), source })?;
+        Config::resolve(None, Some(&text), &[]).map_err(|source| TrainError::RunConfig { path, source })
+    }
+
+    /// The configuration `--resume` continues with: the run's own, which `asked` (what the
+    /// options give, when any) must equal (`why` says what would change it); the run must
+    /// have a checkpoint.
+    pub fn resume_config(&self, asked: Option<&Config>, why: &'static str) -> Result<Config, TrainError> {
+        let own = self.own_config()?;
+        if asked.is_some_and(|a| *a != own) {
+            return Err(TrainError::ResumeChanges { path: self.config(), why });
+        }
+        if !self.checkpoint().exists() {
+            return Err(TrainError::NoCheckpointYet(self.dir.clone()));
+        }
+        Ok(own)
+    }
+
+    /// Creates the directory (and its parents) with `cfg` as its config.toml.
+    pub fn create(&self, cfg: &Config) -> Result<(), TrainError> {
+        std::fs::create_dir_all(&self.dir).map_err(TrainError::io(&self.dir))?;
+        write_atomic(&self.config(), cfg.to_toml().as_bytes())
+    }
+}
+
+/// Writes `bytes` to `path` whole or not at all.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), TrainError> {
+    use std::io::Write;
+    let mut f = crate::util::AtomicFile::create(path).map_err(TrainError::io(path))?;
+    f.write_all(bytes).map_err(TrainError::io(path))?;
+    f.commit().map_err(TrainError::io(path))
+}

@@ -1,0 +1,345 @@
+//! The supervised step: per epoch the field queries are redrawn and labelled and the rankers'
+//! candidates regenerated; per step the training tape's inputs are drawn for the batch and one
+//! AdamW update (warm-up, then cosine) is submitted as one command buffer.
+
+use std::time::Instant;
+
+use super::Event;
+use super::data::{self, CandidateCache, Item, QueryCache, salt};
+use super::epochs::Step;
+use super::error::TrainError;
+use crate::feasibility::labeler::Labeler;
+use crate::model::action::{ACTION_DIM, ActionNorm};
+use crate::model::arr::{Outcome, RankInputs};
+use crate::model::config::Config;
+use crate::model::gmm::Gmm;
+use crate::model::net::{TrainVars, groups};
+use crate::model::obs::{Observation, sem_points};
+use crate::model::plan::{OutcomePredictor, Planning, write_context};
+use crate::model::runtime::Model;
+use crate::nn::tape::gpu::GpuTape;
+use crate::nn::{AdamWConfig, GroupSetting, Nn, NnError, OptimConfig, Trainer, lr_schedule};
+use crate::scene::Sample;
+use crate::scene::model::PLAN_STEPS;
+use crate::util::Rng;
+
+fn optim(cfg: &Config) -> OptimConfig {
+    let t = &cfg.train;
+    let mut o = OptimConfig::new(AdamWConfig { weight_decay: t.weight_decay, clip: t.clip, ..Default::default() });
+    let ema = |d: f32| GroupSetting { ema_decay: d, ..Default::default() };
+    o = o.group(groups::RANKER, ema(t.ema_ranker));
+    if cfg.variant.has_field() {
+        o = o.group(groups::ENCODER, ema(t.ema_encoder));
+    }
+    // The exploration scale belongs to post-training; supervised training leaves it at sigma0.
+    if cfg.variant.has_outcome_ranker() {
+        o = o.group(groups::SCALE, GroupSetting { trainable: false, ..Default::default() });
+    }
+    o
+}
+
+fn logit_normal(rng: &mut Rng, mean: f64, std: f64) -> f64 {
+    1.0 / (1.0 + (-(mean + std * rng.normal())).exp())
+}
+
+/// A fresh model for `cfg` with the action normalisation and mixture fitted to `train`,
+/// rounded to the checkpoint's f32 now, so a resumed run sees the very same numbers.
+pub fn fresh_model(nn: &Nn, train: &[Sample], cfg: &Config) -> Result<Model, TrainError> {
+    let (norm, gmm) = data::fit_source(train, cfg)?;
+    let [m, s, w] = gmm.to_flat();
+    let gmm = Gmm::from_flat(gmm.k, gmm.dim, &m, &s, &w).ok_or(TrainError::SourceNotFinite("mixture"))?;
+    let norm = ActionNorm::from_flat(&norm.to_flat()).ok_or(TrainError::SourceNotFinite("normalisation"))?;
+    Ok(Model::new(nn, cfg, gmm, norm)?)
+}
+
+/// Supervised training of `model` on the training split `samples`.
+pub struct Supervised<'a> {
+    cfg: &'a Config,
+    model: Model,
+    samples: &'a [Sample],
+    items: Vec<Item>,
+    trainer: Trainer,
+    vars: TrainVars,
+    /// (name, weight) of the tape's losses.
+    losses: Vec<(String, f32)>,
+    planning: Planning,
+    outcomes: Option<OutcomePredictor>,
+    labeler: Labeler<'a>,
+    warmup: u64,
+    total: u64,
+    queries: Vec<QueryCache>,
+    cands: Vec<CandidateCache>,
+}
+
+impl<'a> Supervised<'a> {
+    /// The step for `model` at optimizer step `step`, with `history` loss rows kept.
+    pub fn new(
+        nn: &'a Nn,
+        cfg: &'a Config,
+        model: Model,
+        samples: &'a [Sample],
+        step: u64,
+        history: usize,
+    ) -> Result<Self, TrainError> {
+        let b = cfg.train.batch;
+        let steps_per_epoch = (samples.len() / b) as u64;
+        let total = steps_per_epoch * cfg.train.epochs as u64;
+        let warmup = (cfg.train.warmup_epochs * steps_per_epoch as f64).round() as u64;
+        let items = data::prepare(samples, cfg, &model.norm, &model.gmm);
+        let (tape, vars) = model.planner.training_tape(b, true);
+        let tape = tape.finish()?;
+        let losses = tape.losses().iter().map(|l| (l.name.clone(), l.weight)).collect();
+        let mut trainer = Trainer::new(nn, &tape, &model.store, optim(cfg), history)?;
+        trainer.step = step;
+        let planning = Planning::new(nn, &model, b)?;
+        let outcomes = OutcomePredictor::new(nn, &model, b)?;
+        Ok(Self {
+            cfg,
+            samples,
+            items,
+            trainer,
+            vars,
+            losses,
+            planning,
+            outcomes,
+            labeler: Labeler::gpu(&nn.ctx),
+            warmup,
+            total,
+            queries: Vec::new(),
+            cands: Vec::new(),
+            model,
+        })
+    }
+
+    /// The epoch's labelled field queries and ranker candidates (`seed` of the candidates).
+    fn prepare_epoch(
+        &mut self,
+        nn: &Nn,
+        epoch: u64,
+        seed: u64,
+        events: &mut dyn FnMut(Event),
+    ) -> Result<(), TrainError> {
+        let (cfg, model) = (self.cfg, &self.model);
+        let refs: Vec<&Sample> = self.samples.iter().collect();
+        let item_refs: Vec<&Item> = self.items.iter().collect();
+        let indices: Vec<u64> = (0..self.items.len() as u64).collect();
+        events(Event::Phase("labelling field queries"));
+        self.queries = if cfg.variant.has_field() {
+            data::epoch_queries(&mut self.labeler, &refs, &item_refs, &indices, &model.norm, &model.gmm, cfg, epoch)?
+        } else {
+            Vec::new()
+        };
+        events(Event::Phase("generating candidates"));
+        self.cands = data::epoch_candidates(
+            nn,
+            model,
+            &self.planning,
+            self.outcomes.as_ref(),
+            &refs,
+            &item_refs,
+            &indices,
+            seed,
+        )?;
+        Ok(())
+    }
+
+    /// Every input of the training tape for `batch`.
+    fn write(&self, nn: &Nn, batch: &[usize], rng: &mut Rng) -> Result<(), NnError> {
+        let (g, v) = (&self.trainer.tape, &self.vars);
+        let tr = &self.cfg.train;
+        let (b, k) = (batch.len(), self.cfg.model.modes);
+        let obs: Vec<&Observation> = batch.iter().map(|&i| &self.items[i].obs).collect();
+        write_context(nn, g, &v.ctx, &obs, b)?;
+        let p = tr.sem_points;
+        let (mut sp, mut sl) = (Vec::with_capacity(b * p * 2), Vec::with_capacity(b * p));
+        for &i in batch {
+            let (f, l) = sem_points(&self.samples[i], &self.items[i].region, p, rng);
+            sp.extend(f);
+            sl.extend(l);
+        }
+        g.write(nn, v.sem_points, &sp)?;
+        g.write(nn, v.sem_labels, &sl)?;
+        g.write(nn, v.sem_weights, &vec![1.0 / (b * p) as f32; b * p])?;
+        let (mut ts, mut hs) = (Vec::with_capacity(b), Vec::with_capacity(b));
+        for _ in 0..b {
+            let (x, y) = (logit_normal(rng, tr.time_mean, tr.time_std), logit_normal(rng, tr.time_mean, tr.time_std));
+            let (t, r) = if rng.chance(tr.boundary_share) {
+                (1.0, 0.0)
+            } else {
+                let t = x.max(y);
+                (t, if rng.chance(tr.r_neq_t) { x.min(y) } else { t })
+            };
+            ts.push(t as f32);
+            hs.push((t - r) as f32);
+        }
+        g.write(nn, v.t, &ts)?;
+        g.write(nn, v.h, &hs)?;
+        g.write(nn, v.ones, &vec![1.0; b])?;
+        let (mut a0, mut a1, mut mode) = (Vec::new(), Vec::new(), vec![0f32; b * k]);
+        for (r, &i) in batch.iter().enumerate() {
+            let it = &self.items[i];
+            a0.extend(it.action.iter().map(|&x| x as f32));
+            a1.extend(self.model.gmm.sample(it.mode, rng).iter().map(|&x| x as f32));
+            mode[r * k + it.mode] = 1.0;
+        }
+        g.write(nn, v.action, &a0)?;
+        g.write(nn, v.source, &a1)?;
+        g.write(nn, v.mode, &mode)?;
+        if let Some(eq) = v.enc_queries {
+            self.write_queries(nn, g, v, eq, batch, rng)?;
+        }
+        self.write_candidates(nn, g, v, batch)
+    }
+
+    /// The field queries, their labels and the field noise of `batch`.
+    fn write_queries(
+        &self,
+        nn: &Nn,
+        g: &GpuTape,
+        v: &TrainVars,
+        eq: crate::nn::Var,
+        batch: &[usize],
+        rng: &mut Rng,
+    ) -> Result<(), NnError> {
+        let cat = |f: &dyn Fn(&QueryCache) -> &Vec<f32>| -> Vec<f32> {
+            batch.iter().flat_map(|&i| f(&self.queries[i]).iter().copied()).collect()
+        };
+        g.write(nn, eq, &cat(&|q| &q.encoder))?;
+        g.write(nn, v.enc_mask.expect("with the queries"), &cat(&|q| &q.encoder_mask))?;
+        g.write(nn, v.dec_queries.expect("with the queries"), &cat(&|q| &q.decoder))?;
+        let labels = cat(&|q| &q.decoder_labels);
+        g.write(nn, v.dec_weights.expect("with the queries"), &vec![1.0 / labels.len() as f32; labels.len()])?;
+        g.write(nn, v.dec_labels.expect("with the queries"), &labels)?;
+        let fd = PLAN_STEPS * self.cfg.model.field;
+        let noise: Vec<f32> = (0..batch.len() * fd).map(|_| rng.normal_f32()).collect();
+        g.write(nn, v.field_noise.expect("with the queries"), &noise)
+    }
+
+    /// The rankers' candidates of `batch` with their labels.
+    fn write_candidates(&self, nn: &Nn, g: &GpuTape, v: &TrainVars, batch: &[usize]) -> Result<(), NnError> {
+        let (b, k) = (batch.len(), self.cfg.model.modes);
+        let (mut ca, mut cm, mut cl) = (Vec::new(), vec![0f32; b * k * k], vec![0f32; b * k]);
+        for (r, &i) in batch.iter().enumerate() {
+            let c = &self.cands[i];
+            for (m, a) in c.actions.iter().enumerate() {
+                ca.extend(a.iter().map(|&x| x as f32));
+                cm[(r * k + m) * k + m] = 1.0;
+            }
+            cl[r * k + c.best] = 1.0;
+        }
+        debug_assert_eq!(ca.len(), b * k * ACTION_DIM);
+        g.write(nn, v.candidates, &ca)?;
+        g.write(nn, v.candidate_modes, &cm)?;
+        g.write(nn, v.candidate_labels, &cl)?;
+        if let Some(tv) = v.candidate_tails {
+            let tails: Vec<f32> = batch.iter().flat_map(|&i| self.cands[i].tails.iter().flatten().copied()).collect();
+            g.write(nn, tv, &tails)?;
+        }
+        if let Some(r) = &v.rank {
+            let labels: Vec<Outcome> = batch.iter().flat_map(|&i| self.cands[i].outcomes.iter().copied()).collect();
+            let [lg, lt, le] = RankInputs::values(&labels);
+            g.write(nn, r.g, &lg)?;
+            g.write(nn, r.ttc, &lt)?;
+            g.write(nn, r.ep, &le)?;
+        }
+        Ok(())
+    }
+}
+
+impl Step for Supervised<'_> {
+    fn model(&self) -> &Model {
+        &self.model
+    }
+
+    fn position(&self) -> u64 {
+        self.trainer.step
+    }
+
+    fn columns(&self) -> Vec<String> {
+        self.losses.iter().map(|l| l.0.clone()).collect()
+    }
+
+    fn begin_epoch(&mut self, nn: &Nn, epoch: u64, events: &mut dyn FnMut(Event)) -> Result<(), TrainError> {
+        self.prepare_epoch(nn, epoch, self.cfg.seed ^ salt::CANDIDATES ^ (epoch << 24), events)
+    }
+
+    fn step(
+        &mut self,
+        nn: &Nn,
+        _epoch: u64,
+        batch: &[usize],
+        _events: &mut dyn FnMut(Event),
+    ) -> Result<f32, TrainError> {
+        let tr = &self.cfg.train;
+        let mut rng = Rng::stream(self.cfg.seed ^ salt::STEP, self.trainer.step);
+        self.write(nn, batch, &mut rng)?;
+        let lr = lr_schedule(self.trainer.step, self.warmup, self.total, tr.lr, tr.lr * tr.lr_floor) as f32;
+        self.trainer.submit(nn, lr);
+        Ok(lr)
+    }
+
+    fn report(&mut self, nn: &Nn, since: u64) -> Result<Vec<(String, f32)>, TrainError> {
+        let rows = self.trainer.read_losses(nn)?;
+        let recent: Vec<&(u64, Vec<f32>)> = rows.iter().filter(|r| r.0 > since).collect();
+        let n = recent.len().max(1) as f32;
+        // Reported per loss (unweighted); the total is the weighted sum.
+        let mut means: Vec<(String, f32)> = self
+            .losses
+            .iter()
+            .enumerate()
+            .map(|(i, l)| (l.0.clone(), recent.iter().map(|r| r.1[i]).sum::<f32>() / n))
+            .collect();
+        let total: f32 = means.iter().zip(&self.losses).map(|(m, l)| m.1 * l.1).sum();
+        means.push(("total".into(), total));
+        Ok(means)
+    }
+}
+
+/// Seconds per training step (median of `reps` waited steps after one warm-up) and the step's
+/// dispatch counts, on the first scenes of `samples` with a fresh model: what `bench plan`
+/// reports per variant.
+pub fn time_steps(nn: &Nn, samples: &[Sample], cfg: &Config, reps: usize) -> Result<(f64, (usize, usize)), TrainError> {
+    let need = cfg.train.batch.max(cfg.model.modes);
+    if samples.len() < need {
+        return Err(TrainError::TooFewToTime { what: "timing a step", need });
+    }
+    let model = fresh_model(nn, samples, cfg)?;
+    let mut s = Supervised::new(nn, cfg, model, samples, 0, 4)?;
+    s.prepare_epoch(nn, 0, cfg.seed, &mut |_| {})?;
+    let batch: Vec<usize> = (0..cfg.train.batch).collect();
+    let mut times = Vec::with_capacity(reps);
+    for i in 0..=reps {
+        let mut rng = Rng::stream(cfg.seed ^ salt::STEP, i as u64);
+        s.write(nn, &batch, &mut rng)?;
+        let t = Instant::now();
+        s.trainer.submit(nn, 1e-4);
+        nn.ctx.wait()?;
+        if i > 0 {
+            times.push(t.elapsed().as_secs_f64());
+        }
+    }
+    times.sort_by(f64::total_cmp);
+    if std::env::var_os("FEASIBLEFLOW_PROFILE").is_some() {
+        profile(nn, &s.trainer)?;
+    }
+    Ok((times[times.len() / 2], s.trainer.dispatches()))
+}
+
+/// Per kernel label, the device time of the training step (FEASIBLEFLOW_PROFILE), on stderr.
+fn profile(nn: &Nn, trainer: &Trainer) -> Result<(), TrainError> {
+    let mut by: Vec<(&str, f64, usize)> = Vec::new();
+    for (label, s) in trainer.tape.profile(nn, 3)? {
+        match by.iter_mut().find(|b| b.0 == label) {
+            Some(b) => {
+                b.1 += s;
+                b.2 += 1;
+            }
+            None => by.push((label, s, 1)),
+        }
+    }
+    by.sort_by(|a, b| b.1.total_cmp(&a.1));
+    for (label, s, n) in by {
+        eprintln!("profile {label}: {:.2} ms in {n} dispatches", s * 1e3);
+    }
+    Ok(())
+}
