@@ -2,7 +2,7 @@
 //! embedded default (200 generated scenes, seed 1, no files), one JSON line: the GPU path and the
 //! single-thread CPU reference on the same 1,000,000 queries, their ratio and agreement.
 
-use feasibleflow::cli::bench_clearance::measure;
+use feasibleflow::feasibility::bench::measure;
 use feasibleflow::gpu::{AdapterRequest, GpuContext};
 use feasibleflow::scene::synth::generate_set;
 

@@ -9,16 +9,15 @@ mod skip;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use feasibleflow::cli::render_model::{
-    CANDIDATES_TOPIC, EXACT_TOPIC, PREDICTED_TOPIC, PlannedOptions, PlannedRenderer,
-};
 use feasibleflow::gpu::{AdapterRequest, GpuContext};
 use feasibleflow::model::obs::Observation;
-use feasibleflow::model::plan::{FieldDecoder, PlanOptions, Planning, tails};
+use feasibleflow::model::plan::{FieldDecoder, PlanOptions, Planning};
+use feasibleflow::model::tails::tails;
 use feasibleflow::model::{Config, Model, Variant};
 use feasibleflow::nn::Nn;
 use feasibleflow::render::View;
 use feasibleflow::render::field::{expected_class, lane_headings};
+use feasibleflow::render::planned::{CANDIDATES_TOPIC, EXACT_TOPIC, PREDICTED_TOPIC, PlannedOptions, PlannedRenderer};
 use feasibleflow::scene::SceneReader;
 use feasibleflow::scene::model::Pose;
 use feasibleflow::scene::synth::generate_set;

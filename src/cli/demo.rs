@@ -8,23 +8,19 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use super::plan::{PlanArgs, Select, means, plan_all};
-use super::render_model::{PlannedOptions, PlannedRenderer, render_planned};
 use super::{CliResult, Fail, GpuArgs, progress};
-use crate::eval::batch::constant_velocity_plan;
-use crate::eval::slate::score_slates_with;
 use crate::feasibility::gpu::ClearanceKernel;
 use crate::feasibility::labeler::Labeler;
-use crate::feasibility::{NUM_CLASSES, Query, class_of, queries};
+use crate::feasibility::{NUM_CLASSES, class_of};
 use crate::gpu::GpuContext;
 use crate::model::Model;
 use crate::model::config::Config;
-use crate::model::plan::PlanOptions;
 use crate::nn::Nn;
 use crate::render::View;
 use crate::render::bulk::{RenderOptions, render_set};
 use crate::scene::{Sample, SceneReader, SceneWriter, synth};
-use crate::train::{self, Event};
+use crate::train::run_dir::write_atomic;
+use crate::train::{self, Event, RunDir, demo};
 use crate::util::AtomicFile;
 use crate::util::output::OutputDir;
 
@@ -93,45 +89,17 @@ pub fn run(args: &Args) -> CliResult {
     bar.finish_and_clear();
     eprintln!("generated {} scenes", args.scenes);
 
-    let mut labeler = Labeler::gpu(&ctx);
-    let mut rows: Vec<(usize, Query)> = Vec::new();
-    let mut out = Vec::new();
-    for (k, s) in SceneReader::open(&set)?.enumerate() {
-        let s = s?;
-        let base = rows.len();
-        let qs: Vec<(usize, Query)> = s
-            .expert_plan()
-            .iter()
-            .enumerate()
-            .flat_map(|(i, p)| queries::around(*p).map(move |q| (i + 1, q)))
-            .enumerate()
-            .map(|(j, (step, q))| {
-                (
-                    base + j,
-                    Query {
-                        scene: k as u32,
-                        step: step as u8,
-                        x: q.x as f32,
-                        y: q.y as f32,
-                        heading: q.heading as f32,
-                    },
-                )
-            })
-            .collect();
-        out.resize(base + qs.len(), 0.0);
-        rows.extend(qs.iter().copied());
-        labeler.push(&s, qs, &mut out)?;
-    }
-    labeler.flush(&mut out)?;
+    let samples: Vec<Sample> = SceneReader::open(&set)?.collect::<Result<_, _>>()?;
+    let labels = Labeler::gpu(&ctx).expert_neighbourhoods(&samples)?;
     let mut hist = [0usize; NUM_CLASSES];
     let mut f = AtomicFile::create(dir.path().join("labels.csv"))?;
     writeln!(f, "scene,step,x,y,heading,clearance,class")?;
-    for ((_, q), d) in rows.iter().zip(&out) {
+    for (q, d) in &labels {
         hist[class_of(*d) as usize] += 1;
         writeln!(f, "{},{},{},{},{},{:.6},{}", q.scene, q.step, q.x, q.y, q.heading, d, class_of(*d))?;
     }
     f.commit()?;
-    eprintln!("labelled {} expert-neighbourhood queries; classes 0..4: {hist:?}", rows.len());
+    eprintln!("labelled {} expert-neighbourhood queries; classes 0..4: {hist:?}", labels.len());
 
     let kernel = ClearanceKernel::new(&ctx);
     let opts = RenderOptions {
@@ -149,7 +117,7 @@ pub fn run(args: &Args) -> CliResult {
     eprintln!("rendered {} field strips", stats.images);
     let mut written: Vec<&str> = vec!["scenes.mcap", "labels.csv", "fields/"];
     if let Some(cfg) = &cfg {
-        planner(args, cfg, ctx, dir.path(), &set)?;
+        planner(args, cfg, ctx, dir.path(), samples)?;
         written.extend(["model/", "planned/", "table.md"]);
     }
     dir.commit()?;
@@ -177,16 +145,14 @@ fn training_config(args: &Args) -> Result<Config, Fail> {
     Ok(cfg)
 }
 
-/// Trains on generated scenes of seed + 1, plans the demo's set, prints and writes the table,
-/// and draws the first scenes' predicted fields.
-fn planner(args: &Args, cfg: &Config, ctx: GpuContext, dir: &Path, set: &Path) -> Result<(), Fail> {
+/// Trains on generated scenes of seed + 1, plans the demo's set `samples`, prints and writes
+/// the table, and draws the first scenes' predicted fields.
+fn planner(args: &Args, cfg: &Config, ctx: GpuContext, dir: &Path, samples: Vec<Sample>) -> Result<(), Fail> {
     let train_seed = args.seed.wrapping_add(1);
     let started = Instant::now();
     let train_set: Vec<Sample> = (0..args.train_scenes).map(|i| synth::generate(train_seed, i)).collect();
     eprintln!("generated {} training scenes (seed {train_seed})", train_set.len());
-    let run = dir.join("model");
-    std::fs::create_dir(&run).map_err(|e| crate::fail!("cannot create {}: {e}", run.display()))?;
-    crate::train::run_dir::write_atomic(&crate::train::RunDir::new(&run).config(), cfg.to_toml().as_bytes())?;
+    let run = RunDir::new(dir.join("model"));
     let nn = Nn::new(ctx);
     let bar = progress(1, "train");
     let mut on = |e: Event| match e {
@@ -205,88 +171,33 @@ fn planner(args: &Args, cfg: &Config, ctx: GpuContext, dir: &Path, set: &Path) -
         }
         Event::Phase(_) => {}
     };
-    let summary = train::run(&nn, &train_set, cfg, &run, false, None, &mut on)?;
+    run.create(cfg)?;
+    let summary = train::run(&nn, &train_set, cfg, run.path(), false, None, &mut on)?;
     bar.finish_and_clear();
     eprintln!("trained {} steps in {:.1} s", summary.steps, summary.seconds);
     drop(train_set);
 
-    let (model, _) = Model::load(&nn, &crate::train::RunDir::new(&run).checkpoint(), Some(cfg))?;
-    let samples = crate::scene::io::read_all(set)?;
-    let plan_args = PlanArgs {
-        gpu: args.gpu.clone(),
-        model: run.clone(),
-        scenes: set.to_path_buf(),
-        steps: 1,
-        source_mean: false,
-        seed: args.seed,
-        select: Select::Imitation,
-        batch: 64,
-        threads: 0,
-    };
-    let planned = plan_all(&nn, &model, samples, &plan_args)?;
-    let refs: Vec<&Sample> = planned.samples.iter().collect();
-    // Per scene: the planner's pick, log replay, constant velocity, PDM-Closed.
-    let scores = score_slates_with(&refs, 0, |i, scorer| {
-        let c = &planned.candidates[i];
-        vec![
-            c.plans[planned.chosen[i]],
-            refs[i].expert_plan(),
-            constant_velocity_plan(&scorer.scene),
-            scorer.reference.plan,
-        ]
-    })?;
+    let (model, _) = Model::load(&nn, &run.checkpoint(), Some(cfg))?;
+    let title = format!(
+        "PDM score on {} generated scenes (seed {}), the planner trained on {} others (seed {train_seed}, {} preset, {} steps); NAVSIM v1.1, x100",
+        samples.len(),
+        args.seed,
+        args.train_scenes,
+        cfg.preset,
+        summary.steps
+    );
     let name = format!("FeasibleFlow {} ({} preset)", cfg.variant.name(), cfg.preset);
-    let rows: Vec<(String, [f64; 6])> = [name.as_str(), "log replay", "constant velocity", "PDM-Closed"]
-        .iter()
-        .enumerate()
-        .map(|(k, n)| (n.to_string(), means(&scores.iter().map(|s| s[k]).collect::<Vec<_>>())))
-        .collect();
-    let table = table_text(&rows, scores.len(), args, cfg, summary.steps);
+    let table = demo::table(&nn, &model, &samples, args.seed, &name, &title)?;
     print!("{table}");
-    let path = dir.join("table.md");
-    let mut f = AtomicFile::create(&path).map_err(|e| crate::fail!("{}: {e}", path.display()))?;
-    f.write_all(table.as_bytes()).and_then(|_| f.commit()).map_err(|e| crate::fail!("{}: {e}", path.display()))?;
-    eprintln!("planned and scored {} scenes", scores.len());
-
+    write_atomic(&dir.join("table.md"), table.as_bytes())?;
+    eprintln!("planned and scored {} scenes", samples.len());
     let pictures = dir.join("planned");
     std::fs::create_dir(&pictures).map_err(|e| crate::fail!("cannot create {}: {e}", pictures.display()))?;
-    let opts = PlannedOptions {
-        steps: (1..=8).collect(),
-        view: View::new(256, 64.0),
-        lane_heading: false,
-        strip: true,
-        out_dir: pictures,
-        first_index: 0,
-        plan: PlanOptions { steps: 1, source_mean: false, seed: args.seed },
-    };
-    let mut renderer = PlannedRenderer::new(&nn, &model, &opts)?;
-    let first: Vec<Result<Sample, Fail>> = planned.samples.into_iter().take(PLANNED_PICTURES).map(Ok).collect();
-    let stats = render_planned(&mut renderer, first.into_iter(), None, |_| {})?;
+    let first = &samples[..samples.len().min(PLANNED_PICTURES)];
+    let images = demo::planned_strips(&nn, &model, first, args.seed, &pictures)?;
     eprintln!(
-        "rendered {} planned strips (predicted field under the exact one); planner part {:.1} s",
-        stats.images,
+        "rendered {images} planned strips (predicted field under the exact one); planner part {:.1} s",
         started.elapsed().as_secs_f64()
     );
     Ok(())
-}
-
-/// The paper's table (x100, NAVSIM v1.1 PDM score) as Markdown.
-fn table_text(rows: &[(String, [f64; 6])], scenes: usize, args: &Args, cfg: &Config, steps: u64) -> String {
-    let mut t = format!(
-        "PDM score on {scenes} generated scenes (seed {}), the planner trained on {} others (seed {}, {} preset, {steps} steps); NAVSIM v1.1, x100\n\n",
-        args.seed,
-        args.train_scenes,
-        args.seed.wrapping_add(1),
-        cfg.preset
-    );
-    let w = rows.iter().map(|r| r.0.len()).max().unwrap_or(0).max(7);
-    t += &format!("| {:w$} |    NC |   DAC |   TTC | Comf. |    EP |  PDMS |\n", "planner");
-    t += &format!("|{}|-------|-------|-------|-------|-------|-------|\n", "-".repeat(w + 2));
-    for (name, m) in rows {
-        t += &format!(
-            "| {name:w$} | {:>5.1} | {:>5.1} | {:>5.1} | {:>5.1} | {:>5.1} | {:>5.1} |\n",
-            m[0], m[1], m[2], m[3], m[4], m[5]
-        );
-    }
-    t
 }

@@ -2,15 +2,13 @@
 
 use std::collections::{BTreeMap, HashMap};
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::mpsc;
 use std::time::Instant;
 
 use super::CliResult;
 use crate::fail;
 use crate::scene::SceneWriter;
 use crate::scene::io::SHARD_KEY;
-use crate::scene::synth::{self, Generated, Kind};
+use crate::scene::synth::{self, Kind};
 use crate::util::output;
 
 /// Generate a synthetic scene set as an MCAP file.
@@ -41,9 +39,6 @@ pub struct Args {
     pub shard: super::ShardArgs,
 }
 
-/// Scenes a worker may run ahead of the writer.
-const QUEUE: usize = 64;
-
 pub fn run(args: &Args) -> CliResult {
     if args.scenes == 0 {
         return Err(fail!("--scenes must be at least 1"));
@@ -65,39 +60,14 @@ pub fn run(args: &Args) -> CliResult {
     let mut writer = SceneWriter::create(&args.out, &meta)?;
     let start = Instant::now();
     let bar = super::progress(n - first, "scenes");
-    let next = AtomicU64::new(first);
     let mut kinds: HashMap<Kind, u64> = HashMap::new();
     let (mut rejected, mut fallbacks) = (0u64, 0u64);
-    let seed = args.seed;
-    std::thread::scope(|scope| -> CliResult {
-        let (tx, rx) = mpsc::sync_channel::<(u64, Generated)>(QUEUE);
-        for _ in 0..threads {
-            let tx = tx.clone();
-            let next = &next;
-            scope.spawn(move || {
-                loop {
-                    let i = next.fetch_add(1, Ordering::Relaxed);
-                    if i >= n || tx.send((i, synth::generate_with_info(seed, i))).is_err() {
-                        break;
-                    }
-                }
-            });
-        }
-        drop(tx);
-        // Scenes arrive out of order; write them in index order.
-        let mut pending = BTreeMap::new();
-        let mut want = first;
-        for (i, g) in rx {
-            pending.insert(i, g);
-            while let Some(g) = pending.remove(&want) {
-                writer.write(&g.sample)?;
-                *kinds.entry(g.kind).or_default() += 1;
-                rejected += g.rejected;
-                fallbacks += g.fallback as u64;
-                want += 1;
-                bar.inc(1);
-            }
-        }
+    synth::generate_in_order(args.seed, first..n, threads, |g| -> CliResult {
+        writer.write(&g.sample)?;
+        *kinds.entry(g.kind).or_default() += 1;
+        rejected += g.rejected;
+        fallbacks += g.fallback as u64;
+        bar.inc(1);
         Ok(())
     })?;
     bar.finish_and_clear();

@@ -2,11 +2,6 @@
 
 pub mod ablate;
 pub mod bench;
-pub mod bench_clearance;
-pub mod bench_mlp;
-pub mod bench_plan;
-pub mod bench_render;
-pub mod bench_score;
 pub mod demo;
 pub mod r#gen;
 pub mod import;
@@ -16,7 +11,6 @@ pub mod merge;
 pub mod plan;
 pub mod posttrain;
 pub mod render;
-pub mod render_model;
 pub mod score;
 pub mod train;
 pub mod training;
@@ -102,5 +96,24 @@ impl ThreadsArgs {
     /// The number of workers to start.
     pub fn count(&self) -> usize {
         crate::eval::batch::worker_count(self.threads)
+    }
+}
+
+/// `--metric` of `score` and `bench score`: which score.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ScoreMetric {
+    /// NAVSIM v1.1's PDM score: NC · DAC · (5 TTC + 5 EP + 2 Comf) / 12.
+    Pdms,
+    /// NAVSIM v2's extended PDM score: NC · DAC · DDC · TLC · (5 EP + 5 TTC + 2 LK + 2 HC +
+    /// 2 EC) / 16, EC only where the set holds the sample's frame 0.5 s earlier (same log).
+    Epdms,
+}
+
+impl From<ScoreMetric> for crate::eval::Metric {
+    fn from(m: ScoreMetric) -> Self {
+        match m {
+            ScoreMetric::Pdms => crate::eval::Metric::Pdms,
+            ScoreMetric::Epdms => crate::eval::Metric::Epdms,
+        }
     }
 }

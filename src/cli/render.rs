@@ -1,15 +1,23 @@
 //! `feasibleflow render`: PNG images of the exact feasibility field of every scene of a set
-//! (and, with `--model`, a planner's predicted field beside it: `render_model`).
+//! (and, with `--model`, a planner's predicted field beside it: `render::planned`).
 
-use std::path::PathBuf;
+use std::ops::Range;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use super::{CliResult, GpuArgs, progress};
+use crate::fail;
 use crate::feasibility::gpu::ClearanceKernel;
+use crate::model::Model;
+use crate::model::plan::PlanOptions;
+use crate::nn::Nn;
 use crate::render::View;
-use crate::render::bulk::{RenderOptions, is_output_name, render_set};
+use crate::render::bulk::{RenderOptions, is_output_name, parse_steps, render_set};
+use crate::render::planned::{PlannedOptions, PlannedRenderer, extra_topics, render_planned};
 use crate::scene::SceneReader;
-use crate::util::output::OutputDir;
+use crate::scene::overlay::OverlayWriter;
+use crate::train::RunDir;
+use crate::util::output::{OutputDir, check_file};
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum HeadingMode {
@@ -85,32 +93,6 @@ pub struct Args {
     pub gpu: GpuArgs,
 }
 
-/// Parses `1-8`, `0,4,8` or `3`; a step given twice is an error.
-pub fn steps_from(s: &str) -> Result<Vec<u8>, String> {
-    let bad = || format!("--steps '{s}': expected a range like 1-8 or a list like 0,4,8 of steps in 0..8");
-    let mut out = Vec::new();
-    for part in s.split(',') {
-        let part = part.trim();
-        let (a, b) = match part.split_once('-') {
-            Some((a, b)) => (a.trim().parse::<u8>().map_err(|_| bad())?, b.trim().parse::<u8>().map_err(|_| bad())?),
-            None => {
-                let v = part.parse::<u8>().map_err(|_| bad())?;
-                (v, v)
-            }
-        };
-        if a > b || b > 8 {
-            return Err(bad());
-        }
-        for step in a..=b {
-            if out.contains(&step) {
-                return Err(format!("--steps '{s}': step {step} is listed twice"));
-            }
-            out.push(step);
-        }
-    }
-    Ok(out)
-}
-
 pub fn run(args: &Args) -> CliResult {
     if !(args.extent.is_finite() && args.extent > 0.0) {
         return Err(crate::fail!("--extent must be a positive number of metres, got {}", args.extent));
@@ -121,7 +103,7 @@ pub fn run(args: &Args) -> CliResult {
     if args.limit == Some(0) {
         return Err(crate::fail!("--limit must be at least 1"));
     }
-    let steps = steps_from(&args.steps).map_err(super::Fail)?;
+    let steps = parse_steps(&args.steps).map_err(super::Fail)?;
     let shard = args.shard.get()?;
     let mut reader = SceneReader::open(&args.scenes)?;
     let n = reader.len();
@@ -135,7 +117,7 @@ pub fn run(args: &Args) -> CliResult {
     let part = shard.range(end - args.skip);
     let range = args.skip + part.start..args.skip + part.end;
     if let Some(model) = &args.model {
-        return super::render_model::run(args, model, steps, range, reader);
+        return run_model(args, model, steps, range, reader);
     }
     if args.mcap.is_some() || args.seed != 0 || args.source_mean {
         return Err(crate::fail!("--mcap, --seed and --source-mean need --model"));
@@ -165,6 +147,79 @@ pub fn run(args: &Args) -> CliResult {
         stats.scenes,
         stats.images as f64 / secs,
         args.out.display()
+    );
+    Ok(())
+}
+
+/// `render --model`: the checks, then the run (the command's other options as `render`'s).
+fn run_model(a: &Args, model: &Path, steps: Vec<u8>, range: Range<usize>, mut reader: SceneReader) -> CliResult {
+    if steps.contains(&0) {
+        return Err(fail!("--steps: step 0 has no predicted field (the planner's field covers plan steps 1..8)"));
+    }
+    if a.mcap.is_some() && a.shard.shard.is_some() {
+        return Err(fail!("--mcap cannot be sharded: `merge` joins scene sets, not their field topics"));
+    }
+    let ckpt = RunDir::checkpoint_of(model);
+    if !ckpt.exists() {
+        return Err(fail!("{}: no planner checkpoint there (train one with `feasibleflow train`)", ckpt.display()));
+    }
+    // The file checked before the device is touched.
+    Model::read_config(&ckpt)?;
+    if let Some(m) = &a.mcap {
+        let abs = |p: &Path| std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
+        if abs(m).starts_with(abs(&a.out)) {
+            return Err(fail!(
+                "--mcap {}: inside --out {}, which is replaced as a whole; write it elsewhere",
+                m.display(),
+                a.out.display()
+            ));
+        }
+        check_file(m, &[&a.scenes, &ckpt])?;
+    }
+    let ctx = a.gpu.context()?;
+    let dir = OutputDir::create(&a.out, &[&a.scenes, &ckpt], a.force, is_output_name)?;
+    let nn = Nn::new(ctx);
+    let (model, _) = Model::load(&nn, &ckpt, None)?;
+    let has_field = model.cfg().variant.has_field();
+    if !has_field {
+        eprintln!(
+            "variant {} has no field: its candidates are drawn on the exact field only",
+            model.cfg().variant.name()
+        );
+    }
+    let opts = PlannedOptions {
+        steps,
+        view: View::new(a.resolution, a.extent),
+        lane_heading: a.heading == HeadingMode::Lane,
+        strip: a.strip,
+        out_dir: dir.path().to_path_buf(),
+        first_index: range.start,
+        plan: PlanOptions { steps: 1, source_mean: a.source_mean, seed: a.seed },
+    };
+    let mut overlay = match &a.mcap {
+        Some(m) => Some(OverlayWriter::create(m, &a.scenes, reader.metadata(), &extra_topics(has_field))?),
+        None => None,
+    };
+    let mut renderer = PlannedRenderer::new(&nn, &model, &opts)?;
+    reader.skip_samples(range.start)?;
+    let bar = progress(range.len() as u64, "scenes");
+    let t = Instant::now();
+    let stats = render_planned(&mut renderer, reader.take(range.len()), overlay.as_mut(), |n| bar.inc(n as u64))?;
+    bar.finish_and_clear();
+    if let Some(o) = overlay {
+        o.finish()?;
+    }
+    dir.commit()?;
+    let secs = t.elapsed().as_secs_f64();
+    eprintln!(
+        "rendered {} images of {} scenes with {} ({}) in {secs:.1} s ({:.2} images/s) -> {}{}",
+        stats.images,
+        stats.scenes,
+        ckpt.display(),
+        model.cfg().variant.name(),
+        stats.images as f64 / secs,
+        a.out.display(),
+        a.mcap.as_ref().map_or(String::new(), |m| format!(", {}", m.display()))
     );
     Ok(())
 }

@@ -5,20 +5,18 @@
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
-use super::CliResult;
-use crate::eval::DT;
+use super::{CliResult, ScoreMetric};
 use crate::eval::batch::{PlanSource, plan_of, score_samples};
 use crate::eval::csv::{CsvPlan, read_trajectories, write_epdms_scores, write_scores};
-use crate::eval::epdms::{ADJACENT_FRAME_GAP, EpdmsScore};
-use crate::eval::metrics::comfort::two_frame_extended_comfort;
+use crate::eval::epdms::{EpdmsScore, Frame, extended_comfort};
 use crate::eval::pdm_closed::Metric;
 use crate::eval::profile::SpeedFit;
 use crate::eval::scene::EvalOptions;
 use crate::eval::score::PlanScore;
+use crate::eval::table::{epdms_table, pdms_table};
 use crate::eval::tracker::SimState;
 use crate::fail;
 use crate::scene::io::SceneReader;
-use crate::scene::model::LogTime;
 use crate::util::{AtomicFile, output};
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -29,16 +27,6 @@ pub enum Planner {
     ConstantVelocity,
     /// The PDM-Closed reference planner.
     PdmClosed,
-}
-
-/// Which score.
-#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ScoreMetric {
-    /// NAVSIM v1.1's PDM score: NC · DAC · (5 TTC + 5 EP + 2 Comf) / 12.
-    Pdms,
-    /// NAVSIM v2's extended PDM score: NC · DAC · DDC · TLC · (5 EP + 5 TTC + 2 LK + 2 HC +
-    /// 2 EC) / 16, EC only where the set holds the sample's frame 0.5 s earlier (same log).
-    Epdms,
 }
 
 /// Score plans with the PDM score (NAVSIM v1.1) or NAVSIM v2's extended score: each plan is
@@ -82,35 +70,6 @@ pub enum SpeedFitArg {
     Jerk,
 }
 
-/// What extended comfort needs of a scored sample: where it comes from and its plan's states.
-struct Frame {
-    source: LogTime,
-    states: Vec<SimState>,
-}
-
-/// Two-frame extended comfort for every sample whose log holds a frame within
-/// `ADJACENT_FRAME_GAP` before it (`infer_start_adjacent_mapping`: consecutive samples of a log
-/// by time). Returns (index, EC).
-fn extended_comfort(frames: &[(usize, Frame)]) -> Vec<(usize, f64)> {
-    let mut by_log: BTreeMap<&str, Vec<&(usize, Frame)>> = BTreeMap::new();
-    for f in frames {
-        by_log.entry(f.1.source.log.as_str()).or_default().push(f);
-    }
-    let mut out = Vec::new();
-    for group in by_log.values_mut() {
-        group.sort_by(|a, b| a.1.source.time.total_cmp(&b.1.source.time));
-        for w in group.windows(2) {
-            let (prev, cur) = (&w[0].1, &w[1].1);
-            let gap = cur.source.time - prev.source.time;
-            let steps = (gap / DT).round() as usize;
-            if gap.abs() <= ADJACENT_FRAME_GAP && steps > 0 {
-                out.push((w[1].0, two_frame_extended_comfort(&cur.states, &prev.states, steps)));
-            }
-        }
-    }
-    out
-}
-
 /// Scenes decoded and scored per batch: bounds memory on large sets.
 const BATCH: usize = 256;
 
@@ -138,10 +97,7 @@ pub fn run(args: &Args) -> CliResult {
         Some(Planner::PdmClosed) => Some(PlanSource::PdmClosed),
         None => None,
     };
-    let metric = match args.metric {
-        ScoreMetric::Pdms => Metric::Pdms,
-        ScoreMetric::Epdms => Metric::Epdms,
-    };
+    let metric: Metric = args.metric.into();
     let speed_fit = match args.speed_fit {
         SpeedFitArg::Navsim => SpeedFit::Navsim,
         SpeedFitArg::Jerk => SpeedFit::Jerk,
@@ -214,8 +170,10 @@ pub fn run(args: &Args) -> CliResult {
     };
     match metric {
         _ if scores.is_empty() => eprintln!("shard {shard} of {count} scenes has none"),
-        Metric::Pdms => print_summary(&what, &scores),
-        Metric::Epdms => print_epdms_summary(&what, &extended),
+        Metric::Pdms => {
+            print!("PDM score of {what} on {} scenes (NAVSIM v1.1, x100)\n{}", scores.len(), pdms_table(&scores))
+        }
+        Metric::Epdms => print!("{}", epdms_table(&what, &extended)),
     }
     if let (Some(out), Some(mut f)) = (&args.out, file.take()) {
         let names = tokens.iter().enumerate().map(|(i, t)| (range.start + i, t.as_str()));
@@ -228,51 +186,4 @@ pub fn run(args: &Args) -> CliResult {
         eprintln!("wrote {} rows to {}", scores.len(), out.display());
     }
     Ok(())
-}
-
-fn print_epdms_summary(what: &str, scores: &[EpdmsScore]) {
-    let n = scores.len() as f64;
-    let mean = |f: fn(&EpdmsScore) -> f64| 100.0 * scores.iter().map(f).sum::<f64>() / n;
-    let ecs: Vec<f64> = scores.iter().filter_map(|s| s.ec).collect();
-    let ec = if ecs.is_empty() {
-        "    -".to_owned()
-    } else {
-        format!("{:>5.1}", 100.0 * ecs.iter().sum::<f64>() / ecs.len() as f64)
-    };
-    println!(
-        "Extended PDM score of {what} on {} scenes (NAVSIM v2, x100; EC over {} scenes with a previous frame)",
-        scores.len(),
-        ecs.len()
-    );
-    println!("|    NC |   DAC |   DDC |   TLC |    EP |   TTC |    LK |    HC |    EC | EPDMS |");
-    println!("|-------|-------|-------|-------|-------|-------|-------|-------|-------|-------|");
-    println!(
-        "| {:>5.1} | {:>5.1} | {:>5.1} | {:>5.1} | {:>5.1} | {:>5.1} | {:>5.1} | {:>5.1} | {ec} | {:>5.1} |",
-        mean(|s| s.nc),
-        mean(|s| s.dac),
-        mean(|s| s.ddc),
-        mean(|s| s.tlc),
-        mean(|s| s.ep),
-        mean(|s| s.ttc),
-        mean(|s| s.lk),
-        mean(|s| s.hc),
-        mean(|s| s.epdms)
-    );
-}
-
-fn print_summary(what: &str, scores: &[PlanScore]) {
-    let n = scores.len() as f64;
-    let mean = |f: fn(&PlanScore) -> f64| 100.0 * scores.iter().map(f).sum::<f64>() / n;
-    println!("PDM score of {what} on {} scenes (NAVSIM v1.1, x100)", scores.len());
-    println!("| {:>5} | {:>5} | {:>5} | {:>5} | {:>5} | {:>5} |", "NC", "DAC", "TTC", "Comf.", "EP", "PDMS");
-    println!("|-------|-------|-------|-------|-------|-------|");
-    println!(
-        "| {:>5.1} | {:>5.1} | {:>5.1} | {:>5.1} | {:>5.1} | {:>5.1} |",
-        mean(|s| s.nc),
-        mean(|s| s.dac),
-        mean(|s| s.ttc),
-        mean(|s| s.comfort),
-        mean(|s| s.ep),
-        mean(|s| s.pdms)
-    );
 }

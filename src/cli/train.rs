@@ -1,9 +1,9 @@
 //! `feasibleflow train`: supervised training of the planner on a scene set.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use super::training::{events, open_run, training_bar};
-use super::{CliResult, Fail, GpuArgs};
+use super::{CliResult, GpuArgs};
 use crate::fail;
 use crate::model::config::{Config, PRESETS, Variant};
 use crate::train::{self, RunDir};
@@ -56,28 +56,6 @@ pub struct Args {
     pub stop_after: Option<u64>,
 }
 
-/// The configuration of the arguments (preset, file, sets, then --variant and --seed).
-pub fn resolve(
-    preset: Option<&str>,
-    config: Option<&Path>,
-    sets: &[String],
-    variant: Option<Variant>,
-    seed: Option<u64>,
-) -> Result<Config, Fail> {
-    let text = match config {
-        Some(p) => Some(std::fs::read_to_string(p).map_err(|e| fail!("{}: {e}", p.display()))?),
-        None => None,
-    };
-    let mut sets = sets.to_vec();
-    if let Some(v) = variant {
-        sets.push(format!("variant=\"{}\"", v.name()));
-    }
-    if let Some(s) = seed {
-        sets.push(format!("seed={s}"));
-    }
-    Ok(Config::resolve(preset, text.as_deref(), &sets)?)
-}
-
 pub fn run(a: &Args) -> CliResult {
     if let Some(p) = &a.preset {
         if !PRESETS.contains(&p.as_str()) {
@@ -91,7 +69,7 @@ pub fn run(a: &Args) -> CliResult {
         let asked = match asked {
             true => {
                 let own = run.own_config()?;
-                Some(resolve(
+                Some(Config::from_options(
                     a.preset.as_deref().or(Some(&own.preset)),
                     a.config.as_deref(),
                     &a.sets,
@@ -103,7 +81,7 @@ pub fn run(a: &Args) -> CliResult {
         };
         run.resume_config(asked.as_ref(), "the options given would change it")?
     } else {
-        let cfg = resolve(a.preset.as_deref(), a.config.as_deref(), &a.sets, a.variant, a.seed)?;
+        let cfg = Config::from_options(a.preset.as_deref(), a.config.as_deref(), &a.sets, a.variant, a.seed)?;
         run.check_new()?;
         cfg
     };

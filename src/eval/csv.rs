@@ -52,6 +52,35 @@ pub fn parse_trajectories(file: &str, text: &str, scenes: usize) -> Result<BTree
 }
 
 /// Writes the per-scene score rows: (scene index, token, score).
+/// Plans as the table `score --trajectories` reads: scene i's poses at steps 1..8, in order.
+pub fn write_plans(w: &mut impl Write, plans: impl Iterator<Item = [Pose; PLAN_STEPS]>) -> std::io::Result<()> {
+    writeln!(w, "{TRAJECTORY_HEADER}")?;
+    for (i, plan) in plans.enumerate() {
+        for (k, p) in plan.iter().enumerate() {
+            writeln!(w, "{i},{},{:.4},{:.4},{:.5}", k + 1, p.x, p.y, p.heading)?;
+        }
+    }
+    Ok(())
+}
+
+/// Every scene's candidates (plans, imitation scores, the index selected) as
+/// `scene,mode,step,x,y,heading,score,selected`.
+pub fn write_candidates<'a>(
+    w: &mut impl Write,
+    slates: impl Iterator<Item = (&'a [[Pose; PLAN_STEPS]], &'a [f32], usize)>,
+) -> std::io::Result<()> {
+    writeln!(w, "scene,mode,step,x,y,heading,score,selected")?;
+    for (i, (plans, scores, chosen)) in slates.enumerate() {
+        for (m, plan) in plans.iter().enumerate() {
+            for (k, p) in plan.iter().enumerate() {
+                let (step, sel) = (k + 1, (m == chosen) as u8);
+                writeln!(w, "{i},{m},{step},{:.4},{:.4},{:.5},{:.5},{sel}", p.x, p.y, p.heading, scores[m])?;
+            }
+        }
+    }
+    Ok(())
+}
+
 pub fn write_scores<'a>(
     out: &mut impl Write,
     rows: impl IntoIterator<Item = (usize, &'a str, &'a PlanScore)>,

@@ -12,9 +12,11 @@
 //! (scores 0) counts as 1 for the plan, and the product and the weighted sum are rebuilt from
 //! the filtered sub-scores. PDM-Closed ranks its proposals with this scorer too (no EC, no HC).
 
-use super::NUM_STATES;
+use std::collections::BTreeMap;
+
 use super::metrics::areas::{centre_areas, ego_areas};
 use super::metrics::comfort::comfort_violations_v2;
+use super::metrics::comfort::two_frame_extended_comfort;
 use super::metrics::driving_direction::driving_direction_compliance;
 use super::metrics::lane_keeping::lane_keeping;
 use super::metrics::traffic_light::traffic_light_compliance;
@@ -23,7 +25,8 @@ use super::observation::Observation;
 use super::scene::EvalScene;
 use super::score::{Choice, footprints, simulate_plan};
 use super::tracker::SimState;
-use crate::scene::model::{PLAN_STEPS, Pose};
+use super::{DT, NUM_STATES};
+use crate::scene::model::{LogTime, PLAN_STEPS, Pose};
 
 pub const EP_WEIGHT: f64 = 5.0;
 pub const TTC_WEIGHT: f64 = 5.0;
@@ -184,4 +187,33 @@ pub fn score_states_epdms(
 ) -> EpdmsScore {
     let m = evaluate_v2(scene, states);
     finish_v2(&m, m.weighted_progress().max(reference.closed.metrics.weighted_progress()), &reference.human)
+}
+
+/// What extended comfort needs of a scored sample: where it comes from and its plan's states.
+pub struct Frame {
+    pub source: LogTime,
+    pub states: Vec<SimState>,
+}
+
+/// Two-frame extended comfort for every sample whose log holds a frame within
+/// `ADJACENT_FRAME_GAP` before it (`infer_start_adjacent_mapping`: consecutive samples of a log
+/// by time). Returns (index, EC).
+pub fn extended_comfort(frames: &[(usize, Frame)]) -> Vec<(usize, f64)> {
+    let mut by_log: BTreeMap<&str, Vec<&(usize, Frame)>> = BTreeMap::new();
+    for f in frames {
+        by_log.entry(f.1.source.log.as_str()).or_default().push(f);
+    }
+    let mut out = Vec::new();
+    for group in by_log.values_mut() {
+        group.sort_by(|a, b| a.1.source.time.total_cmp(&b.1.source.time));
+        for w in group.windows(2) {
+            let (prev, cur) = (&w[0].1, &w[1].1);
+            let gap = cur.source.time - prev.source.time;
+            let steps = (gap / DT).round() as usize;
+            if gap.abs() <= ADJACENT_FRAME_GAP && steps > 0 {
+                out.push((w[1].0, two_frame_extended_comfort(&cur.states, &prev.states, steps)));
+            }
+        }
+    }
+    out
 }

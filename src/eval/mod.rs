@@ -17,6 +17,7 @@ mod acceptance_epdms;
 #[cfg(test)]
 mod acceptance_navsim;
 pub mod batch;
+pub mod bench;
 pub mod csv;
 pub mod epdms;
 pub mod fixtures;
@@ -31,6 +32,7 @@ pub mod profile;
 pub mod scene;
 pub mod score;
 pub mod slate;
+pub mod table;
 pub mod tracker;
 
 use crate::scene::model::FUTURE_FRAMES;

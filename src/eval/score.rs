@@ -56,6 +56,16 @@ pub struct PlanScore {
     pub progress: f64,
 }
 
+impl PlanScore {
+    /// Mean sub-scores of `scores` in percent, in the paper's column order: NC, DAC, TTC,
+    /// Comf., EP, PDMS.
+    pub fn means(scores: &[PlanScore]) -> [f64; 6] {
+        let n = scores.len().max(1) as f64;
+        let m = |f: fn(&PlanScore) -> f64| 100.0 * scores.iter().map(f).sum::<f64>() / n;
+        [m(|s| s.nc), m(|s| s.dac), m(|s| s.ttc), m(|s| s.comfort), m(|s| s.ep), m(|s| s.pdms)]
+    }
+}
+
 /// The ego footprint at every state.
 pub fn footprints(states: &[SimState; NUM_STATES]) -> [Obb; NUM_STATES] {
     std::array::from_fn(|k| ego_footprint(states[k].pose))

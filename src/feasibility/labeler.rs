@@ -58,6 +58,33 @@ impl<'a> Labeler<'a> {
         Ok(())
     }
 
+    /// The paper's nine query poses around every expert pose (plan steps 1..8) of every scene
+    /// of `samples`, labelled: (query with its index in `samples`, clearance), scene by scene,
+    /// step by step.
+    pub fn expert_neighbourhoods(&mut self, samples: &[Sample]) -> Result<Vec<(Query, f32)>, GpuError> {
+        let mut rows: Vec<Query> = Vec::new();
+        let mut out = Vec::new();
+        for (k, s) in samples.iter().enumerate() {
+            let base = rows.len();
+            let qs: Vec<(usize, Query)> = s
+                .expert_plan()
+                .iter()
+                .enumerate()
+                .flat_map(|(i, p)| super::queries::around(*p).map(move |q| (i + 1, q)))
+                .enumerate()
+                .map(|(j, (step, q))| {
+                    let (x, y, heading) = (q.x as f32, q.y as f32, q.heading as f32);
+                    (base + j, Query { scene: k as u32, step: step as u8, x, y, heading })
+                })
+                .collect();
+            out.resize(base + qs.len(), 0.0);
+            rows.extend(qs.iter().map(|q| q.1));
+            self.push(s, qs, &mut out)?;
+        }
+        self.flush(&mut out)?;
+        Ok(rows.into_iter().zip(out).collect())
+    }
+
     /// Labels everything pending into `out`.
     pub fn flush(&mut self, out: &mut [f32]) -> Result<(), GpuError> {
         let queries: Vec<Query> = self.pending.iter().map(|p| p.1).collect();

@@ -5,6 +5,7 @@
 //! class c = #{μ ∈ {0, 0.5, 1, 2} m : d > μ}. `cpu` is the parry2d reference, `gpu` the
 //! batched WGSL kernel; both read the same `SceneGeometry`.
 
+pub mod bench;
 pub mod constructor;
 pub mod cpu;
 pub mod gpu;

@@ -197,7 +197,7 @@ impl RankInputs {
     }
 }
 
-/// Field tails P(c >= k), k = 1..4, per pose (plan::tails of the decoder's class probabilities).
+/// Field tails P(c >= k), k = 1..4, per pose (tails::tails of the decoder's class probabilities).
 pub const FIELD_TAILS: usize = NUM_CLASSES - 1;
 /// The field read at a candidate's 8 poses.
 pub const FIELD_FEATURES: usize = PLAN_STEPS * FIELD_TAILS;
@@ -208,7 +208,7 @@ pub fn field_features(probabilities: &[[f32; NUM_CLASSES]]) -> [f32; FIELD_FEATU
     assert_eq!(probabilities.len(), PLAN_STEPS, "one pose per plan step");
     let mut out = [0.0; FIELD_FEATURES];
     for (dst, p) in out.chunks_mut(FIELD_TAILS).zip(probabilities) {
-        dst.copy_from_slice(&super::plan::tails(p));
+        dst.copy_from_slice(&super::tails::tails(p));
     }
     out
 }

@@ -84,6 +84,9 @@ pub enum ConfigError {
     NoSuchSetting(String),
     #[error("--set {0}: empty key")]
     EmptyKey(String),
+    /// A configuration file that cannot be read (its path and why).
+    #[error("{0}")]
+    File(String),
     /// A setting outside the range its consumers rely on: which, and the range.
     #[error("config: {0}")]
     OutOfRange(String),
@@ -397,6 +400,27 @@ impl Config {
         let cfg: Config = value.try_into().map_err(|e: toml::de::Error| ConfigError::Toml(one_line(&e.to_string())))?;
         cfg.validate()?;
         Ok(cfg)
+    }
+
+    /// A command's configuration: `preset`, then the TOML file `config`, then `sets`, then
+    /// `--variant` and `--seed` when given.
+    pub fn from_options(
+        preset: Option<&str>,
+        config: Option<&std::path::Path>,
+        sets: &[String],
+        variant: Option<Variant>,
+        seed: Option<u64>,
+    ) -> Result<Self, ConfigError> {
+        let text = match config {
+            Some(p) => {
+                Some(std::fs::read_to_string(p).map_err(|e| ConfigError::File(format!("{}: {e}", p.display())))?)
+            }
+            None => None,
+        };
+        let mut sets = sets.to_vec();
+        sets.extend(variant.map(|v| format!("variant=\"{}\"", v.name())));
+        sets.extend(seed.map(|s| format!("seed={s}")));
+        Self::resolve(preset, text.as_deref(), &sets)
     }
 
     /// The resolved configuration as TOML (written beside every run).

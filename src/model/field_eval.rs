@@ -9,8 +9,9 @@
 use super::error::ModelError;
 use super::net::QUERY_FEATURES;
 use super::obs::Observation;
-use super::plan::{FieldDecoder, PlanOptions, Planning, pose_features, tails};
+use super::plan::{FieldDecoder, PlanOptions, Planning, pose_features};
 use super::runtime::Model;
+use super::tails::tails;
 use crate::feasibility::NUM_CLASSES;
 use crate::feasibility::constructor::{SUPPORTS_PER_MODE, construct, label_all};
 use crate::feasibility::labeler::Labeler;
@@ -33,6 +34,22 @@ pub struct FieldMetrics {
     pub auc_reconstructed: f64,
     pub accuracy_predicted: f64,
     pub auc_predicted: f64,
+}
+
+impl std::fmt::Display for FieldMetrics {
+    /// The table `eval --field` prints.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        writeln!(
+            f,
+            "Field on {} queries ({:.1} % with c >= 1): decoder accuracy / ROC-AUC of P(c >= 1) vs b(q, 0)",
+            self.queries,
+            100.0 * self.feasible_share
+        )?;
+        writeln!(f, "| field | accuracy | AUC |\n|---|---|---|")?;
+        let (ar, ur) = (self.accuracy_reconstructed, self.auc_reconstructed);
+        writeln!(f, "| reconstructed (encoder of the labelled queries) | {ar:.3} | {ur:.3} |")?;
+        writeln!(f, "| predicted (one step from noise) | {:.3} | {:.3} |", self.accuracy_predicted, self.auc_predicted)
+    }
 }
 
 /// ROC-AUC of scores against binary labels (Mann-Whitney, ties counted half); NaN without both

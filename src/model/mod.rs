@@ -15,6 +15,8 @@ pub mod obs;
 pub mod plan;
 pub mod proxy;
 pub mod runtime;
+pub mod select;
+pub mod tails;
 
 pub use config::{Config, Variant};
 pub use error::ModelError;

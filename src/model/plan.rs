@@ -4,10 +4,11 @@
 //! scenes are batched. Also the field decoder over poses (predicted feasibility).
 
 use super::action::ACTION_DIM;
-use super::arr::{ArrChoice, FIELD_FEATURES, Outcome, arr_select, field_features};
+use super::arr::{ArrChoice, FIELD_FEATURES, Outcome, arr_select, field_features, imitation_choice};
 use super::net::{ContextVars, POSE_FEATURES, PlanVars};
 use super::obs::Observation;
 use super::runtime::Model;
+use super::tails::softmax5;
 use crate::nn::tape::gpu::{GpuTape, Mode};
 use crate::nn::{Nn, NnError, Var};
 use crate::scene::model::{PLAN_STEPS, Pose};
@@ -46,7 +47,7 @@ pub struct Candidates {
 impl Candidates {
     /// The imitation ranker's pick: the highest score (the first on ties).
     pub fn imitation_choice(&self) -> usize {
-        (0..self.scores.len()).fold(0, |b, i| if self.scores[i] > self.scores[b] { i } else { b })
+        imitation_choice(&self.scores)
     }
 }
 
@@ -326,22 +327,4 @@ impl FieldDecoder {
         let z = self.tape.read(nn, self.z)?;
         Ok(z.chunks(5).map(softmax5).collect())
     }
-}
-
-pub fn softmax5(z: &[f32]) -> [f32; 5] {
-    let m = z.iter().fold(f32::NEG_INFINITY, |a, &b| a.max(b));
-    let e: Vec<f32> = z.iter().map(|v| (v - m).exp()).collect();
-    let s: f32 = e.iter().sum();
-    std::array::from_fn(|i| e[i] / s)
-}
-
-/// P(c >= k) for k = 1..=4 from class probabilities (monotone by construction).
-pub fn tails(p: &[f32; 5]) -> [f32; 4] {
-    let mut t = [0.0; 4];
-    let mut acc = 0.0;
-    for k in (1..5).rev() {
-        acc += p[k];
-        t[k - 1] = acc;
-    }
-    t
 }

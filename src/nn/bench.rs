@@ -373,3 +373,65 @@ pub fn table(engines: &[Engine], rows: &[Row]) -> String {
     }
     s
 }
+
+/// The JSON fields that name an engine in `bench mlp`'s lines.
+pub fn engine_tag(e: &Engine, adapter: &str) -> String {
+    let t = e.threads.map_or("null".to_owned(), |t| t.to_string());
+    format!("\"adapter\":\"{adapter}\",\"kernels\":\"{}\",\"threads\":{t}", e.kernels.name())
+}
+
+/// `bench mlp`'s JSON lines for `rows` of `compare`: each engine's FMA peak, every network's
+/// figures, and (with several `threads` counts) each engine's speed-up over the fewest threads.
+pub fn json_lines(engines: &[Engine], rows: &[Row], adapter: &str, threads: &[Option<usize>]) -> Vec<String> {
+    let mut lines = Vec::new();
+    let mut shown = vec![false; engines.len()];
+    for r in rows {
+        let e = &engines[r.engine];
+        if !shown[r.engine] {
+            shown[r.engine] = true;
+            lines.push(format!("{{\"bench\":\"fma_peak\",{},\"gflops\":{:.2}}}", engine_tag(e, adapter), r.peak));
+        }
+        let [f, t, s] = r.median_ms;
+        let [gf, gt, gs] = r.gflops;
+        lines.push(format!(
+            "{{\"bench\":\"mlp\",{},\"width\":{},\"batch\":{},\"depth\":{},\
+             \"forward_ms\":{f:.3},\"forward_gflops\":{gf:.2},\"forward_peak_frac\":{:.3},\
+             \"tangent_ms\":{t:.3},\"tangent_gflops\":{gt:.2},\"tangent_peak_frac\":{:.3},\
+             \"step_ms\":{s:.3},\"step_gflops\":{gs:.2},\"step_peak_frac\":{:.3},\
+             \"forward_min_ms\":{:.3},\"tangent_min_ms\":{:.3},\"step_min_ms\":{:.3}}}",
+            engine_tag(e, adapter),
+            r.width,
+            r.batch,
+            r.depth,
+            gf / r.peak,
+            gt / r.peak,
+            gs / r.peak,
+            r.min_ms[0],
+            r.min_ms[1],
+            r.min_ms[2],
+        ));
+    }
+    // Both cores against one: each engine's step against the same variant's with the fewest threads.
+    if let Some(&Some(fewest)) = threads.iter().min() {
+        for r in rows {
+            let e = &engines[r.engine];
+            let base = rows.iter().find(|b| {
+                let be = &engines[b.engine];
+                be.kernels == e.kernels && be.threads == Some(fewest) && (b.width, b.batch) == (r.width, r.batch)
+            });
+            if let (Some(b), Some(t)) = (base, e.threads.filter(|&t| t != fewest)) {
+                lines.push(format!(
+                    "{{\"bench\":\"mlp_threads\",\"kernels\":\"{}\",\"width\":{},\"batch\":{},\"threads\":{t},\
+                     \"versus_threads\":{fewest},\"step_speedup\":{:.3},\"tangent_speedup\":{:.3},\"forward_speedup\":{:.3}}}",
+                    e.kernels.name(),
+                    r.width,
+                    r.batch,
+                    b.median_ms[2] / r.median_ms[2],
+                    b.median_ms[1] / r.median_ms[1],
+                    b.median_ms[0] / r.median_ms[0],
+                ));
+            }
+        }
+    }
+    lines
+}

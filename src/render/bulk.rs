@@ -39,6 +39,33 @@ struct Batch {
     clearance: Vec<f32>,
 }
 
+/// Label steps to draw (`render --steps`): `1-8`, `0,4,8` or `3`; a step given twice is an
+/// error.
+pub fn parse_steps(s: &str) -> Result<Vec<u8>, String> {
+    let bad = || format!("--steps '{s}': expected a range like 1-8 or a list like 0,4,8 of steps in 0..8");
+    let mut out = Vec::new();
+    for part in s.split(',') {
+        let part = part.trim();
+        let (a, b) = match part.split_once('-') {
+            Some((a, b)) => (a.trim().parse::<u8>().map_err(|_| bad())?, b.trim().parse::<u8>().map_err(|_| bad())?),
+            None => {
+                let v = part.parse::<u8>().map_err(|_| bad())?;
+                (v, v)
+            }
+        };
+        if a > b || b > 8 {
+            return Err(bad());
+        }
+        for step in a..=b {
+            if out.contains(&step) {
+                return Err(format!("--steps '{s}': step {step} is listed twice"));
+            }
+            out.push(step);
+        }
+    }
+    Ok(out)
+}
+
 /// `<index:06>_<token>_<what>.png` in `dir`, the token reduced to `[A-Za-z0-9_-]`.
 pub fn file_name(dir: &Path, index: usize, token: &str, what: &str) -> PathBuf {
     let safe: String =

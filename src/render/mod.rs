@@ -4,6 +4,7 @@
 pub mod bulk;
 pub mod canvas;
 pub mod field;
+pub mod planned;
 pub mod plot;
 
 pub use canvas::Canvas;

@@ -5,14 +5,14 @@
 
 use std::time::Instant;
 
+use super::data::salt;
 use super::error::TrainError;
 use super::metrics::Log;
 use super::run_dir::RunDir;
 use super::{Event, Summary, Validation, validate};
 use crate::model::Model;
-use crate::model::obs::Observation;
-use crate::model::plan::{OutcomePredictor, Planning};
 use crate::model::runtime::Progress;
+use crate::model::select::{SelectOptions, Selection};
 use crate::nn::Nn;
 use crate::scene::Sample;
 use crate::util::Rng;
@@ -48,8 +48,9 @@ pub struct Schedule<'a> {
     pub batch: usize,
     pub epochs: u64,
     pub log_every: u64,
-    /// Seed of the epoch's shuffle (`Rng::stream(order_seed, epoch)`) and of validation.
+    /// Seed of the epoch's shuffle (`Rng::stream(order_seed, epoch)`).
     pub order_seed: u64,
+    /// The run's seed (validation's sources come from it).
     pub seed: u64,
     /// Where the run started from (step 0, or the checkpoint resumed).
     pub progress: Progress,
@@ -73,10 +74,8 @@ pub fn run(
     if first % steps_per_epoch != 0 || first > total {
         return Err(TrainError::NotAtEpochBoundary(first));
     }
-    let cfg = &step.model().cfg().obs;
-    let val_obs: Vec<Observation> = s.val.iter().map(|x| Observation::new(x, cfg)).collect();
-    let planning = Planning::new(nn, step.model(), s.batch)?;
-    let arr = OutcomePredictor::new(nn, step.model(), s.batch)?;
+    let variant = step.model().cfg().variant;
+    let selection = Selection::new(nn, step.model(), SelectOptions::of(variant, s.seed ^ salt::VALIDATION, s.batch))?;
     let (title, log_y) = step.plot();
     let mut log = Log::open(run, s.resume, step.columns())?.plot_as(title, log_y);
     events(Event::Start {
@@ -108,7 +107,7 @@ pub fn run(
             }
         }
         events(Event::Phase("validating"));
-        last = validate(nn, step.model(), &planning, arr.as_ref(), s.val, &val_obs, s.seed)?;
+        last = validate(nn, step.model(), &selection, s.val)?;
         log.validation(step.position(), epoch + 1, &last);
         events(Event::Epoch { epoch: epoch + 1, validation: &last });
         step.model().save(nn, Progress { step: step.position(), epoch: epoch + 1 }, &run.checkpoint())?;

@@ -8,6 +8,7 @@ use crate::gpu::GpuError;
 use crate::model::config::ConfigError;
 use crate::model::error::ModelError;
 use crate::nn::NnError;
+use crate::render::planned::PlannedError;
 use crate::scene::io::SceneIoError;
 
 #[derive(Debug, thiserror::Error)]
@@ -24,6 +25,8 @@ pub enum TrainError {
     Config(#[from] ConfigError),
     #[error(transparent)]
     SceneIo(#[from] SceneIoError),
+    #[error(transparent)]
+    Render(#[from] PlannedError),
     /// A configuration file of a run (or given to one) that does not resolve.
     #[error("{}: {source}", path.display())]
     RunConfig { path: PathBuf, source: ConfigError },

@@ -6,7 +6,9 @@
 //! (`post`). A run resumes exactly from its last checkpoint (everything random is a stream of
 //! (seed, epoch or step)).
 
+pub mod ablate;
 pub mod data;
+pub mod demo;
 pub mod epochs;
 pub mod error;
 pub mod metrics;
@@ -27,11 +29,11 @@ use data::salt;
 use epochs::Schedule;
 use supervised::{Supervised, fresh_model};
 
+use crate::eval::PlanScore;
 use crate::eval::slate::score_slates;
 use crate::model::config::{Config, Variant};
-use crate::model::obs::Observation;
-use crate::model::plan::{OutcomePredictor, PlanOptions, Planning};
 use crate::model::runtime::{Model, Progress};
+use crate::model::select::Selection;
 use crate::nn::Nn;
 use crate::scene::Sample;
 
@@ -59,6 +61,13 @@ pub struct Validation {
     pub pdms: f64,
 }
 
+impl Validation {
+    pub fn of(scores: &[PlanScore]) -> Self {
+        let [nc, dac, ttc, comfort, ep, pdms] = PlanScore::means(scores);
+        Self { scenes: scores.len(), nc, dac, ttc, comfort, ep, pdms }
+    }
+}
+
 pub struct Summary {
     pub steps: u64,
     pub seconds: f64,
@@ -71,48 +80,16 @@ pub fn split(samples: &[Sample], val_scenes: usize) -> (&[Sample], &[Sample]) {
     samples.split_at(samples.len() - n)
 }
 
-/// Plans the validation scenes `samples` (observations `obs`; one step; the variant's
-/// selection: ARR with `arr`, else imitation) and scores the picks.
-pub fn validate(
-    nn: &Nn,
-    model: &Model,
-    planning: &Planning,
-    arr: Option<&OutcomePredictor>,
-    samples: &[Sample],
-    obs: &[Observation],
-    seed: u64,
-) -> Result<Validation, TrainError> {
+/// Plans the validation scenes `samples` with `selection` (one step, the variant's selector)
+/// and scores the picks.
+pub fn validate(nn: &Nn, model: &Model, selection: &Selection, samples: &[Sample]) -> Result<Validation, TrainError> {
     if samples.is_empty() {
         return Ok(Validation::default());
     }
-    let mut plans = Vec::with_capacity(samples.len());
-    let opts = PlanOptions { steps: 1, source_mean: false, seed: seed ^ salt::VALIDATION };
-    for (c, chunk) in obs.chunks(planning.rows()).enumerate() {
-        let scenes: Vec<(&Observation, u64)> =
-            chunk.iter().enumerate().map(|(j, o)| (o, (c * planning.rows() + j) as u64)).collect();
-        let cands = planning.run(nn, model, &scenes, opts)?;
-        match arr {
-            Some(p) => {
-                let choices = p.select(nn, model, &cands)?;
-                plans.extend(cands.iter().zip(choices).map(|(c, a)| c.plans[a.choice]));
-            }
-            None => plans.extend(cands.iter().map(|c| c.plans[c.imitation_choice()])),
-        }
-    }
     let refs: Vec<&Sample> = samples.iter().collect();
-    let scores: Vec<crate::eval::PlanScore> =
-        score_slates(&refs, 0, |i| vec![plans[i]])?.into_iter().map(|s| s[0]).collect();
-    let n = scores.len() as f64;
-    let mean = |f: &dyn Fn(&crate::eval::PlanScore) -> f64| 100.0 * scores.iter().map(f).sum::<f64>() / n;
-    Ok(Validation {
-        scenes: scores.len(),
-        nc: mean(&|s| s.nc),
-        dac: mean(&|s| s.dac),
-        ttc: mean(&|s| s.ttc),
-        comfort: mean(&|s| s.comfort),
-        ep: mean(&|s| s.ep),
-        pdms: mean(&|s| s.pdms),
-    })
+    let p = selection.run(nn, model, &refs, &mut |_| {})?;
+    let scores: Vec<PlanScore> = score_slates(&refs, 0, |i| vec![p.plan(i)])?.into_iter().map(|s| s[0]).collect();
+    Ok(Validation::of(&scores))
 }
 
 /// Trains on `samples` into `out` (created by the caller), or resumes the run there; with

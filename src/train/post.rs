@@ -29,12 +29,12 @@ use super::{Event, Summary, split};
 use crate::eval::slate::score_slates;
 use crate::model::action::ACTION_DIM;
 use crate::model::config::{Config, Variant};
-use crate::model::error::ModelError;
 use crate::model::net::{PostVars, groups};
 use crate::model::obs::Observation;
-use crate::model::plan::{OutcomePredictor, PlanOptions, Planning, mode_onehots, write_context};
+use crate::model::plan::{PlanOptions, mode_onehots, write_context};
 use crate::model::proxy::{XY_COORDS, explore, xy_of};
 use crate::model::runtime::{Model, Progress};
+use crate::model::select::{SelectOptions, Selection, Selector};
 use crate::nn::ops::policy::{GaussianBounds, PPO_EPS, reference};
 use crate::nn::tape::gpu::{GpuTape, Mode};
 use crate::nn::{AdamWConfig, GroupSetting, Nn, NnError, OptimConfig, Trainer};
@@ -122,8 +122,8 @@ struct Batch {
 struct Behaviour {
     model: Model,
     tape: GpuTape,
-    planning: Planning,
-    arr: OutcomePredictor,
+    /// ARR on the behaviour model's slates.
+    selection: Selection,
 }
 
 /// Post-training of the online model on the training split `samples` against the fixed
@@ -162,12 +162,9 @@ impl<'a> Post<'a> {
         let history = cfg.post.log_every.max(1) * 2;
         let mut trainer = Trainer::new(nn, &tape, &online.store, optim(cfg), history)?;
         trainer.step = step;
-        let what = || "the post-training source".to_owned();
         let behaviour = Behaviour {
             tape: GpuTape::compile(nn, &tape, &behaviour.store, Mode::Forward, &|_| false, 1)?,
-            planning: Planning::new(nn, &behaviour, r)?,
-            arr: OutcomePredictor::new(nn, &behaviour, r)?
-                .ok_or_else(|| ModelError::NoOutcomeRanker { what: what(), variant: behaviour.cfg().variant.name() })?,
+            selection: Selection::new(nn, &behaviour, SelectOptions::of(Variant::M2, cfg.seed, r))?,
             model: behaviour,
         };
         Ok(Self { cfg, online, trainer, vars, behaviour, items, samples, last: None, acc: [0.0; 4], count: 0 })
@@ -203,9 +200,10 @@ impl<'a> Post<'a> {
         // 1. The references: the frozen ARR on the behaviour model's clean slate.
         let scenes: Vec<(&Observation, u64)> = batch.iter().map(|&i| (&self.items[i].obs, i as u64)).collect();
         let opts = PlanOptions { steps: 1, source_mean: false, seed: cfg.seed ^ salt::REFERENCE ^ (epoch << 24) };
-        let slate = b.planning.run(nn, &b.model, &scenes, opts)?;
-        let picks = b.arr.select(nn, &b.model, &slate)?;
-        let references: Vec<[Pose; PLAN_STEPS]> = slate.iter().zip(picks).map(|(c, a)| c.plans[a.choice]).collect();
+        let slate = b.selection.slate(nn, &b.model, &scenes, opts, &mut |_| {})?;
+        let refs: Vec<&Sample> = batch.iter().map(|&i| &self.samples[i]).collect();
+        let picks = b.selection.choose(nn, &b.model, Selector::Arr, &slate, &refs)?;
+        let references: Vec<[Pose; PLAN_STEPS]> = slate.iter().zip(&picks.chosen).map(|(c, &a)| c.plans[a]).collect();
         // 2. Sources (one field state per scene, `s` draws per mode) and the behaviour means.
         let mut field = Vec::with_capacity(batch.len() * s * fd);
         let mut action = Vec::with_capacity(batch.len() * s * k * ACTION_DIM);
@@ -249,7 +247,6 @@ impl<'a> Post<'a> {
                 p
             })
             .collect();
-        let refs: Vec<&Sample> = batch.iter().map(|&i| &self.samples[i]).collect();
         let scores = score_slates(&refs, 0, |j| plans[j].clone())?;
         let (mut adv, mut adv_sum, mut active, mut ref_pdms, mut explore_pdms) =
             (Vec::with_capacity(n), 0.0, 0.0, 0.0, 0.0);

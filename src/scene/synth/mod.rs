@@ -73,6 +73,44 @@ pub fn generate(seed: u64, index: u64) -> Sample {
     generate_with_info(seed, index).sample
 }
 
+/// Scenes `range` of the set seeded `seed`, generated on `threads` workers and handed to
+/// `each` in index order (a queue of at most 64 ahead); stops at `each`'s first error.
+pub fn generate_in_order<E: Send>(
+    seed: u64,
+    range: std::ops::Range<u64>,
+    threads: usize,
+    mut each: impl FnMut(Generated) -> Result<(), E>,
+) -> Result<(), E> {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    let next = AtomicU64::new(range.start);
+    std::thread::scope(|scope| {
+        let (tx, rx) = std::sync::mpsc::sync_channel::<(u64, Generated)>(64);
+        for _ in 0..threads.max(1) {
+            let (tx, next, end) = (tx.clone(), &next, range.end);
+            scope.spawn(move || {
+                loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    if i >= end || tx.send((i, generate_with_info(seed, i))).is_err() {
+                        break;
+                    }
+                }
+            });
+        }
+        drop(tx);
+        // Scenes arrive out of order; hand them on in index order.
+        let mut pending = std::collections::BTreeMap::new();
+        let mut want = range.start;
+        for (i, g) in rx {
+            pending.insert(i, g);
+            while let Some(g) = pending.remove(&want) {
+                each(g)?;
+                want += 1;
+            }
+        }
+        Ok(())
+    })
+}
+
 /// The first `n` samples of the set seeded `seed`.
 pub fn generate_set(seed: u64, n: usize) -> Vec<Sample> {
     (0..n as u64).map(|i| generate(seed, i)).collect()

@@ -1,40 +1,18 @@
-//! `bench clearance`: GPU and single-thread CPU reference on one batch of scenes and queries,
-//! measured in the same run, with their agreement.
+//! `bench clearance`'s measurement (also `cargo bench --bench clearance`): the GPU path and the
+//! single-thread CPU reference on the same queries around the expert, timed in the same run,
+//! with their agreement.
 
-use std::path::PathBuf;
 use std::time::Instant;
 
-use super::{CliResult, GpuArgs};
-use crate::feasibility::cpu::{self, CpuScene};
-use crate::feasibility::gpu::ClearanceKernel;
-use crate::feasibility::grid::PackedScenes;
-use crate::feasibility::{CLEARANCE_CAP, Query, SceneGeometry, class_of, threshold_margin};
-use crate::scene::{LABEL_STEPS, Sample, SceneReader};
+use super::cpu::{self, CpuScene};
+use super::gpu::ClearanceKernel;
+use super::grid::PackedScenes;
+use super::{CLEARANCE_CAP, Query, SceneGeometry, class_of, threshold_margin};
+use crate::scene::{LABEL_STEPS, Sample};
 use crate::util::Rng;
 
 /// Classes are compared only where the CPU clearance is farther than this from a threshold.
 pub const CLASS_MARGIN: f32 = 1e-3;
-
-#[derive(clap::Args, Debug)]
-pub struct Args {
-    /// Scene set to measure on.
-    #[arg(long, value_name = "SET.mcap")]
-    pub scenes: PathBuf,
-    /// Use at most this many scenes of the set.
-    #[arg(long, default_value_t = 200)]
-    pub num_scenes: usize,
-    /// Queries in all, spread evenly over scenes and steps.
-    #[arg(long, default_value_t = 1_000_000)]
-    pub queries: usize,
-    /// Also time the CPU reference on at most this many of the queries (it is slow).
-    #[arg(long, default_value_t = 1_000_000)]
-    pub cpu_queries: usize,
-    /// Seed of the random queries.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
-    #[command(flatten)]
-    pub gpu: GpuArgs,
-}
 
 /// Queries where a planner's would be: around the expert pose of each step, within a few metres
 /// laterally, several metres along, and a few tenths of a radian in heading.
@@ -103,22 +81,7 @@ fn gpu_clearances(
     Ok(out)
 }
 
-pub fn run(args: &Args) -> CliResult {
-    let samples: Vec<Sample> = SceneReader::open(&args.scenes)?.take(args.num_scenes).collect::<Result<_, _>>()?;
-    if samples.is_empty() {
-        return Err(crate::fail!("{}: the set has no scenes", args.scenes.display()));
-    }
-    let ctx = args.gpu.context()?;
-    let line = measure(&ctx, &samples, args.queries, args.cpu_queries, args.seed)?;
-    println!("{line}");
-    let (mismatches, max_diff) = (&line["class_mismatches"], &line["max_abs_diff_m"]);
-    if mismatches.as_u64() != Some(0) || max_diff.as_f64().is_none_or(|d| d > CLASS_MARGIN as f64) {
-        return Err(crate::fail!("GPU and CPU disagree: {mismatches} class mismatches, max |diff| {max_diff} m"));
-    }
-    Ok(())
-}
-
-/// The measurement of `bench clearance` (and `cargo bench --bench clearance`) on `samples`:
+/// The measurement on `samples`:
 /// `total` queries around the expert, the GPU path on all of them and the reference on the
 /// first `cpu_queries`; one JSON object. The largest difference goes to stderr.
 pub fn measure(

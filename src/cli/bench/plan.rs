@@ -2,16 +2,14 @@
 //! step time of every variant, on the embedded default (generated scenes, no files) or a set.
 
 use std::path::PathBuf;
-use std::time::Instant;
 
-use super::{CliResult, GpuArgs};
+use crate::cli::{CliResult, GpuArgs};
 use crate::fail;
-use crate::model::Model;
 use crate::model::config::Variant;
 use crate::model::obs::Observation;
-use crate::model::plan::{OutcomePredictor, PlanOptions, Planning};
+use crate::model::select::{SelectOptions, Selection, Selector};
 use crate::nn::Nn;
-use crate::train;
+use crate::train::{self, supervised::fresh_model};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -60,29 +58,11 @@ pub fn run(a: &Args) -> CliResult {
         };
         // Planning throughput with the same (untrained) networks: the cost does not depend on
         // the weights.
-        let (norm, gmm) = train::data::fit_source(&samples, &cfg)?;
-        let model = Model::new(&nn, &cfg, gmm, norm)?;
+        let model = fresh_model(&nn, &samples, &cfg)?;
         let rows = a.batch.min(samples.len());
-        let planning = Planning::new(&nn, &model, rows)?;
-        let arr = OutcomePredictor::new(&nn, &model, rows)?;
-        let obs: Vec<Observation> = samples.iter().map(|s| Observation::new(s, &cfg.obs)).collect();
-        let scenes: Vec<(&Observation, u64)> = obs.iter().take(rows).zip(0u64..).collect();
-        let mut times = Vec::new();
-        // One warm-up round (pipelines, buffers), then the timed ones.
-        for rep in 0..=a.reps {
-            let t = Instant::now();
-            let c = planning.run(&nn, &model, &scenes, PlanOptions::default())?;
-            let picked: usize = match &arr {
-                Some(p) => p.select(&nn, &model, &c)?.iter().map(|a| a.choice).sum(),
-                None => c.iter().map(|c| c.imitation_choice()).sum(),
-            };
-            std::hint::black_box(picked);
-            if rep > 0 {
-                times.push(t.elapsed().as_secs_f64());
-            }
-        }
-        times.sort_by(f64::total_cmp);
-        let plan = times[times.len() / 2];
+        let selection = Selection::new(&nn, &model, SelectOptions::of(cfg.variant, 0, rows))?;
+        let obs: Vec<Observation> = samples.iter().take(rows).map(|s| Observation::new(s, &cfg.obs)).collect();
+        let plan = selection.time(&nn, &model, &obs, a.reps)?;
         let train = match dispatches {
             Some(d) => format!(
                 "\"train_batch\":{},\"train_step_ms\":{:.2},\"train_dispatches\":{d}",
@@ -97,7 +77,7 @@ pub fn run(a: &Args) -> CliResult {
             a.preset,
             variant.name(),
             cfg.model.modes,
-            if arr.is_some() { "arr" } else { "imitation" },
+            if selection.opts.selector == Selector::Arr { "arr" } else { "imitation" },
             rows as f64 / plan
         );
     }

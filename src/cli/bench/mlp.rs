@@ -2,7 +2,7 @@
 //! rate so each figure is also a fraction of the peak. Several kernel variants and lavapipe
 //! thread counts can be compared in one run, interleaved round by round.
 
-use super::{CliResult, GpuArgs};
+use crate::cli::{CliResult, GpuArgs};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -66,59 +66,10 @@ pub fn run(a: &Args) -> CliResult {
     }
     let nets: Vec<(usize, usize)> = a.widths.iter().flat_map(|&w| a.batches.iter().map(move |&b| (w, b))).collect();
     let rows = bench::compare(&engines, &nets, a.depth, a.reps)?;
-    let tag = |e: &Engine| {
-        let t = e.threads.map_or("null".to_owned(), |t| t.to_string());
-        format!("\"adapter\":\"{adapter}\",\"kernels\":\"{}\",\"threads\":{t}", e.kernels.name())
-    };
-    let mut shown = vec![false; engines.len()];
-    for r in &rows {
-        let e = &engines[r.engine];
-        if !shown[r.engine] {
-            shown[r.engine] = true;
-            println!("{{\"bench\":\"fma_peak\",{},\"gflops\":{:.2}}}", tag(e), r.peak);
-        }
-        let [f, t, s] = r.median_ms;
-        let [gf, gt, gs] = r.gflops;
-        println!(
-            "{{\"bench\":\"mlp\",{},\"width\":{},\"batch\":{},\"depth\":{},\
-             \"forward_ms\":{f:.3},\"forward_gflops\":{gf:.2},\"forward_peak_frac\":{:.3},\
-             \"tangent_ms\":{t:.3},\"tangent_gflops\":{gt:.2},\"tangent_peak_frac\":{:.3},\
-             \"step_ms\":{s:.3},\"step_gflops\":{gs:.2},\"step_peak_frac\":{:.3},\
-             \"forward_min_ms\":{:.3},\"tangent_min_ms\":{:.3},\"step_min_ms\":{:.3}}}",
-            tag(e),
-            r.width,
-            r.batch,
-            r.depth,
-            gf / r.peak,
-            gt / r.peak,
-            gs / r.peak,
-            r.min_ms[0],
-            r.min_ms[1],
-            r.min_ms[2],
-        );
+    for line in bench::json_lines(&engines, &rows, &adapter, &threads) {
+        println!("{line}");
     }
-    // Both cores against one: each engine's step against the same variant's with the fewest threads.
-    if let Some(&Some(fewest)) = threads.iter().min() {
-        for r in &rows {
-            let e = &engines[r.engine];
-            let base = rows.iter().find(|b| {
-                let be = &engines[b.engine];
-                be.kernels == e.kernels && be.threads == Some(fewest) && (b.width, b.batch) == (r.width, r.batch)
-            });
-            if let (Some(b), Some(t)) = (base, e.threads.filter(|&t| t != fewest)) {
-                println!(
-                    "{{\"bench\":\"mlp_threads\",\"kernels\":\"{}\",\"width\":{},\"batch\":{},\"threads\":{t},\
-                     \"versus_threads\":{fewest},\"step_speedup\":{:.3},\"tangent_speedup\":{:.3},\"forward_speedup\":{:.3}}}",
-                    e.kernels.name(),
-                    r.width,
-                    r.batch,
-                    b.median_ms[2] / r.median_ms[2],
-                    b.median_ms[1] / r.median_ms[1],
-                    b.median_ms[0] / r.median_ms[0],
-                );
-            }
-        }
-    }
+    let tag = |e: &Engine| bench::engine_tag(e, &adapter);
     if a.profile {
         for e in &engines {
             for &(w, b) in &nets {

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use super::{CliResult, GpuArgs};
+use crate::cli::{CliResult, GpuArgs};
 use crate::feasibility::gpu::ClearanceKernel;
 use crate::render::View;
 use crate::render::bulk::{RenderOptions, is_output_name, render_set};
@@ -51,7 +51,7 @@ pub fn run(args: &Args) -> CliResult {
         first_index: 0,
     };
     let t = Instant::now();
-    let stats = render_set(&ctx, &kernel, reader.take(args.num_scenes), &opts, |_| {}).map_err(super::Fail)?;
+    let stats = render_set(&ctx, &kernel, reader.take(args.num_scenes), &opts, |_| {}).map_err(crate::cli::Fail)?;
     let secs = t.elapsed().as_secs_f64();
     if args.keep {
         dir.commit()?;

@@ -1,5 +1,5 @@
-//! `render --model RUN`: a trained planner's predicted feasibility field beside the exact one,
-//! with its K candidates and the selected plan drawn on both, per scene and step; with `--mcap`,
+//! A trained planner's predicted feasibility field beside the exact one (`render --model`),
+//! with its K candidates and the selected plan drawn on both, per scene and step; optionally
 //! both fields as `foxglove.Grid` messages and the candidates as a `foxglove.SceneUpdate`
 //! beside the scene's own topics.
 //!
@@ -7,29 +7,48 @@
 //! selection, as `plan` does) and decodes the one-step field endpoint over the pixel poses for
 //! a batch of scenes while a second thread draws, encodes and writes the previous batch.
 
-use std::ops::Range;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::mpsc;
-use std::time::Instant;
 
-use super::render::Args;
-use super::{CliResult, Fail, progress};
-use crate::fail;
+use super::bulk::{PIXELS_PER_BATCH, RENDER_CAP, RenderStats, file_name, write_index};
+use super::field::{self, Field, draw_planned, expected_class, lane_headings, pixel_poses};
+use super::{Canvas, View};
 use crate::feasibility::SceneGeometry;
 use crate::feasibility::gpu::ClearanceKernel;
 use crate::feasibility::grid::PackedScenes;
+use crate::gpu::GpuError;
 use crate::model::Model;
+use crate::model::error::ModelError;
 use crate::model::field_grid::FieldGrid;
 use crate::model::obs::Observation;
-use crate::model::plan::{Candidates, PlanOptions, Planning, tails};
-use crate::nn::Nn;
-use crate::render::bulk::{PIXELS_PER_BATCH, RENDER_CAP, RenderStats, file_name, is_output_name, write_index};
-use crate::render::field::{self, Field, draw_planned, expected_class, lane_headings, pixel_poses};
-use crate::render::{Canvas, View};
-use crate::scene::io::SAMPLE_SPACING_NS;
+use crate::model::plan::{Candidates, PlanOptions};
+use crate::model::select::{SelectOptions, Selection, Selector};
+use crate::model::tails::tails;
+use crate::nn::{Nn, NnError};
+use crate::scene::io::{SAMPLE_SPACING_NS, SceneIoError};
 use crate::scene::overlay::{ExtraTopic, OverlayWriter};
-use crate::scene::{Sample, SceneReader, foxglove};
-use crate::util::output::{OutputDir, check_file};
+use crate::scene::{Sample, foxglove};
+
+/// What can stop a planned render: the model, the device, the scene streams or a write.
+#[derive(Debug, thiserror::Error)]
+pub enum PlannedError {
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    #[error(transparent)]
+    Nn(#[from] NnError),
+    #[error(transparent)]
+    Gpu(#[from] GpuError),
+    #[error(transparent)]
+    SceneIo(#[from] SceneIoError),
+    #[error("{}: {source}", path.display())]
+    Io { path: PathBuf, source: std::io::Error },
+    /// A sample the input could not give, or the index that could not be written (their own
+    /// messages).
+    #[error("{0}")]
+    Input(String),
+    #[error("image writer panicked")]
+    WriterPanicked,
+}
 
 /// The exact field: per cell `class` (0..4) and `clearance` (m, saturated a little above 2 m).
 pub const EXACT_TOPIC: &str = "/feasibleflow/field/exact";
@@ -95,7 +114,7 @@ pub struct PlannedRenderer<'a> {
     nn: &'a Nn,
     model: &'a Model,
     kernel: ClearanceKernel,
-    planning: Planning,
+    selection: Selection,
     grid: Option<FieldGrid>,
     opts: &'a PlannedOptions,
     packed: PackedScenes,
@@ -108,7 +127,7 @@ impl<'a> PlannedRenderer<'a> {
         (PIXELS_PER_BATCH / per_scene.max(1)).clamp(1, MAX_SCENES_PER_BATCH)
     }
 
-    pub fn new(nn: &'a Nn, model: &'a Model, opts: &'a PlannedOptions) -> Result<Self, Fail> {
+    pub fn new(nn: &'a Nn, model: &'a Model, opts: &'a PlannedOptions) -> Result<Self, PlannedError> {
         assert!(!opts.steps.is_empty() && opts.steps.iter().all(|s| (1..=8).contains(s)), "plan steps 1..=8");
         let pixels = (opts.view.window.resolution as usize).pow(2);
         let grid = match model.cfg().variant.has_field() {
@@ -119,7 +138,16 @@ impl<'a> PlannedRenderer<'a> {
             nn,
             model,
             kernel: ClearanceKernel::new(&nn.ctx),
-            planning: Planning::new(nn, model, Self::scenes_per_batch(opts))?,
+            selection: Selection::new(
+                nn,
+                model,
+                SelectOptions {
+                    plan: opts.plan,
+                    selector: Selector::Imitation,
+                    batch: Self::scenes_per_batch(opts),
+                    threads: 0,
+                },
+            )?,
             grid,
             opts,
             packed: PackedScenes::default(),
@@ -128,14 +156,17 @@ impl<'a> PlannedRenderer<'a> {
 
     /// The planner's outputs for `samples` (at most `scenes_per_batch`), the first at set index
     /// `first_index`.
-    pub fn plan(&self, samples: &[Sample], first_index: usize) -> Result<Vec<Planned>, Fail> {
+    pub fn plan(&self, samples: &[Sample], first_index: usize) -> Result<Vec<Planned>, PlannedError> {
         let cfg = &self.model.cfg().obs;
         let obs: Vec<Observation> = samples.iter().map(|s| Observation::new(s, cfg)).collect();
         let scenes: Vec<(&Observation, u64)> = obs.iter().zip(first_index as u64..).collect();
-        let candidates = self.planning.run(self.nn, self.model, &scenes, self.opts.plan)?;
+        let (nn, model, sel) = (self.nn, self.model, &self.selection);
+        let candidates = sel.slate(nn, model, &scenes, self.opts.plan, &mut |_| {})?;
+        let refs: Vec<&Sample> = samples.iter().collect();
+        let picks = sel.choose(nn, model, sel.opts.selector, &candidates, &refs)?;
         let view = &self.opts.view;
         let mut out = Vec::with_capacity(samples.len());
-        for (s, c) in samples.iter().zip(candidates) {
+        for ((s, c), chosen) in samples.iter().zip(candidates).zip(picks.chosen) {
             let predicted = match &self.grid {
                 Some(g) => {
                     let headings = self.opts.lane_heading.then(|| lane_headings(s, view));
@@ -143,13 +174,13 @@ impl<'a> PlannedRenderer<'a> {
                 }
                 None => Vec::new(),
             };
-            out.push(Planned { chosen: c.imitation_choice(), candidates: c, predicted });
+            out.push(Planned { chosen, candidates: c, predicted });
         }
         Ok(out)
     }
 
     /// Exact clearances of every (scene, step) image of `samples`, image-major.
-    fn exact(&mut self, samples: &[Sample]) -> Result<Vec<f32>, Fail> {
+    fn exact(&mut self, samples: &[Sample]) -> Result<Vec<f32>, PlannedError> {
         let opts = self.opts;
         self.packed.clear();
         let (mut images, mut headings) = (Vec::new(), Vec::new());
@@ -229,7 +260,7 @@ fn write_mcap(
     clearance: &[f32],
     p: &Planned,
     opts: &PlannedOptions,
-) -> Result<(), Fail> {
+) -> Result<(), PlannedError> {
     let t = o.copy_sample(index)?;
     let c = &p.candidates;
     let update = foxglove::candidates_update(&sample.token, t, &c.plans, p.chosen, &c.scores);
@@ -266,13 +297,13 @@ pub fn render_planned<E: std::fmt::Display>(
     samples: impl Iterator<Item = Result<Sample, E>>,
     mut overlay: Option<&mut OverlayWriter>,
     mut on_batch: impl FnMut(usize),
-) -> Result<RenderStats, Fail> {
+) -> Result<RenderStats, PlannedError> {
     let opts = renderer.opts;
     let per_batch = PlannedRenderer::scenes_per_batch(opts);
     let mut tokens: Vec<String> = Vec::new();
-    let images = std::thread::scope(|scope| -> Result<usize, Fail> {
+    let images = std::thread::scope(|scope| -> Result<usize, PlannedError> {
         let (tx, rx) = mpsc::sync_channel::<Batch>(1);
-        let writer = scope.spawn(move || -> Result<usize, Fail> {
+        let writer = scope.spawn(move || -> Result<usize, PlannedError> {
             let mut n = 0;
             for b in rx {
                 for (k, (s, p)) in b.samples.iter().zip(&b.planned).enumerate() {
@@ -281,7 +312,7 @@ pub fn render_planned<E: std::fmt::Display>(
                     let clearance = &b.clearance[k * per_scene..(k + 1) * per_scene];
                     for (what, img) in draw_scene(s, clearance, p, opts) {
                         let path = file_name(&opts.out_dir, index, &s.token, &what);
-                        img.save_png(&path).map_err(|e| fail!("{}: {e}", path.display()))?;
+                        img.save_png(&path).map_err(|source| PlannedError::Io { path: path.clone(), source })?;
                         n += 1;
                     }
                     if let Some(o) = overlay.as_deref_mut() {
@@ -297,7 +328,7 @@ pub fn render_planned<E: std::fmt::Display>(
         while samples.peek().is_some() {
             pending.clear();
             for s in samples.by_ref().take(per_batch) {
-                let s = s.map_err(|e| fail!("{e}"))?;
+                let s = s.map_err(|e| PlannedError::Input(e.to_string()))?;
                 tokens.push(s.token.clone());
                 pending.push(s);
             }
@@ -312,81 +343,8 @@ pub fn render_planned<E: std::fmt::Display>(
             on_batch(n);
         }
         drop(tx);
-        writer.join().map_err(|_| fail!("image writer panicked"))?
+        writer.join().map_err(|_| PlannedError::WriterPanicked)?
     })?;
-    write_index(&opts.out_dir, opts.first_index, &tokens).map_err(Fail)?;
+    write_index(&opts.out_dir, opts.first_index, &tokens).map_err(PlannedError::Input)?;
     Ok(RenderStats { scenes: tokens.len(), images })
-}
-
-/// `render --model`: the checks, then the run (the command's other options as `render`'s).
-pub fn run(a: &Args, model: &Path, steps: Vec<u8>, range: Range<usize>, mut reader: SceneReader) -> CliResult {
-    if steps.contains(&0) {
-        return Err(fail!("--steps: step 0 has no predicted field (the planner's field covers plan steps 1..8)"));
-    }
-    if a.mcap.is_some() && a.shard.shard.is_some() {
-        return Err(fail!("--mcap cannot be sharded: `merge` joins scene sets, not their field topics"));
-    }
-    let ckpt = super::plan::checkpoint_of(model);
-    if !ckpt.exists() {
-        return Err(fail!("{}: no planner checkpoint there (train one with `feasibleflow train`)", ckpt.display()));
-    }
-    // The file checked before the device is touched.
-    Model::read_config(&ckpt)?;
-    if let Some(m) = &a.mcap {
-        let abs = |p: &Path| std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
-        if abs(m).starts_with(abs(&a.out)) {
-            return Err(fail!(
-                "--mcap {}: inside --out {}, which is replaced as a whole; write it elsewhere",
-                m.display(),
-                a.out.display()
-            ));
-        }
-        check_file(m, &[&a.scenes, &ckpt])?;
-    }
-    let ctx = a.gpu.context()?;
-    let dir = OutputDir::create(&a.out, &[&a.scenes, &ckpt], a.force, is_output_name)?;
-    let nn = Nn::new(ctx);
-    let (model, _) = Model::load(&nn, &ckpt, None)?;
-    let has_field = model.cfg().variant.has_field();
-    if !has_field {
-        eprintln!(
-            "variant {} has no field: its candidates are drawn on the exact field only",
-            model.cfg().variant.name()
-        );
-    }
-    let opts = PlannedOptions {
-        steps,
-        view: View::new(a.resolution, a.extent),
-        lane_heading: a.heading == super::render::HeadingMode::Lane,
-        strip: a.strip,
-        out_dir: dir.path().to_path_buf(),
-        first_index: range.start,
-        plan: PlanOptions { steps: 1, source_mean: a.source_mean, seed: a.seed },
-    };
-    let mut overlay = match &a.mcap {
-        Some(m) => Some(OverlayWriter::create(m, &a.scenes, reader.metadata(), &extra_topics(has_field))?),
-        None => None,
-    };
-    let mut renderer = PlannedRenderer::new(&nn, &model, &opts)?;
-    reader.skip_samples(range.start)?;
-    let bar = progress(range.len() as u64, "scenes");
-    let t = Instant::now();
-    let stats = render_planned(&mut renderer, reader.take(range.len()), overlay.as_mut(), |n| bar.inc(n as u64))?;
-    bar.finish_and_clear();
-    if let Some(o) = overlay {
-        o.finish()?;
-    }
-    dir.commit()?;
-    let secs = t.elapsed().as_secs_f64();
-    eprintln!(
-        "rendered {} images of {} scenes with {} ({}) in {secs:.1} s ({:.2} images/s) -> {}{}",
-        stats.images,
-        stats.scenes,
-        ckpt.display(),
-        model.cfg().variant.name(),
-        stats.images as f64 / secs,
-        a.out.display(),
-        a.mcap.as_ref().map_or(String::new(), |m| format!(", {}", m.display()))
-    );
-    Ok(())
 }
