@@ -31,7 +31,7 @@ pub struct Args {
 }
 
 pub fn run(a: &Args) -> CliResult {
-    let ckpt = super::plan::checkpoint_of(&a.model);
+    let ckpt = crate::train::RunDir::checkpoint_of(&a.model);
     if !ckpt.exists() {
         return Err(fail!("{}: no planner checkpoint there", ckpt.display()));
     }

@@ -6,6 +6,7 @@
 pub mod action;
 pub mod arr;
 pub mod config;
+pub mod error;
 pub mod field_eval;
 pub mod field_grid;
 pub mod gmm;
@@ -14,7 +15,10 @@ pub mod obs;
 pub mod plan;
 pub mod proxy;
 pub mod runtime;
+pub mod select;
+pub mod tails;
 
 pub use config::{Config, Variant};
+pub use error::ModelError;
 pub use net::Planner;
 pub use runtime::Model;

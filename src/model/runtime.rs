@@ -13,8 +13,6 @@ use crate::nn::checkpoint::{self, ExtraTensor};
 use crate::nn::{Nn, NnError, ParamLayout, ParamStore};
 use crate::util::Rng;
 
-/// The checkpoint's file name inside a run directory.
-pub const CHECKPOINT: &str = "checkpoint.safetensors";
 /// The metadata value that marks a planner checkpoint. Format 2 keeps an EMA of every network
 /// (warmed-up decays) and plans with it; format 1 kept one of the field encoder and the rankers
 /// only.
@@ -121,7 +119,7 @@ impl Model {
         Self::format_of(path)?;
         let meta = checkpoint::read_meta(path)?;
         let text = meta.get("config").ok_or_else(|| bad(path, "metadata has no config"))?;
-        Config::resolve(None, Some(text), &[]).map_err(|e| bad(path, e))
+        Config::resolve(None, Some(text), &[]).map_err(|e| bad(path, e.to_string()))
     }
 
     /// Loads a checkpoint: the networks of its config, every tensor checked by name and shape.

@@ -1,14 +1,14 @@
-//! Pareto-ReinFlow post-training (paper section IV-E): variant m3 from an m2 run.
+//! Pareto-ReinFlow post-training (paper section IV-E): variant m3 from an m2 run (m3e from m2e).
 //!
 //! The behaviour policy is the source checkpoint's EMA weights (what the source plans with),
-//! fixed for the whole run, with the exploration scale sigma_b = `post.sigma0`; the online policy
-//! starts as a copy of it. Per update, for each of R scenes:
+//! fixed for the whole run, with the exploration scale sigma_b = `post.sigma0`; the online
+//! policy starts as a copy of it. Per update, for each of R scenes:
 //! 1. sources: one field state, `post.sources` action sources per mode; the behaviour means
-//!    mu_b of every (source, mode) from the same field state;
+//!    mu_b of every (source, mode) from that field state;
 //! 2. the reference: the frozen ARR's pick among the first clean set of K candidates (the clean
-//!    outputs of the first source of every mode, the paper's rule);
-//! 3. 2K exploratory actions: each mu_b with its xy increments perturbed by sigma_b (.) eps;
-//!    the exact evaluator on the 2K plans and the reference, safety-first relative feedback
+//!    one-step outputs of the first source of every mode: the paper's rule);
+//! 3. 2K exploratory actions: each mu_b with its xy increments perturbed by sigma_b (.) eps; the
+//!    exact evaluator on the 2K plans and the reference, safety-first relative feedback
 //!    (`pareto`) and the centred advantages alpha;
 //! 4. one AdamW step of the clipped objective on log pi_theta / pi_b over the 16 xy coordinates,
 //!    updating only the action MeanFlow (and its EMA, which m3 plans with) and the exploration
@@ -23,17 +23,20 @@ use std::path::Path;
 use std::time::Instant;
 
 use super::data::{self, Item};
+use super::epochs::{self, Schedule, Step};
+use super::error::TrainError;
 use super::pareto::{Feedback, advantages};
-use super::{Event, FORMAT_1_RESUME, Summary, Validation, checkpoint_path, metrics, split, validate};
+use super::run_dir::RunDir;
+use super::{Event, Summary, split};
 use crate::eval::slate::score_slates;
 use crate::model::action::ACTION_DIM;
 use crate::model::config::{Config, Variant};
 use crate::model::net::{PostVars, groups};
 use crate::model::obs::Observation;
-use crate::model::plan::{OutcomePredictor, Planning, mode_onehots, write_context};
+use crate::model::plan::{Candidates, mode_onehots, write_context};
 use crate::model::proxy::{XY_COORDS, explore, xy_of};
-use crate::model::plan::Candidates;
 use crate::model::runtime::{Model, Progress, copy_ema_to_live};
+use crate::model::select::{SelectOptions, Selection, Selector};
 use crate::nn::ops::policy::{GaussianBounds, PPO_EPS, reference};
 use crate::nn::tape::gpu::{GpuTape, Mode};
 use crate::nn::{AdamWConfig, GroupSetting, Nn, NnError, OptimConfig, Trainer};
@@ -48,36 +51,32 @@ mod salt {
 }
 
 /// The names of the columns post-training logs (the objective, then its diagnostics: `dmu` is
-/// the mean |mu_theta - mu_b| over the batch's explored xy coordinates, normalised units).
+/// the mean |mu_theta - mu_b| over the batch's explored xy coordinates, in normalised units:
+/// how far the online policy has moved from the behaviour one).
 pub const COLUMNS: [&str; 8] = ["ppo", "adv_mean", "active", "clip", "dmu", "ref_pdms", "explore_pdms", "sigma"];
 
 /// Checks that `source` can be post-trained: a planner checkpoint of variant m2 (or m2e).
-pub fn check_source(cfg: &Config, source: &Path) -> Result<(), String> {
+pub fn check_source(cfg: &Config, source: &Path) -> Result<(), TrainError> {
     match cfg.variant {
         v if v.post_target().is_some() => Ok(()),
-        v if v.post_trained() => Err(format!(
-            "{}: already post-trained (variant {}); post-train its {} source",
-            source.display(),
-            v.name(),
-            v.post_source().map_or("m2", |s| s.name())
-        )),
-        v => Err(format!(
-            "{}: variant {} has no outcome ranker, so no ARR reference; post-training starts from an m2 (or m2e) run",
-            source.display(),
-            v.name()
-        )),
+        v if v.post_trained() => Err(TrainError::AlreadyPostTrained {
+            path: source.to_path_buf(),
+            variant: v.name(),
+            from: v.post_source().map_or("m2", |s| s.name()),
+        }),
+        v => Err(TrainError::NoArrReference { path: source.to_path_buf(), variant: v.name() }),
     }
 }
 
 /// The m3 configuration of an m2 source (m3e of m2e): its own, the post-trained variant, then
 /// `--set` overrides.
-pub fn resolve(source: &Config, sets: &[String]) -> Result<Config, String> {
+pub fn resolve(source: &Config, sets: &[String]) -> Result<Config, TrainError> {
     let target = source.variant.post_target().unwrap_or(Variant::M3);
     let mut all = vec![format!("variant=\"{}\"", target.name())];
     all.extend(sets.iter().cloned());
     let cfg = Config::resolve(None, Some(&source.to_toml()), &all)?;
     if cfg.model != source.model || cfg.obs != source.obs {
-        return Err("posttrain: the network sizes come from the source checkpoint and cannot change".into());
+        return Err(TrainError::PostSizesFixed);
     }
     Ok(cfg)
 }
@@ -117,13 +116,15 @@ fn optim(cfg: &Config) -> OptimConfig {
 }
 
 /// One update's host data: the tape inputs and what the progress line reports.
-pub struct Batch {
+struct Batch {
     field: Vec<f32>,
     action: Vec<f32>,
     /// The behaviour means mu_b [R' K, 24] (row (j s + source) K + m).
-    pub mu_b: Vec<f32>,
-    /// Per scene: the first clean set of K candidates and the index ARR picked as reference.
-    pub reference_slates: Vec<(Candidates, usize)>,
+    mu_b: Vec<f32>,
+    /// Per scene: the first clean set of K candidates and the index ARR picked as reference
+    /// (kept for the reference-rule test to check against mu_b).
+    #[cfg_attr(not(test), allow(dead_code))]
+    reference_slates: Vec<(Candidates, usize)>,
     explored: Vec<f32>,
     logp_b: Vec<f32>,
     adv: Vec<f32>,
@@ -137,18 +138,54 @@ pub struct Batch {
 struct Behaviour {
     model: Model,
     tape: GpuTape,
-    planning: Planning,
-    arr: OutcomePredictor,
+    /// ARR on the behaviour model's slates.
+    selection: Selection,
 }
 
-struct Ctx<'a> {
+/// Post-training of the online model on the training split `samples` against the fixed
+/// behaviour side.
+pub struct Post<'a> {
     cfg: &'a Config,
-    vars: &'a PostVars,
-    items: &'a [Item],
+    online: Model,
+    trainer: Trainer,
+    vars: PostVars,
+    behaviour: Behaviour,
+    items: Vec<Item>,
     samples: &'a [Sample],
+    /// The last update's host data (its clip fraction is reported) and the sums of
+    /// (mean advantage, active share, reference PDMS, explored PDMS) over the updates since
+    /// the last report.
+    last: Option<Batch>,
+    acc: [f64; 4],
+    count: usize,
 }
 
-impl Ctx<'_> {
+impl<'a> Post<'a> {
+    /// The online trainer, the tape's variables and the behaviour side, for `cfg.post.batch`
+    /// scenes, at optimizer step `step`.
+    fn new(
+        nn: &Nn,
+        cfg: &'a Config,
+        behaviour: Model,
+        online: Model,
+        samples: &'a [Sample],
+        step: u64,
+    ) -> Result<Self, TrainError> {
+        let r = cfg.post.batch;
+        let items = data::prepare(samples, cfg, &online.norm, &online.gmm);
+        let (tape, vars) = online.planner.post_tape(r * cfg.post.sources);
+        let tape = tape.finish()?;
+        let history = cfg.post.log_every.max(1) * 2;
+        let mut trainer = Trainer::new(nn, &tape, &online.store, optim(cfg), history)?;
+        trainer.step = step;
+        let behaviour = Behaviour {
+            tape: GpuTape::compile(nn, &tape, &behaviour.store, Mode::Forward, &|_| false, 1)?,
+            selection: Selection::new(nn, &behaviour, SelectOptions::of(behaviour.cfg().variant, cfg.seed, r))?,
+            model: behaviour,
+        };
+        Ok(Self { cfg, online, trainer, vars, behaviour, items, samples, last: None, acc: [0.0; 4], count: 0 })
+    }
+
     /// Writes the scene rows (each scene repeated `sources` times) and the constant clock.
     fn write_common(
         &self,
@@ -158,7 +195,7 @@ impl Ctx<'_> {
         field: &[f32],
         action: &[f32],
     ) -> Result<(), NnError> {
-        let v = self.vars;
+        let v = &self.vars;
         let (s, k) = (self.cfg.post.sources, self.cfg.model.modes);
         let rows = batch.len() * s;
         let obs: Vec<&Observation> = batch.iter().flat_map(|&i| std::iter::repeat_n(&self.items[i].obs, s)).collect();
@@ -175,9 +212,8 @@ impl Ctx<'_> {
     }
 
     /// Steps 1-3 of the module doc for `batch`.
-    pub fn prepare(&self, nn: &Nn, b: &Behaviour, batch: &[usize], step: u64) -> Result<Batch, String> {
-        let e = |e: NnError| e.to_string();
-        let (cfg, v) = (self.cfg, self.vars);
+    fn prepare(&self, nn: &Nn, batch: &[usize], step: u64) -> Result<Batch, TrainError> {
+        let (cfg, v, b) = (self.cfg, &self.vars, &self.behaviour);
         let (s, k, fd) = (cfg.post.sources, cfg.model.modes, PLAN_STEPS * cfg.model.field);
         let mut rng = Rng::stream(cfg.seed ^ salt::STEP, step);
         // 1. Sources (one field state per scene, `s` draws per mode) and the behaviour means.
@@ -193,25 +229,24 @@ impl Ctx<'_> {
             }
         }
         let n = batch.len() * s * k;
-        self.write_common(nn, &b.tape, batch, &field, &action).map_err(e)?;
-        b.tape.write(nn, v.explored, &vec![0.0; n * XY_COORDS]).map_err(e)?;
-        b.tape.write(nn, v.logp_b, &vec![0.0; n]).map_err(e)?;
-        b.tape.write(nn, v.adv, &vec![0.0; n]).map_err(e)?;
+        self.write_common(nn, &b.tape, batch, &field, &action)?;
+        b.tape.write(nn, v.explored, &vec![0.0; n * XY_COORDS])?;
+        b.tape.write(nn, v.logp_b, &vec![0.0; n])?;
+        b.tape.write(nn, v.adv, &vec![0.0; n])?;
         b.tape.submit(nn, 0);
-        let mu = b.tape.read(nn, v.mu).map_err(e)?;
-        // 2. The references: the frozen ARR on the first clean set of K candidates of each scene
-        // (its field state and the first source of every mode, one step of the behaviour model).
+        let mu = b.tape.read(nn, v.mu)?;
+        // 2. The references: the frozen ARR's pick among the first clean set of K candidates of
+        // each scene (its field state and the first source of every mode, one behaviour step).
         let obs: Vec<&Observation> = batch.iter().map(|&i| &self.items[i].obs).collect();
-        let (first_field, first_action): (Vec<f32>, Vec<f32>) = {
-            let per = s * k * ACTION_DIM;
-            let f = (0..batch.len()).flat_map(|j| field[j * s * fd..j * s * fd + fd].iter().copied()).collect();
-            let a = (0..batch.len()).flat_map(|j| action[j * per..j * per + k * ACTION_DIM].iter().copied()).collect();
-            (f, a)
-        };
-        let slate = b.planning.run_from(nn, &b.model, &obs, &first_field, &first_action, 1).map_err(e)?;
-        let picks = b.arr.select(nn, &b.model, &slate).map_err(e)?;
-        let references: Vec<[Pose; PLAN_STEPS]> = slate.iter().zip(&picks).map(|(c, a)| c.plans[a.choice]).collect();
-        let reference_slates: Vec<(Candidates, usize)> = slate.into_iter().zip(picks).map(|(c, a)| (c, a.choice)).collect();
+        let per_scene = s * k * ACTION_DIM;
+        let first_field: Vec<f32> = (0..batch.len()).flat_map(|j| field[j * s * fd..j * s * fd + fd].to_vec()).collect();
+        let first_action: Vec<f32> =
+            (0..batch.len()).flat_map(|j| action[j * per_scene..j * per_scene + k * ACTION_DIM].to_vec()).collect();
+        let slate = b.selection.planning().run_from(nn, &b.model, &obs, &first_field, &first_action, 1)?;
+        let refs: Vec<&Sample> = batch.iter().map(|&i| &self.samples[i]).collect();
+        let picks = b.selection.choose(nn, &b.model, Selector::Arr, &slate, &refs)?;
+        let references: Vec<[Pose; PLAN_STEPS]> = slate.iter().zip(&picks.chosen).map(|(c, &a)| c.plans[a]).collect();
+        let reference_slates: Vec<(Candidates, usize)> = slate.into_iter().zip(picks.chosen).collect();
         let sigma =
             [reference::sigma(GaussianBounds::DEFAULT.logit_of(cfg.post.sigma0), GaussianBounds::DEFAULT); XY_COORDS];
         let mut explored_actions = Vec::with_capacity(n);
@@ -223,9 +258,9 @@ impl Ctx<'_> {
             explored_actions.push(a);
         }
         // The behaviour log-probabilities of the explored actions, by the same kernels.
-        b.tape.write(nn, v.explored, &explored).map_err(e)?;
+        b.tape.write(nn, v.explored, &explored)?;
         b.tape.submit(nn, 0);
-        let logp_b = b.tape.read(nn, v.logp).map_err(e)?;
+        let logp_b = b.tape.read(nn, v.logp)?;
         // 3. Exact feedback: the 2K explored plans and the reference per scene.
         let per = s * k;
         let plans: Vec<Vec<[Pose; PLAN_STEPS]>> = (0..batch.len())
@@ -236,8 +271,7 @@ impl Ctx<'_> {
                 p
             })
             .collect();
-        let refs: Vec<&Sample> = batch.iter().map(|&i| &self.samples[i]).collect();
-        let scores = score_slates(&refs, 0, |j| plans[j].clone()).map_err(|e| e.to_string())?;
+        let scores = score_slates(&refs, 0, |j| plans[j].clone())?;
         let (mut adv, mut adv_sum, mut active, mut ref_pdms, mut explore_pdms) =
             (Vec::with_capacity(n), 0.0, 0.0, 0.0, 0.0);
         for sc in &scores {
@@ -264,58 +298,93 @@ impl Ctx<'_> {
             explore_pdms: 100.0 * explore_pdms / r,
         })
     }
+
+    /// One update after the host work: the inputs written and the step submitted.
+    fn update(&mut self, nn: &Nn, batch: &[usize], d: &Batch, lr: f32) -> Result<(), NnError> {
+        let v = &self.vars;
+        self.write_common(nn, &self.trainer.tape, batch, &d.field, &d.action)?;
+        self.trainer.tape.write(nn, v.explored, &d.explored)?;
+        self.trainer.tape.write(nn, v.logp_b, &d.logp_b)?;
+        self.trainer.tape.write(nn, v.adv, &d.adv)?;
+        self.trainer.submit(nn, lr);
+        Ok(())
+    }
 }
 
-/// The online trainer, the tape's variables and the behaviour side, for `cfg.post.batch` scenes.
-fn setup(nn: &Nn, cfg: &Config, behaviour: Model, online: &Model) -> Result<(Trainer, PostVars, Behaviour), String> {
-    let e = |e: NnError| e.to_string();
-    let r = cfg.post.batch;
-    let (tape, vars) = online.planner.post_tape(r * cfg.post.sources);
-    let tape = tape.finish().map_err(e)?;
-    let history = cfg.post.log_every.max(1) * 2;
-    let trainer = Trainer::new(nn, &tape, &online.store, optim(cfg), history).map_err(e)?;
-    let b = Behaviour {
-        tape: GpuTape::compile(nn, &tape, &behaviour.store, Mode::Forward, &|_| false, 1).map_err(e)?,
-        planning: Planning::new(nn, &behaviour, r).map_err(e)?,
-        arr: OutcomePredictor::new(nn, &behaviour, r).map_err(e)?.ok_or("the source has no outcome ranker")?,
-        model: behaviour,
-    };
-    Ok((trainer, vars, b))
-}
+impl Step for Post<'_> {
+    fn model(&self) -> &Model {
+        &self.online
+    }
 
-/// One update after the host work: the inputs written and the step submitted.
-fn update(nn: &Nn, ctx: &Ctx, trainer: &mut Trainer, batch: &[usize], d: &Batch, lr: f32) -> Result<(), NnError> {
-    let v = ctx.vars;
-    ctx.write_common(nn, &trainer.tape, batch, &d.field, &d.action)?;
-    trainer.tape.write(nn, v.explored, &d.explored)?;
-    trainer.tape.write(nn, v.logp_b, &d.logp_b)?;
-    trainer.tape.write(nn, v.adv, &d.adv)?;
-    trainer.submit(nn, lr);
-    Ok(())
+    fn position(&self) -> u64 {
+        self.trainer.step
+    }
+
+    fn columns(&self) -> Vec<String> {
+        COLUMNS.iter().map(|s| s.to_string()).collect()
+    }
+
+    /// The objective is also the "total" column; a linear plot, since advantages go negative.
+    fn plot(&self) -> (&'static str, bool) {
+        ("post-training: objective, advantages, shares, PDMS (x100), sigma", false)
+    }
+
+    fn step(&mut self, nn: &Nn, epoch: u64, batch: &[usize], events: &mut dyn FnMut(Event)) -> Result<f32, TrainError> {
+        events(Event::Phase("exploring and scoring"));
+        let _ = epoch;
+        let d = self.prepare(nn, batch, self.trainer.step)?;
+        let lr = self.cfg.post.lr as f32;
+        self.update(nn, batch, &d, lr)?;
+        for (a, x) in self.acc.iter_mut().zip([d.adv_mean, d.active, d.ref_pdms, d.explore_pdms]) {
+            *a += x;
+        }
+        self.count += 1;
+        self.last = Some(d);
+        Ok(lr)
+    }
+
+    fn report(&mut self, nn: &Nn, since: u64) -> Result<Vec<(String, f32)>, TrainError> {
+        let rows = self.trainer.read_losses(nn)?;
+        let recent: Vec<&(u64, Vec<f32>)> = rows.iter().filter(|x| x.0 > since).collect();
+        let ppo = recent.iter().map(|x| x.1[0]).sum::<f32>() / recent.len().max(1) as f32;
+        // The clip fraction of this step's batch (its ratio before the update).
+        let d = self.last.as_ref().expect("a report follows an update");
+        let logp = self.trainer.tape.read(nn, self.vars.logp)?;
+        let f64s = |v: &[f32]| v.iter().map(|&x| x as f64).collect::<Vec<f64>>();
+        let clip = reference::clip_fraction(&f64s(&logp), &f64s(&d.logp_b), &f64s(&d.adv), PPO_EPS as f64);
+        let dmu = mean_xy_gap(&self.trainer.tape.read(nn, self.vars.mu)?, &d.mu_b);
+        let sigma = read_sigma(nn, &self.online)?;
+        let (acc, c) = (self.acc, self.count.max(1) as f64);
+        let mut means: Vec<(String, f32)> = COLUMNS
+            .iter()
+            .zip([ppo as f64, acc[0] / c, acc[1] / c, clip, dmu, acc[2] / c, acc[3] / c, sigma])
+            .map(|(n, v)| (n.to_string(), v as f32))
+            .collect();
+        means.push(("total".into(), ppo));
+        self.acc = [0.0; 4];
+        self.count = 0;
+        Ok(means)
+    }
 }
 
 /// Seconds per post-training update (median of `reps` after one warm-up: the references,
 /// exploration, exact scoring and the step) for an m2 configuration `m2`, on a fresh model
 /// and the first scenes of `samples`: what `ablate` estimates m3 with.
-pub fn time_updates(nn: &Nn, samples: &[Sample], m2: &Config, reps: usize) -> Result<f64, String> {
+pub fn time_updates(nn: &Nn, samples: &[Sample], m2: &Config, reps: usize) -> Result<f64, TrainError> {
     let cfg = resolve(m2, &[])?;
-    let r = cfg.post.batch;
-    if samples.len() < r.max(m2.model.modes) {
-        return Err(format!("timing an update needs at least {} scenes", r.max(m2.model.modes)));
+    let need = cfg.post.batch.max(m2.model.modes);
+    if samples.len() < need {
+        return Err(TrainError::TooFewToTime { what: "timing an update", need });
     }
     let (norm, gmm) = data::fit_source(samples, m2)?;
-    let fresh = || Model::new(nn, m2, gmm.clone(), norm.clone()).map_err(|e| e.to_string());
-    let (behaviour, online) = (fresh()?, fresh()?);
-    let items = data::prepare(samples, &cfg, &online.norm, &online.gmm);
-    let (mut trainer, vars, b) = setup(nn, &cfg, behaviour, &online)?;
-    let ctx = Ctx { cfg: &cfg, vars: &vars, items: &items, samples };
-    let batch: Vec<usize> = (0..r).collect();
+    let fresh = || Model::new(nn, m2, gmm.clone(), norm.clone());
+    let mut post = Post::new(nn, &cfg, fresh()?, fresh()?, samples, 0)?;
+    let batch: Vec<usize> = (0..cfg.post.batch).collect();
     let mut times = Vec::with_capacity(reps);
     for i in 0..=reps {
         let t = Instant::now();
-        let d = ctx.prepare(nn, &b, &batch, i as u64)?;
-        update(nn, &ctx, &mut trainer, &batch, &d, cfg.post.lr as f32).map_err(|e| e.to_string())?;
-        nn.ctx.wait().map_err(|e| e.to_string())?;
+        post.step(nn, 0, &batch, &mut |_| {})?;
+        nn.ctx.wait()?;
         if i > 0 {
             times.push(t.elapsed().as_secs_f64());
         }
@@ -336,135 +405,66 @@ pub fn run(
     resume: bool,
     stop_after: Option<u64>,
     events: &mut dyn FnMut(Event),
-) -> Result<Summary, String> {
+) -> Result<Summary, TrainError> {
     let started = Instant::now();
     if !cfg.variant.post_trained() {
-        return Err("posttrain writes variant m3 (or m3e)".into());
+        return Err(TrainError::PostNotM3);
     }
     let (train_set, val_set) = split(samples, cfg.train.val_scenes);
     let r = cfg.post.batch;
     if train_set.len() < r {
-        return Err(format!(
-            "{} training scenes (after {} held out); need at least post.batch ({r})",
-            train_set.len(),
-            val_set.len()
-        ));
+        return Err(TrainError::TooFewPostScenes { train: train_set.len(), val: val_set.len(), batch: r });
     }
-    let (behaviour, _) = Model::load(nn, source, None).map_err(|e| e.to_string())?;
+    let (behaviour, _) = Model::load(nn, source, None)?;
     check_source(behaviour.cfg(), source)?;
-    if behaviour.cfg().variant.post_target() != Some(cfg.variant) {
-        return Err(format!(
-            "{}: variant {} post-trains into {}, not {}",
-            source.display(),
-            behaviour.cfg().variant.name(),
-            behaviour.cfg().variant.post_target().map_or("-", |v| v.name()),
-            cfg.variant.name()
-        ));
+    let target = behaviour.cfg().variant.post_target();
+    if target != Some(cfg.variant) {
+        return Err(TrainError::PostTargetMismatch {
+            path: source.to_path_buf(),
+            from: behaviour.cfg().variant.name(),
+            target: target.map_or("-", |v| v.name()),
+            asked: cfg.variant.name(),
+        });
+    }
+    if behaviour.cfg().model != cfg.model || behaviour.cfg().obs != cfg.obs {
+        return Err(TrainError::SourceSizes(source.to_path_buf()));
     }
     // The behaviour policy is what the source plans with: its EMA weights.
-    copy_ema_to_live(nn, &behaviour.store).map_err(|e| e.to_string())?;
-    if behaviour.cfg().model != cfg.model || behaviour.cfg().obs != cfg.obs {
-        return Err(format!("{}: its network sizes differ from the post-training run's", source.display()));
-    }
-    set_scale(nn, &behaviour, cfg.post.sigma0).map_err(|e| e.to_string())?;
-    let ckpt = checkpoint_path(out);
+    copy_ema_to_live(nn, &behaviour.store)?;
+    set_scale(nn, &behaviour, cfg.post.sigma0)?;
+    let run = RunDir::new(out);
     let (online, progress) = if resume {
-        if Model::format_of(&ckpt).map_err(|e| e.to_string())? == 1 {
-            return Err(format!("{}: {}", ckpt.display(), FORMAT_1_RESUME));
-        }
-        Model::load(nn, &ckpt, Some(cfg)).map_err(|e| e.to_string())?
+        super::check_resumable(&run.checkpoint())?;
+        Model::load(nn, &run.checkpoint(), Some(cfg))?
     } else {
-        let (mut m, _) = Model::load(nn, source, None).map_err(|e| e.to_string())?;
-        copy_ema_to_live(nn, &m.store).map_err(|e| e.to_string())?;
+        let (mut m, _) = Model::load(nn, source, None)?;
+        copy_ema_to_live(nn, &m.store)?;
         m.planner.cfg = cfg.clone();
-        set_scale(nn, &m, cfg.post.sigma0).map_err(|e| e.to_string())?;
+        set_scale(nn, &m, cfg.post.sigma0)?;
         // A new optimizer: AdamW's moments start from zero.
         let zeros = vec![0f32; m.store.len()];
-        m.store.m.write(&nn.ctx, &zeros).map_err(|e| e.to_string())?;
-        m.store.v.write(&nn.ctx, &zeros).map_err(|e| e.to_string())?;
+        m.store.m.write(&nn.ctx, &zeros)?;
+        m.store.v.write(&nn.ctx, &zeros)?;
         (m, Progress::default())
     };
     if online.gmm.to_flat() != behaviour.gmm.to_flat() {
-        return Err(format!("{} was not post-trained from {}", ckpt.display(), source.display()));
+        return Err(TrainError::NotFromSource { run: run.checkpoint(), source_run: source.to_path_buf() });
     }
-    let steps_per_epoch = (train_set.len() / r) as u64;
-    let total = steps_per_epoch * cfg.post.epochs as u64;
-    if progress.step % steps_per_epoch != 0 || progress.step > total {
-        return Err(format!("the checkpoint is at step {}, not at an epoch boundary of this run", progress.step));
-    }
-    let items = data::prepare(train_set, cfg, &online.norm, &online.gmm);
-    let val_items = data::prepare(val_set, cfg, &online.norm, &online.gmm);
-    let (mut trainer, vars, b) = setup(nn, cfg, behaviour, &online)?;
-    trainer.step = progress.step;
-    let val_planning = Planning::new(nn, &online, r).map_err(|e| e.to_string())?;
-    let val_arr = OutcomePredictor::new(nn, &online, r).map_err(|e| e.to_string())?;
-    // The objective is also the "total" column; a linear plot, since advantages go negative.
-    let mut log = metrics::Log::open(out, resume, COLUMNS.iter().map(|s| s.to_string()).collect())?
-        .plot_as("post-training: objective, advantages, shares, PDMS (x100), sigma", false);
-    events(Event::Start {
-        train: train_set.len(),
-        val: val_set.len(),
-        steps_per_epoch,
-        total_steps: total,
-        first_step: progress.step,
-    });
-    let ctx = Ctx { cfg, vars: &vars, items: &items, samples: train_set };
-    let mut last = Validation::default();
-    let end = stop_after.map_or(cfg.post.epochs as u64, |e| e.min(cfg.post.epochs as u64));
-    let lr = cfg.post.lr as f32;
-    for epoch in progress.step / steps_per_epoch..end {
-        let mut order: Vec<usize> = (0..items.len()).collect();
-        let mut orng = Rng::stream(cfg.seed ^ salt::ORDER, epoch);
-        for i in (1..order.len()).rev() {
-            order.swap(i, orng.below(i + 1));
-        }
-        let mut since = (trainer.step, Instant::now());
-        let mut acc = [0.0f64; 4];
-        let mut count = 0usize;
-        for s in 0..steps_per_epoch as usize {
-            let batch = &order[s * r..(s + 1) * r];
-            events(Event::Phase("exploring and scoring"));
-            let d = ctx.prepare(nn, &b, batch, trainer.step)?;
-            update(nn, &ctx, &mut trainer, batch, &d, lr).map_err(|e| e.to_string())?;
-            for (a, x) in acc.iter_mut().zip([d.adv_mean, d.active, d.ref_pdms, d.explore_pdms]) {
-                *a += x;
-            }
-            count += 1;
-            let step = trainer.step;
-            if step % cfg.post.log_every as u64 == 0 || step % steps_per_epoch == 0 {
-                let rows = trainer.read_losses(nn).map_err(|e| e.to_string())?;
-                let recent: Vec<&(u64, Vec<f32>)> = rows.iter().filter(|x| x.0 > since.0).collect();
-                let ppo = recent.iter().map(|x| x.1[0]).sum::<f32>() / recent.len().max(1) as f32;
-                // The clip fraction of this step's batch (its ratio before the update).
-                let logp = trainer.tape.read(nn, vars.logp).map_err(|e| e.to_string())?;
-                let f64s = |v: &[f32]| v.iter().map(|&x| x as f64).collect::<Vec<f64>>();
-                let clip = reference::clip_fraction(&f64s(&logp), &f64s(&d.logp_b), &f64s(&d.adv), PPO_EPS as f64);
-                let mu = trainer.tape.read(nn, vars.mu).map_err(|e| e.to_string())?;
-                let dmu = mean_xy_gap(&mu, &d.mu_b);
-                let sigma = read_sigma(nn, &online).map_err(|e| e.to_string())?;
-                let c = count.max(1) as f64;
-                let mut means: Vec<(String, f32)> = COLUMNS
-                    .iter()
-                    .zip([ppo as f64, acc[0] / c, acc[1] / c, clip, dmu, acc[2] / c, acc[3] / c, sigma])
-                    .map(|(n, v)| (n.to_string(), v as f32))
-                    .collect();
-                means.push(("total".into(), ppo));
-                let rate = (step - since.0) as f64 / since.1.elapsed().as_secs_f64().max(1e-9);
-                log.step(step, epoch + 1, lr, &means, rate);
-                events(Event::Step { step, total, losses: &means, steps_per_s: rate });
-                since = (step, Instant::now());
-                acc = [0.0; 4];
-                count = 0;
-            }
-        }
-        events(Event::Phase("validating"));
-        last = validate(nn, &online, &val_planning, val_arr.as_ref(), val_set, &val_items, cfg.seed)?;
-        log.validation(trainer.step, epoch + 1, &last);
-        events(Event::Epoch { epoch: epoch + 1, validation: &last });
-        online.save(nn, Progress { step: trainer.step, epoch: epoch + 1 }, &ckpt).map_err(|e| e.to_string())?;
-        log.write(out)?;
-    }
-    Ok(Summary { steps: trainer.step, seconds: started.elapsed().as_secs_f64(), last })
+    let mut post = Post::new(nn, cfg, behaviour, online, train_set, progress.step)?;
+    let schedule = Schedule {
+        train: train_set,
+        val: val_set,
+        batch: r,
+        epochs: cfg.post.epochs as u64,
+        log_every: cfg.post.log_every as u64,
+        order_seed: cfg.seed ^ salt::ORDER,
+        seed: cfg.seed,
+        progress,
+        resume,
+        stop_after,
+        started,
+    };
+    epochs::run(nn, &mut post, schedule, &run, events)
 }
 
 /// Mean |a - b| over the xy coordinates of actions [N, 24] (normalised units).
@@ -501,33 +501,32 @@ mod tests {
         let m3 = resolve(&cfg, &[]).unwrap();
         assert_eq!(m3.variant, Variant::M3e);
         let load = || {
-            let (m, _) = Model::load(&nn, &checkpoint_path(&dir), None).unwrap();
+            let (m, _) = Model::load(&nn, &RunDir::new(&dir).checkpoint(), None).unwrap();
             copy_ema_to_live(&nn, &m.store).unwrap();
             m
         };
-        let (behaviour, online) = (load(), load());
-        let items = data::prepare(&samples, &m3, &online.norm, &online.gmm);
-        let (_trainer, vars, b) = setup(&nn, &m3, behaviour, &online).unwrap();
-        let ctx = Ctx { cfg: &m3, vars: &vars, items: &items, samples: &samples };
+        let post = Post::new(&nn, &m3, load(), load(), &samples, 0).unwrap();
         let batch: Vec<usize> = (0..m3.post.batch).collect();
-        let d = ctx.prepare(&nn, &b, &batch, 5).unwrap();
+        let d = post.prepare(&nn, &batch, 5).unwrap();
         let (s, k) = (m3.post.sources, m3.model.modes);
         assert_eq!(d.reference_slates.len(), batch.len());
+        let b = &post.behaviour;
         for (j, (slate, choice)) in d.reference_slates.iter().enumerate() {
-            // Exactly the clean outputs mu_b of source 0 of each mode (same tape weights, same
-            // inputs: agreement to f32 rounding).
+            // Exactly the clean outputs mu_b of source 0 of each mode (same weights and inputs,
+            // two tapes: agreement to f32 rounding).
             for m in 0..k {
                 let row = &d.mu_b[((j * s) * k + m) * ACTION_DIM..((j * s) * k + m + 1) * ACTION_DIM];
                 for (a, &b) in slate.actions[m].iter().zip(row) {
                     assert!((a - b as f64).abs() <= 1e-5, "scene {j} mode {m}: {a} vs {b}");
                 }
             }
-            // And not those of the second source.
+            // Not those of the second source.
             let second = &d.mu_b[((j * s + 1) * k) * ACTION_DIM..((j * s + 1) * k + 1) * ACTION_DIM];
             assert!(slate.actions[0].iter().zip(second).any(|(a, &b)| (a - b as f64).abs() > 1e-4));
             // The pick is ARR's on that slate.
-            let tails = b.arr.tails(&nn, &b.model, std::slice::from_ref(slate)).unwrap();
-            let pred = b.arr.predict(&nn, &b.model, std::slice::from_ref(slate), &tails).unwrap();
+            let p = b.selection.outcomes().unwrap();
+            let tails = p.tails(&nn, &b.model, std::slice::from_ref(slate)).unwrap();
+            let pred = p.predict(&nn, &b.model, std::slice::from_ref(slate), &tails).unwrap();
             assert_eq!(*choice, arr_select(&slate.scores, &pred[0]).choice, "scene {j}");
         }
         std::fs::remove_dir_all(dir).unwrap();
