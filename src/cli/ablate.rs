@@ -11,8 +11,11 @@ use crate::train::ablate::Study;
 /// Run every variant with every seed and tabulate.
 ///
 /// Writes into --out: one run directory per variant and seed (`m1-s0/` ...: the `train`
-/// outputs and `eval.csv`, the test scores of its plans), `results.md` (the component table and
-/// the baselines; mean ± sample standard deviation over the seeds) and `pdms.png`.
+/// outputs, and the test tables: `eval.csv` per scene, `selectors.csv`, `field.csv`,
+/// `ranker.csv` per source seed, `timing.csv`), `results.md` (the component table with the
+/// baselines, the paired differences with 95 % intervals, the selector, field, outcome-ranker,
+/// post-training and timing tables; mean ± sample standard deviation over the training seeds,
+/// each the mean over the source seeds) and `pdms.png`.
 #[derive(clap::Args, Debug)]
 pub struct Args {
     #[command(flatten)]
@@ -26,9 +29,12 @@ pub struct Args {
     /// Seeds per variant (0 .. N-1).
     #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u64).range(1..=20))]
     pub seeds: u64,
-    /// Variants, in table order.
-    #[arg(long, value_delimiter = ',', default_values_t = [Variant::M0, Variant::Static, Variant::M1, Variant::M2, Variant::M3])]
+    /// Variants, in table order (a post-trained one after its source).
+    #[arg(long, value_delimiter = ',', default_values_t = [Variant::M0, Variant::Static, Variant::M1, Variant::M1e, Variant::M2, Variant::M3])]
     pub variants: Vec<Variant>,
+    /// Source seeds every run is tested with; the test figures are their mean.
+    #[arg(long, value_delimiter = ',', default_values_t = [0u64, 1, 2])]
+    pub source_seeds: Vec<u64>,
     /// Output directory (created; an existing one is resumed).
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
@@ -38,13 +44,35 @@ pub struct Args {
     /// TOML configuration over the preset (every run).
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
-    /// Override one setting of every run (dotted key = TOML value); repeatable.
-    #[arg(long = "set", value_name = "KEY=VALUE")]
+    /// Override one setting (dotted key = TOML value) of every run, or with a variant prefix
+    /// (`m1e:train.lambda.field=0.5`) of that variant's runs only; repeatable. A post-trained
+    /// variant trains from its source's configuration with its own `post.*` settings.
+    #[arg(long = "set", value_name = "[VARIANT:]KEY=VALUE")]
     pub sets: Vec<String>,
 }
 
 pub fn run(a: &Args) -> CliResult {
-    let base = Config::from_options(Some(&a.preset), a.config.as_deref(), &a.sets, None, None)?;
+    if a.source_seeds.is_empty() {
+        return Err(fail!("--source-seeds needs at least one seed"));
+    }
+    // Per variant: the shared settings, then its own.
+    let mut shared = Vec::new();
+    let mut own: Vec<(Variant, String)> = Vec::new();
+    for s in &a.sets {
+        match s.split_once(':') {
+            Some((v, kv)) if !v.contains('=') => own.push((v.parse::<Variant>()?, kv.to_owned())),
+            _ => shared.push(s.clone()),
+        }
+    }
+    if let Some((v, _)) = own.iter().find(|(v, _)| !a.variants.contains(v)) {
+        return Err(fail!("--set {}: variant {} is not in --variants", v.name(), v.name()));
+    }
+    let mut configs = std::collections::BTreeMap::new();
+    for &v in &a.variants {
+        let mut sets = shared.clone();
+        sets.extend(own.iter().filter(|(w, _)| *w == v).map(|(_, kv)| kv.clone()));
+        configs.insert(v, Config::from_options(Some(&a.preset), a.config.as_deref(), &sets, Some(v), None)?);
+    }
     if a.out.is_file() {
         return Err(fail!("--out {} is a file, not a directory", a.out.display()));
     }
@@ -57,7 +85,8 @@ pub fn run(a: &Args) -> CliResult {
         out: &a.out,
         variants: &a.variants,
         seeds: a.seeds,
-        base,
+        configs,
+        source_seeds: &a.source_seeds,
         train: &train,
         test: &test,
         test_name: &a.test,

@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 
 /// The ablation variants of the paper (section V-C), and the endpoint-aware joint variants
 /// beside them (`e`: the action reads h(F̂_0(F_t)) instead of h(F_t); docs/MODEL.md).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum Variant {
     /// Action MeanFlow only (no field), GMM source, imitation ranker.

@@ -20,6 +20,8 @@ impl RunDir {
     const EVAL: &'static str = "eval.csv";
     const SELECTORS: &'static str = "selectors.csv";
     const RANKER: &'static str = "ranker.csv";
+    const FIELD: &'static str = "field.csv";
+    const TIMING: &'static str = "timing.csv";
 
     pub fn new(dir: impl Into<PathBuf>) -> Self {
         Self { dir: dir.into() }
@@ -63,6 +65,16 @@ impl RunDir {
     /// `ablate`: the outcome ranker against the exact values on the test slates.
     pub fn ranker(&self) -> PathBuf {
         self.dir.join(Self::RANKER)
+    }
+
+    /// `ablate`: the field's accuracy and AUC on the test set per source seed.
+    pub fn field(&self) -> PathBuf {
+        self.dir.join(Self::FIELD)
+    }
+
+    /// `ablate`: the training's wall time and load average.
+    pub fn timing(&self) -> PathBuf {
+        self.dir.join(Self::TIMING)
     }
 
     /// Refuses a file where the directory should be.
