@@ -9,7 +9,6 @@ mod nn_common;
 
 use nn_common::*;
 
-use feasibleflow::gpu::shaders;
 use feasibleflow::nn::ops::loss::record_reduce;
 use feasibleflow::nn::ops::policy::{
     self, GaussianBounds, PPO_EPS, record_gaussian_log_prob, record_gaussian_log_prob_backward, record_ppo_loss,
@@ -161,7 +160,7 @@ fn gpu_kernels_match_the_reference_on_awkward_sizes() {
 fn both_shaders_use_the_host_workgroup_size() {
     // gaussian.wgsl is dispatched by rows / WG, ppo.wgsl as one workgroup of WG.
     let decl = format!("const WG: u32 = {}u;", policy::WG);
-    for (name, src) in [("gaussian.wgsl", shaders::NN_GAUSSIAN), ("ppo.wgsl", shaders::NN_PPO)] {
+    for (name, src) in [("gaussian.wgsl", policy::NN_GAUSSIAN), ("ppo.wgsl", policy::NN_PPO)] {
         assert!(src.contains(&decl), "{name} should declare `{decl}`");
     }
 }

@@ -38,38 +38,41 @@ fn close(what: &str, got: &[f32], want: &[f64], tol: f64) {
 
 #[test]
 fn uniform_structs_match_their_wgsl_twins_and_all_shaders_validate() {
-    for (name, src) in shaders::ALL {
+    let nn_shaders = feasibleflow::nn::shaders().map(|s| (s.file, s.source));
+    for (name, src) in shaders::ALL.iter().copied().chain(nn_shaders) {
         shaders::validate(name, src).unwrap();
     }
-    use feasibleflow::nn::ops::{classify, embed, join, norm, policy, pool};
+    use feasibleflow::nn::ops::{
+        classify, elementwise, embed, join, linear, loss, meanflow_loss, norm, policy, pool, rows,
+    };
     let cases: [(&str, &str, usize); 27] = [
-        (shaders::NN_ROWS, "RowDims", size_of::<RowDims>()),
-        (shaders::NN_ADD, "AddDims", size_of::<join::AddDims>()),
-        (shaders::NN_COLUMNS, "ColumnDims", size_of::<join::ColumnDims>()),
-        (shaders::NN_EMBED, "EmbedDims", size_of::<embed::EmbedDims>()),
-        (shaders::NN_EMBED_BACKWARD, "EmbedDims", size_of::<embed::EmbedDims>()),
-        (shaders::NN_LAYERNORM, "NormDims", size_of::<norm::NormDims>()),
-        (shaders::NN_LAYERNORM_BACKWARD, "NormDims", size_of::<norm::NormDims>()),
-        (shaders::NN_POOL, "PoolDims", size_of::<pool::PoolDims>()),
-        (shaders::NN_POOL_BACKWARD, "PoolDims", size_of::<pool::PoolDims>()),
-        (shaders::NN_CLASSIFY, "ClassifyDims", size_of::<classify::ClassifyDims>()),
-        (shaders::NN_RANK, "RankDims", size_of::<classify::RankDims>()),
-        (shaders::NN_GAUSSIAN, "GaussianDims", size_of::<policy::GaussianDims>()),
-        (shaders::NN_PPO, "PpoDims", size_of::<policy::PpoDims>()),
-        (shaders::NN_LINEAR, "LinearDims", size_of::<LinearDims>()),
-        (shaders::NN_LINEAR4, "LinearDims", size_of::<LinearDims>()),
-        (shaders::NN_MATMUL4, "MatmulDims", size_of::<MatmulDims>()),
-        (shaders::NN_LINEAR_BACKWARD, "ActGradDims", size_of::<ActGradDims>()),
-        (shaders::NN_MATMUL, "MatmulDims", size_of::<MatmulDims>()),
-        (shaders::NN_LOSS, "LossDims", size_of::<LossDims>()),
-        (shaders::NN_MEANFLOW_LOSS, "LossDims", size_of::<LossDims>()),
-        (shaders::NN_LINEAR_TILED, "LinearDims", size_of::<LinearDims>()),
-        (shaders::NN_MATMUL_TILED, "MatmulDims", size_of::<MatmulDims>()),
-        (shaders::NN_REDUCE, "ReduceDims", size_of::<ReduceDims>()),
-        (shaders::NN_ADAMW, "AdamDims", size_of::<AdamDims>()),
-        (shaders::NN_EMA, "EmaDims", size_of::<EmaDims>()),
-        (shaders::NN_SCALED_ADD, "ScaledAddDims", size_of::<ScaledAddDims>()),
-        (shaders::NN_FMA_PEAK, "FmaDims", size_of::<feasibleflow::nn::bench::FmaDims>()),
+        (rows::NN_ROWS, "RowDims", size_of::<RowDims>()),
+        (join::NN_ADD, "AddDims", size_of::<join::AddDims>()),
+        (join::NN_COLUMNS, "ColumnDims", size_of::<join::ColumnDims>()),
+        (embed::NN_EMBED, "EmbedDims", size_of::<embed::EmbedDims>()),
+        (embed::NN_EMBED_BACKWARD, "EmbedDims", size_of::<embed::EmbedDims>()),
+        (norm::NN_LAYERNORM, "NormDims", size_of::<norm::NormDims>()),
+        (norm::NN_LAYERNORM_BACKWARD, "NormDims", size_of::<norm::NormDims>()),
+        (pool::NN_POOL, "PoolDims", size_of::<pool::PoolDims>()),
+        (pool::NN_POOL_BACKWARD, "PoolDims", size_of::<pool::PoolDims>()),
+        (classify::NN_CLASSIFY, "ClassifyDims", size_of::<classify::ClassifyDims>()),
+        (classify::NN_RANK, "RankDims", size_of::<classify::RankDims>()),
+        (policy::NN_GAUSSIAN, "GaussianDims", size_of::<policy::GaussianDims>()),
+        (policy::NN_PPO, "PpoDims", size_of::<policy::PpoDims>()),
+        (linear::NN_LINEAR, "LinearDims", size_of::<LinearDims>()),
+        (linear::NN_LINEAR4, "LinearDims", size_of::<LinearDims>()),
+        (linear::NN_MATMUL4, "MatmulDims", size_of::<MatmulDims>()),
+        (linear::NN_LINEAR_BACKWARD, "ActGradDims", size_of::<ActGradDims>()),
+        (linear::NN_MATMUL, "MatmulDims", size_of::<MatmulDims>()),
+        (loss::NN_LOSS, "LossDims", size_of::<LossDims>()),
+        (meanflow_loss::NN_MEANFLOW_LOSS, "LossDims", size_of::<LossDims>()),
+        (linear::NN_LINEAR_TILED, "LinearDims", size_of::<LinearDims>()),
+        (linear::NN_MATMUL_TILED, "MatmulDims", size_of::<MatmulDims>()),
+        (loss::NN_REDUCE, "ReduceDims", size_of::<ReduceDims>()),
+        (elementwise::NN_ADAMW, "AdamDims", size_of::<AdamDims>()),
+        (elementwise::NN_EMA, "EmaDims", size_of::<EmaDims>()),
+        (elementwise::NN_SCALED_ADD, "ScaledAddDims", size_of::<ScaledAddDims>()),
+        (feasibleflow::nn::bench::NN_FMA_PEAK, "FmaDims", size_of::<feasibleflow::nn::bench::FmaDims>()),
     ];
     for (src, name, size) in cases {
         let module = shaders::validate(name, src).unwrap();

@@ -6,11 +6,44 @@ use feasibleflow::gpu::shaders;
 #[test]
 fn every_shader_validates_in_naga() {
     assert!(!shaders::ALL.is_empty());
-    for (name, src) in shaders::ALL {
+    let nn_shaders = feasibleflow::nn::shaders().map(|s| (s.file, s.source));
+    for (name, src) in shaders::ALL.iter().copied().chain(nn_shaders) {
         if let Err(e) = shaders::validate(name, src) {
             panic!("{e}");
         }
     }
+}
+
+/// Every engine shader is listed by its op family with the uniform it declares, and that
+/// uniform has its Rust twin's size; every file under shaders/nn/ with an entry point is listed
+/// (the others are fragments prepended to listed ones), so an op's shader cannot go unchecked.
+#[test]
+fn every_nn_shader_is_listed_with_its_uniform_twin() {
+    let mut listed = Vec::new();
+    for s in feasibleflow::nn::shaders() {
+        let module = shaders::validate(s.file, s.source).unwrap_or_else(|e| panic!("{e}"));
+        let mut layouter = naga::proc::Layouter::default();
+        layouter.update(module.to_ctx()).expect("layout");
+        let (h, _) = module
+            .types
+            .iter()
+            .find(|(_, t)| t.name.as_deref() == Some(s.uniform))
+            .unwrap_or_else(|| panic!("{}: no struct {}", s.file, s.uniform));
+        assert_eq!(layouter[h].size as usize, s.uniform_size, "{}: {} WGSL and Rust sizes", s.file, s.uniform);
+        listed.push(s.file.to_owned());
+    }
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders/nn");
+    let mut entry_points = 0;
+    for f in std::fs::read_dir(&dir).expect("shaders/nn") {
+        let path = f.expect("a directory entry").path();
+        let src = std::fs::read_to_string(&path).expect("a WGSL file");
+        if src.contains("@compute") {
+            let name = format!("nn/{}", path.file_name().unwrap().to_string_lossy());
+            assert!(listed.contains(&name), "{name} has an entry point but no op family lists it");
+            entry_points += 1;
+        }
+    }
+    assert_eq!(entry_points, listed.len(), "every listed shader is a file of shaders/nn/");
 }
 
 /// The generated register-blocked linear kernels of every variant validate too (subgroup

@@ -7,13 +7,18 @@
 
 use std::time::Instant;
 
+use super::ops::Shader;
 use super::ops::linear::{LinearConfig, LinearKernels};
 use super::tape::gpu::{GpuTape, Mode};
 use super::{
     Activation, Mlp, Nn, NnError, OptimConfig, ParamLayout, ParamStore, Program, Tape, Tensor, Trainer, Var, Weights,
 };
-use crate::gpu::{AdapterRequest, GpuContext, GpuError};
+use crate::gpu::{AdapterRequest, Binding, GpuContext, GpuError, Kernel};
 use crate::util::Rng;
+
+pub const NN_FMA_PEAK: &str = include_str!("../../shaders/nn/fma_peak.wgsl");
+
+pub const SHADERS: &[Shader] = &[Shader::new("nn/fma_peak.wgsl", NN_FMA_PEAK, "FmaDims", size_of::<FmaDims>())];
 
 #[repr(C)]
 #[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
@@ -80,7 +85,9 @@ impl FmaPeak {
         let u = nn.uniform("fma dims", &FmaDims { iters, pad0: 0, pad1: 0, pad2: 0 });
         let mut prog = Program::new();
         let groups = (invocations / FMA_WG) as u32;
-        prog.push(&nn.fma_peak, nn.fma_peak.bind(&nn.ctx, &[&out.buf, &u]), (groups, 1, 1));
+        // Built here, not with the engine: only the benchmark runs it.
+        let k = Kernel::new(&nn.ctx, "nn.fma_peak", NN_FMA_PEAK, "main", &[Binding::ReadWrite, Binding::Uniform]);
+        prog.push(&k, k.bind(&nn.ctx, &[&out.buf, &u]), (groups, 1, 1));
         let flops = 2.0 * (FMA_CHAINS * iters as usize * groups as usize * FMA_WG) as f64;
         Self { out, prog, flops }
     }

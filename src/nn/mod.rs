@@ -35,6 +35,11 @@ pub use tape::{Tape, Var, Weights};
 pub use tensor::Tensor;
 pub use train::Trainer;
 
+/// Every WGSL source of the engine: its op families' and the FMA benchmark's.
+pub fn shaders() -> impl Iterator<Item = &'static ops::Shader> {
+    ops::SHADERS.iter().flat_map(|s| s.iter()).chain(bench::SHADERS)
+}
+
 /// Why an engine call failed; every variant prints as one line.
 #[derive(Debug, thiserror::Error)]
 pub enum NnError {

@@ -10,7 +10,7 @@
 
 use std::collections::HashMap;
 
-use super::ops::elementwise::{EmaDims, groups};
+use super::ops::elementwise::{EmaDims, Kernels, groups};
 use super::ops::loss::record_reduce;
 use super::{Nn, NnError, ParamId, ParamStore, Program, Tensor};
 
@@ -153,10 +153,10 @@ impl Optimizer {
                 continue;
             }
             let dims = nn.uniform("adamw dims", &cfg.adam.dims(r.offset, r.len, 1, 0.0));
-            let bind = nn
-                .adamw
-                .bind(&nn.ctx, &[&store.params.buf, &store.m.buf, &store.v.buf, &store.grads.buf, &gnorm2.buf, &dims]);
-            prog.push(&nn.adamw, bind, groups(r.len));
+            let k = &nn.kernels::<Kernels>().adamw;
+            let bind =
+                k.bind(&nn.ctx, &[&store.params.buf, &store.m.buf, &store.v.buf, &store.grads.buf, &gnorm2.buf, &dims]);
+            prog.push(k, bind, groups(r.len));
             runs.push(AdamRun { off: r.offset, len: r.len, lr_scale: s.lr_scale, dims });
         }
         for r in all.iter().filter(|r| r.len > 0) {
@@ -170,8 +170,9 @@ impl Optimizer {
                 got: "none".into(),
             })?;
             let u = nn.uniform("ema dims", &EmaDims { n: r.len as u32, decay, off: r.offset as u32, pad1: 0 });
-            let bind = nn.ema.bind(&nn.ctx, &[&ema.buf, &store.params.buf, &u]);
-            prog.push(&nn.ema, bind, groups(r.len));
+            let k = &nn.kernels::<Kernels>().ema;
+            let bind = k.bind(&nn.ctx, &[&ema.buf, &store.params.buf, &u]);
+            prog.push(k, bind, groups(r.len));
         }
         Ok(Self { cfg, gnorm2, runs })
     }

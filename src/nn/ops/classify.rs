@@ -2,9 +2,38 @@
 //! losses and logit gradients; sum the items with ops::loss::record_reduce. CPU reference:
 //! nn::ref_cpu::{cross_entropy, focal_bce, rank_loss}.
 
+use super::Shader;
+use super::linear::LinearConfig;
+use crate::gpu::{Binding, GpuContext, Kernel};
 use crate::nn::{Nn, NnError, Program, Tensor, expect_shape};
 
 pub const WG: usize = 64;
+
+pub const NN_CLASSIFY: &str = include_str!("../../../shaders/nn/classify.wgsl");
+pub const NN_RANK: &str = include_str!("../../../shaders/nn/rank.wgsl");
+
+pub const SHADERS: &[Shader] = &[
+    Shader::new("nn/classify.wgsl", NN_CLASSIFY, "ClassifyDims", size_of::<ClassifyDims>()),
+    Shader::new("nn/rank.wgsl", NN_RANK, "RankDims", size_of::<RankDims>()),
+];
+
+pub struct Kernels {
+    pub cross_entropy: Kernel,
+    pub focal: Kernel,
+    pub rank: Kernel,
+}
+
+impl Kernels {
+    pub fn new(ctx: &GpuContext, _: &LinearConfig) -> Self {
+        use Binding::{Read, ReadWrite, Uniform};
+        let cls = [ReadWrite, ReadWrite, Read, Read, Uniform];
+        Self {
+            cross_entropy: Kernel::new(ctx, "nn.cross_entropy", NN_CLASSIFY, "cross_entropy", &cls),
+            focal: Kernel::new(ctx, "nn.focal", NN_CLASSIFY, "focal", &cls),
+            rank: Kernel::new(ctx, "nn.rank", NN_RANK, "main", &[ReadWrite, ReadWrite, Read, Read, Read, Uniform]),
+        }
+    }
+}
 
 #[repr(C)]
 #[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
@@ -54,8 +83,9 @@ pub fn record_cross_entropy(
     }
     let d = ClassifyDims { rows: b as u32, cols: k as u32, pad0: 0, pad1: 0, alpha: 0.0, gamma: 0.0, scale, pad2: 0.0 };
     let u = nn.uniform("ce dims", &d);
-    let bind = nn.cross_entropy.bind(&nn.ctx, &[&dz.buf, &item_loss.buf, &z.buf, &labels.buf, &u]);
-    prog.push(&nn.cross_entropy, bind, (b.div_ceil(WG) as u32, 1, 1));
+    let k = &nn.kernels::<Kernels>().cross_entropy;
+    let bind = k.bind(&nn.ctx, &[&dz.buf, &item_loss.buf, &z.buf, &labels.buf, &u]);
+    prog.push(k, bind, (b.div_ceil(WG) as u32, 1, 1));
     Ok(())
 }
 
@@ -78,8 +108,9 @@ pub fn record_focal_bce(
     let scale = 1.0 / (b * c) as f32;
     let d = ClassifyDims { rows: b as u32, cols: c as u32, pad0: 0, pad1: 0, alpha, gamma, scale, pad2: 0.0 };
     let u = nn.uniform("focal dims", &d);
-    let bind = nn.focal.bind(&nn.ctx, &[&dz.buf, &item_loss.buf, &z.buf, &labels.buf, &u]);
-    prog.push(&nn.focal, bind, ((b * c).div_ceil(WG) as u32, 1, 1));
+    let k = &nn.kernels::<Kernels>().focal;
+    let bind = k.bind(&nn.ctx, &[&dz.buf, &item_loss.buf, &z.buf, &labels.buf, &u]);
+    prog.push(k, bind, ((b * c).div_ceil(WG) as u32, 1, 1));
     Ok(())
 }
 
@@ -113,9 +144,8 @@ pub fn record_rank_loss(
         pad3: 0.0,
     };
     let u = nn.uniform("rank dims", &d);
-    let bind = nn
-        .rank
-        .bind(&nn.ctx, &[&dgamma.buf, &set_loss.buf, &gamma.buf, &s.buf, gate.map_or(&nn.dummy, |g| &g.buf), &u]);
-    prog.push(&nn.rank, bind, (sets.div_ceil(WG) as u32, 1, 1));
+    let k = &nn.kernels::<Kernels>().rank;
+    let bind = k.bind(&nn.ctx, &[&dgamma.buf, &set_loss.buf, &gamma.buf, &s.buf, gate.map_or(&nn.dummy, |g| &g.buf), &u]);
+    prog.push(k, bind, (sets.div_ceil(WG) as u32, 1, 1));
     Ok(())
 }

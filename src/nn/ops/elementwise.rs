@@ -1,8 +1,40 @@
-//! Element-wise kernels: row-scaled add (shaders/nn/scaled_add.wgsl) and EMA
-//! (shaders/nn/ema.wgsl). CPU reference: nn::ref_cpu::{scaled_add, ema}.
+//! Element-wise kernels: row-scaled add (shaders/nn/scaled_add.wgsl), EMA (shaders/nn/ema.wgsl)
+//! and the AdamW update the optimizer records (shaders/nn/adamw.wgsl, nn::optim). CPU reference:
+//! nn::ref_cpu::{scaled_add, ema, adamw}.
 
-use crate::gpu::grid_2d;
+use super::Shader;
+use super::linear::LinearConfig;
+use crate::gpu::{Binding, GpuContext, Kernel, grid_2d};
+use crate::nn::optim::AdamDims;
 use crate::nn::{Nn, NnError, Program, Tensor, expect_shape};
+
+pub const NN_SCALED_ADD: &str = include_str!("../../../shaders/nn/scaled_add.wgsl");
+pub const NN_EMA: &str = include_str!("../../../shaders/nn/ema.wgsl");
+pub const NN_ADAMW: &str = include_str!("../../../shaders/nn/adamw.wgsl");
+
+pub const SHADERS: &[Shader] = &[
+    Shader::new("nn/scaled_add.wgsl", NN_SCALED_ADD, "ScaledAddDims", size_of::<ScaledAddDims>()),
+    Shader::new("nn/ema.wgsl", NN_EMA, "EmaDims", size_of::<EmaDims>()),
+    Shader::new("nn/adamw.wgsl", NN_ADAMW, "AdamDims", size_of::<AdamDims>()),
+];
+
+pub struct Kernels {
+    pub scaled_add: Kernel,
+    pub ema: Kernel,
+    pub adamw: Kernel,
+}
+
+impl Kernels {
+    pub fn new(ctx: &GpuContext, _: &LinearConfig) -> Self {
+        use Binding::{Read, ReadWrite, Uniform};
+        let adamw = [ReadWrite, ReadWrite, ReadWrite, Read, Read, Uniform];
+        Self {
+            scaled_add: Kernel::new(ctx, "nn.scaled_add", NN_SCALED_ADD, "main", &[ReadWrite, Read, Read, Read, Uniform]),
+            ema: Kernel::new(ctx, "nn.ema", NN_EMA, "main", &[ReadWrite, Read, Uniform]),
+            adamw: Kernel::new(ctx, "nn.adamw", NN_ADAMW, "main", &adamw),
+        }
+    }
+}
 
 /// Invocations per workgroup of scaled_add.wgsl and ema.wgsl (and adamw.wgsl).
 pub const WG: usize = 256;
@@ -45,8 +77,9 @@ pub fn record_scaled_add(
     expect_shape("scaled add out", (r, c), out.shape())?;
     expect_shape("scaled add row scale", (r, 1), s.shape())?;
     let u = nn.uniform("scaled add dims", &ScaledAddDims { rows: r as u32, cols: c as u32, alpha, pad0: 0 });
-    let bind = nn.scaled_add.bind(&nn.ctx, &[&out.buf, &a.buf, &s.buf, &b.buf, &u]);
-    prog.push(&nn.scaled_add, bind, groups(r * c));
+    let k = &nn.kernels::<Kernels>().scaled_add;
+    let bind = k.bind(&nn.ctx, &[&out.buf, &a.buf, &s.buf, &b.buf, &u]);
+    prog.push(k, bind, groups(r * c));
     Ok(())
 }
 
@@ -54,7 +87,8 @@ pub fn record_scaled_add(
 pub fn record_ema(nn: &Nn, prog: &mut Program, ema: &Tensor, params: &Tensor, decay: f32) -> Result<(), NnError> {
     expect_shape("ema", params.shape(), ema.shape())?;
     let u = nn.uniform("ema dims", &EmaDims { n: params.len() as u32, decay, off: 0, pad1: 0 });
-    let bind = nn.ema.bind(&nn.ctx, &[&ema.buf, &params.buf, &u]);
-    prog.push(&nn.ema, bind, groups(params.len()));
+    let k = &nn.kernels::<Kernels>().ema;
+    let bind = k.bind(&nn.ctx, &[&ema.buf, &params.buf, &u]);
+    prog.push(k, bind, groups(params.len()));
     Ok(())
 }

@@ -2,9 +2,35 @@
 //! (shaders/nn/embed_backward.wgsl). Shapes: s, ts, ds [B, 1]; e, te, de [B, 2 half].
 //! CPU reference: nn::ref_cpu::{embed_forward, embed_backward}.
 
+use super::Shader;
+use super::linear::LinearConfig;
+use crate::gpu::{Binding, GpuContext, Kernel};
 use crate::nn::{Nn, NnError, Program, Tensor, expect_shape};
 
 pub const WG: usize = 64;
+
+pub const NN_EMBED: &str = include_str!("../../../shaders/nn/embed.wgsl");
+pub const NN_EMBED_BACKWARD: &str = include_str!("../../../shaders/nn/embed_backward.wgsl");
+
+pub const SHADERS: &[Shader] = &[
+    Shader::new("nn/embed.wgsl", NN_EMBED, "EmbedDims", size_of::<EmbedDims>()),
+    Shader::new("nn/embed_backward.wgsl", NN_EMBED_BACKWARD, "EmbedDims", size_of::<EmbedDims>()),
+];
+
+pub struct Kernels {
+    pub forward: Kernel,
+    pub backward: Kernel,
+}
+
+impl Kernels {
+    pub fn new(ctx: &GpuContext, _: &LinearConfig) -> Self {
+        use Binding::{Read, ReadWrite, Uniform};
+        Self {
+            forward: Kernel::new(ctx, "nn.embed", NN_EMBED, "forward", &[ReadWrite, ReadWrite, Read, Read, Uniform]),
+            backward: Kernel::new(ctx, "nn.embed.backward", NN_EMBED_BACKWARD, "backward", &[ReadWrite, Read, Read, Uniform]),
+        }
+    }
+}
 
 #[repr(C)]
 #[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
@@ -59,8 +85,9 @@ pub fn record_embed_forward(
         expect_shape("embedding output tangent", (rows, 2 * emb.half), te.shape())?;
     }
     let u = nn.uniform("embed dims", &emb.dims(rows, ts.is_some()));
-    let bind = nn.embed.bind(&nn.ctx, &[&e.buf, &te.buf, &s.buf, ts.map_or(&nn.dummy, |t| &t.buf), &u]);
-    prog.push(&nn.embed, bind, (rows.div_ceil(WG) as u32, 1, 1));
+    let k = &nn.kernels::<Kernels>().forward;
+    let bind = k.bind(&nn.ctx, &[&e.buf, &te.buf, &s.buf, ts.map_or(&nn.dummy, |t| &t.buf), &u]);
+    prog.push(k, bind, (rows.div_ceil(WG) as u32, 1, 1));
     Ok(())
 }
 
@@ -77,7 +104,8 @@ pub fn record_embed_backward(
     expect_shape("embedding input gradient", (rows, 1), ds.shape())?;
     expect_shape("embedding output gradient", (rows, 2 * emb.half), de.shape())?;
     let u = nn.uniform("embed dims", &emb.dims(rows, false));
-    let bind = nn.embed_backward.bind(&nn.ctx, &[&ds.buf, &de.buf, &s.buf, &u]);
-    prog.push(&nn.embed_backward, bind, (rows.div_ceil(WG) as u32, 1, 1));
+    let k = &nn.kernels::<Kernels>().backward;
+    let bind = k.bind(&nn.ctx, &[&ds.buf, &de.buf, &s.buf, &u]);
+    prog.push(k, bind, (rows.div_ceil(WG) as u32, 1, 1));
     Ok(())
 }

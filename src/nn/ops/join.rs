@@ -7,11 +7,36 @@
 //! consumers of one tensor may add into its gradient. CPU reference:
 //! nn::ref_cpu::{add, add_backward, concat, split, columns}.
 
-use crate::gpu::grid_2d;
+use super::Shader;
+use super::linear::LinearConfig;
+use crate::gpu::{Binding, GpuContext, Kernel, grid_2d};
 use crate::nn::{Nn, NnError, Program, Tensor, expect_shape};
 
 /// Invocations per workgroup of add.wgsl and columns.wgsl.
 pub const WG: usize = 256;
+
+pub const NN_ADD: &str = include_str!("../../../shaders/nn/add.wgsl");
+pub const NN_COLUMNS: &str = include_str!("../../../shaders/nn/columns.wgsl");
+
+pub const SHADERS: &[Shader] = &[
+    Shader::new("nn/add.wgsl", NN_ADD, "AddDims", size_of::<AddDims>()),
+    Shader::new("nn/columns.wgsl", NN_COLUMNS, "ColumnDims", size_of::<ColumnDims>()),
+];
+
+pub struct Kernels {
+    pub add: Kernel,
+    pub columns: Kernel,
+}
+
+impl Kernels {
+    pub fn new(ctx: &GpuContext, _: &LinearConfig) -> Self {
+        use Binding::{Read, ReadWrite, Uniform};
+        Self {
+            add: Kernel::new(ctx, "nn.add", NN_ADD, "main", &[ReadWrite, Read, Read, Uniform]),
+            columns: Kernel::new(ctx, "nn.columns", NN_COLUMNS, "main", &[ReadWrite, Read, Uniform]),
+        }
+    }
+}
 
 #[repr(C)]
 #[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
@@ -45,8 +70,9 @@ fn push_add(nn: &Nn, prog: &mut Program, y: &Tensor, a: &Tensor, b: &Tensor) {
         return;
     }
     let u = nn.uniform("add dims", &AddDims { n: y.len() as u32, pad0: 0, pad1: 0, pad2: 0 });
-    let bind = nn.add.bind(&nn.ctx, &[&y.buf, &a.buf, &b.buf, &u]);
-    prog.push(&nn.add, bind, groups(y.len()));
+    let k = &nn.kernels::<Kernels>().add;
+    let bind = k.bind(&nn.ctx, &[&y.buf, &a.buf, &b.buf, &u]);
+    prog.push(k, bind, groups(y.len()));
 }
 
 /// y = a + b and, with `t = Some((ta, tb))`, ty = ta + tb.
@@ -136,8 +162,9 @@ pub fn record_columns(
         pad0: 0,
     };
     let u = nn.uniform("column dims", &dims);
-    let bind = nn.columns.bind(&nn.ctx, &[&dst.buf, &src.buf, &u]);
-    prog.push(&nn.columns, bind, groups(src.rows * width));
+    let k = &nn.kernels::<Kernels>().columns;
+    let bind = k.bind(&nn.ctx, &[&dst.buf, &src.buf, &u]);
+    prog.push(k, bind, groups(src.rows * width));
     Ok(())
 }
 

@@ -12,9 +12,95 @@
 //! ones take any width). Every backward adds into its gradients (dW, db and dx alike): callers
 //! clear them once per step.
 
-use super::linear_blocked::{Blocking, LANES};
-use crate::gpu::{GpuContext, Kernel};
+use super::Shader;
+use super::linear_blocked::{self, Blocking, LANES};
+use crate::gpu::{Binding, GpuContext, Kernel};
 use crate::nn::{LinearLayer, Nn, NnError, Program, Tensor, expect_shape};
+
+// act.wgsl holds the activations, prepended to every kernel that applies one; linear_dims.wgsl
+// and matmul_dims.wgsl the uniforms several kernels share.
+macro_rules! wgsl {
+    ($($file:literal),*) => { concat!($(include_str!(concat!("../../../shaders/nn/", $file))),*) };
+}
+pub const NN_LINEAR: &str = wgsl!("act.wgsl", "linear_dims.wgsl", "linear.wgsl");
+pub const NN_LINEAR_BACKWARD: &str = wgsl!("act.wgsl", "linear_backward.wgsl");
+pub const NN_LINEAR4: &str = wgsl!("act.wgsl", "linear_dims.wgsl", "linear4_io.wgsl", "linear4.wgsl");
+pub const NN_LINEAR_TILED: &str = wgsl!("act.wgsl", "linear_dims.wgsl", "linear_tiled.wgsl");
+pub const NN_MATMUL: &str = wgsl!("matmul_dims.wgsl", "matmul.wgsl");
+pub const NN_MATMUL4: &str = wgsl!("matmul_dims.wgsl", "matmul4.wgsl");
+pub const NN_MATMUL_TILED: &str = wgsl!("matmul_dims.wgsl", "matmul_tiled.wgsl");
+
+pub const SHADERS: &[Shader] = &[
+    Shader::new("nn/linear.wgsl", NN_LINEAR, "LinearDims", size_of::<LinearDims>()),
+    Shader::new("nn/linear_backward.wgsl", NN_LINEAR_BACKWARD, "ActGradDims", size_of::<ActGradDims>()),
+    Shader::new("nn/linear4.wgsl", NN_LINEAR4, "LinearDims", size_of::<LinearDims>()),
+    Shader::new("nn/matmul.wgsl", NN_MATMUL, "MatmulDims", size_of::<MatmulDims>()),
+    Shader::new("nn/matmul4.wgsl", NN_MATMUL4, "MatmulDims", size_of::<MatmulDims>()),
+    Shader::new("nn/linear_tiled.wgsl", NN_LINEAR_TILED, "LinearDims", size_of::<LinearDims>()),
+    Shader::new("nn/matmul_tiled.wgsl", NN_MATMUL_TILED, "MatmulDims", size_of::<MatmulDims>()),
+];
+
+/// The generated register-blocked linear kernels of one [`LinearConfig`].
+pub struct BlockedKernels {
+    /// Forward kernels, largest blocking first.
+    pub forward: Vec<(Blocking, Kernel)>,
+    pub dx: (Blocking, Kernel),
+    pub dw: (Blocking, Kernel),
+}
+
+/// The workgroup-tiled linear kernels (hardware GPUs).
+pub struct TiledKernels {
+    pub forward: Kernel,
+    pub matmul: Kernel,
+}
+
+/// The linear kernels of an engine: the scalar and vec4 ones always (layers whose widths are not
+/// multiples of 4 take the scalar ones), the variant's own beside them.
+pub struct Kernels {
+    pub blocked: Option<BlockedKernels>,
+    pub tiled: Option<TiledKernels>,
+    pub forward: Kernel,
+    pub forward4: Kernel,
+    pub dw4: Kernel,
+    pub dx4: Kernel,
+    pub act_bias: Kernel,
+    pub matmul: Kernel,
+}
+
+impl Kernels {
+    pub fn new(ctx: &GpuContext, linear: &LinearConfig) -> Self {
+        use Binding::{Read, ReadWrite, Uniform};
+        const FWD7: [Binding; 7] = [ReadWrite, ReadWrite, ReadWrite, Read, Read, Read, Uniform];
+        const MM5: [Binding; 5] = [ReadWrite, Read, Read, Read, Uniform];
+        let k = |label, src, entry, b: &[Binding]| Kernel::new(ctx, label, src, entry, b);
+        let blocked = matches!(linear.kernels, LinearKernels::Blocked | LinearKernels::Subgroup).then(|| {
+            let built = |label, src: String, entry, b: &[Binding]| Kernel::new(ctx, label, &src, entry, b);
+            let fwd = linear
+                .forward
+                .iter()
+                .map(|&b| (b, built("nn.linear.blocked.forward", linear_blocked::forward(&b), "forward", &FWD7)));
+            BlockedKernels {
+                forward: fwd.collect(),
+                dx: (linear.dx, built("nn.linear.blocked.dx", linear_blocked::dx(&linear.dx), "dx", &MM5)),
+                dw: (linear.dw, built("nn.linear.blocked.dw", linear_blocked::dw(&linear.dw), "dw", &MM5)),
+            }
+        });
+        let tiled = (linear.kernels == LinearKernels::Tiled).then(|| TiledKernels {
+            forward: k("nn.linear.tiled", NN_LINEAR_TILED, "forward", &FWD7),
+            matmul: k("nn.matmul.tiled", NN_MATMUL_TILED, "main", &MM5),
+        });
+        Self {
+            blocked,
+            tiled,
+            forward: k("nn.linear.forward", NN_LINEAR, "forward", &FWD7),
+            forward4: k("nn.linear4.forward", NN_LINEAR4, "forward", &FWD7),
+            dw4: k("nn.matmul4.dw", NN_MATMUL4, "dw", &MM5),
+            dx4: k("nn.matmul4.dx", NN_MATMUL4, "dx", &MM5),
+            act_bias: k("nn.linear.act_bias", NN_LINEAR_BACKWARD, "act_bias", &[ReadWrite, ReadWrite, Read, Read, Uniform]),
+            matmul: k("nn.matmul", NN_MATMUL, "main", &MM5),
+        }
+    }
+}
 
 /// Columns per workgroup (the WG of linear.wgsl, linear_backward.wgsl and matmul.wgsl).
 pub const WG: usize = 64;
@@ -183,13 +269,14 @@ pub fn vec4_path(layer: &LinearLayer) -> bool {
 /// The forward kernel and grid for `rows` x `out` outputs of `layer`.
 fn forward_kernel<'a>(nn: &'a Nn, layer: &LinearLayer, rows: usize) -> (&'a Kernel, (u32, u32, u32)) {
     let o = layer.out;
-    if let Some(t) = &nn.tiled {
+    let k = nn.kernels::<Kernels>();
+    if let Some(t) = &k.tiled {
         return (&t.forward, tiles(o, rows));
     }
     if !vec4_path(layer) {
-        return (&nn.linear_forward, groups(o, rows));
+        return (&k.forward, groups(o, rows));
     }
-    if let Some(bk) = &nn.blocked {
+    if let Some(bk) = &k.blocked {
         let fits = |b: &Blocking| {
             let g = b.groups(rows, o / 4);
             (g.0 * g.1) as usize >= MIN_GROUPS
@@ -198,7 +285,7 @@ fn forward_kernel<'a>(nn: &'a Nn, layer: &LinearLayer, rows: usize) -> (&'a Kern
             bk.forward.iter().find(|(b, _)| fits(b)).unwrap_or_else(|| bk.forward.last().expect("a blocking"));
         return (k, blk.groups(rows, o / 4));
     }
-    (&nn.linear_forward4, groups4(o, rows))
+    (&k.forward4, groups4(o, rows))
 }
 
 /// Outputs of a forward: values, pre-activations, tangents (`ty` unused without tangents).
@@ -286,8 +373,9 @@ pub fn record_linear_backward(
         "act grad dims",
         &ActGradDims { rows: b as u32, out: o as u32, act: layer.act.code(), b_off: layer.b.offset as u32 },
     );
-    let bind = nn.linear_act_bias.bind(&nn.ctx, &[&dz.buf, &grads.buf, &inp.dy.buf, &inp.z.buf, &u]);
-    prog.push(&nn.linear_act_bias, bind, (o.div_ceil(WG) as u32, 1, 1));
+    let k = nn.kernels::<Kernels>();
+    let bind = k.act_bias.bind(&nn.ctx, &[&dz.buf, &grads.buf, &inp.dy.buf, &inp.z.buf, &u]);
+    prog.push(&k.act_bias, bind, (o.div_ceil(WG) as u32, 1, 1));
     let fast = vec4_path(layer);
     // dW[i, o] += sum_b x[b, i] dz[b, o]
     let dw = MatmulDims {
@@ -305,11 +393,11 @@ pub fn record_linear_backward(
         add: 0,
     };
     let u = nn.uniform("dW dims", &dw);
-    let (kernel, grid) = match (&nn.tiled, &nn.blocked) {
+    let (kernel, grid) = match (&k.tiled, &k.blocked) {
         (Some(t), _) => (&t.matmul, tiles(o, i)),
-        (None, _) if !fast => (&nn.matmul, groups(o, i)),
+        (None, _) if !fast => (&k.matmul, groups(o, i)),
         (None, Some(bk)) => (&bk.dw.1, bk.dw.0.groups(i, o / 4)),
-        (None, None) => (&nn.matmul_dw4, groups4(o, i)),
+        (None, None) => (&k.dw4, groups4(o, i)),
     };
     let bind = kernel.bind(&nn.ctx, &[&grads.buf, &inp.x.buf, &dz.buf, &nn.dummy, &u]);
     prog.push(kernel, bind, grid);
@@ -331,11 +419,11 @@ pub fn record_linear_backward(
         };
         let u = nn.uniform("dx dims", &d);
         let add = if layer.residual { &inp.dy.buf } else { &nn.dummy };
-        let (kernel, grid) = match (&nn.tiled, &nn.blocked) {
+        let (kernel, grid) = match (&k.tiled, &k.blocked) {
             (Some(t), _) => (&t.matmul, tiles(i, b)),
-            (None, _) if !fast => (&nn.matmul, groups(i, b)),
+            (None, _) if !fast => (&k.matmul, groups(i, b)),
             (None, Some(bk)) => (&bk.dx.1, bk.dx.0.groups(b, i / 4)),
-            (None, None) => (&nn.matmul_dx4, groups4(i, b)),
+            (None, None) => (&k.dx4, groups4(i, b)),
         };
         let bind = kernel.bind(&nn.ctx, &[&dx.buf, &dz.buf, &params.buf, add, &u]);
         prog.push(kernel, bind, grid);

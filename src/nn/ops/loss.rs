@@ -1,10 +1,37 @@
 //! Regression losses (shaders/nn/loss.wgsl) and the deterministic sum (shaders/nn/reduce.wgsl).
 //! Shapes: y, target, dy [B, D]; row_loss [B]. CPU reference: nn::ref_cpu::regression_loss.
 
+use super::Shader;
+use super::linear::LinearConfig;
+use crate::gpu::{Binding, GpuContext, Kernel};
 use crate::nn::{Nn, NnError, Program, Tensor, expect_shape};
 
 /// Rows per workgroup of loss.wgsl.
 pub const WG: usize = 64;
+
+pub const NN_LOSS: &str =
+    concat!(include_str!("../../../shaders/nn/loss_dims.wgsl"), include_str!("../../../shaders/nn/loss.wgsl"));
+pub const NN_REDUCE: &str = include_str!("../../../shaders/nn/reduce.wgsl");
+
+pub const SHADERS: &[Shader] = &[
+    Shader::new("nn/loss.wgsl", NN_LOSS, "LossDims", size_of::<LossDims>()),
+    Shader::new("nn/reduce.wgsl", NN_REDUCE, "ReduceDims", size_of::<ReduceDims>()),
+];
+
+pub struct Kernels {
+    pub loss: Kernel,
+    pub reduce: Kernel,
+}
+
+impl Kernels {
+    pub fn new(ctx: &GpuContext, _: &LinearConfig) -> Self {
+        use Binding::{Read, ReadWrite, Uniform};
+        Self {
+            loss: Kernel::new(ctx, "nn.loss", NN_LOSS, "per_row", &[ReadWrite, ReadWrite, Read, Read, Uniform]),
+            reduce: Kernel::new(ctx, "nn.reduce", NN_REDUCE, "main", &[ReadWrite, Read, Uniform]),
+        }
+    }
+}
 
 #[repr(C)]
 #[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
@@ -67,8 +94,9 @@ pub fn record_regression_loss(
     expect_shape("loss gradient", (b, d), dy.shape())?;
     expect_shape("row losses", (1, b), row_loss.shape())?;
     let u = nn.uniform("loss dims", &loss.dims(b, d));
-    let bind = nn.loss.bind(&nn.ctx, &[&dy.buf, &row_loss.buf, &y.buf, &target.buf, &u]);
-    prog.push(&nn.loss, bind, (b.div_ceil(WG) as u32, 1, 1));
+    let k = &nn.kernels::<Kernels>().loss;
+    let bind = k.bind(&nn.ctx, &[&dy.buf, &row_loss.buf, &y.buf, &target.buf, &u]);
+    prog.push(k, bind, (b.div_ceil(WG) as u32, 1, 1));
     Ok(())
 }
 
@@ -93,7 +121,8 @@ pub fn record_reduce(
         "reduce dims",
         &ReduceDims { n: inp.len() as u32, square: square as u32, index: index as u32, pad0: 0 },
     );
-    let bind = nn.reduce.bind(&nn.ctx, &[&out.buf, &inp.buf, &u]);
-    prog.push(&nn.reduce, bind, (1, 1, 1));
+    let k = &nn.kernels::<Kernels>().reduce;
+    let bind = k.bind(&nn.ctx, &[&out.buf, &inp.buf, &u]);
+    prog.push(k, bind, (1, 1, 1));
     Ok(u)
 }

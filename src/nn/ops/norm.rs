@@ -3,9 +3,39 @@
 //! gain and bias [C] in the parameter store. CPU reference:
 //! nn::ref_cpu::{layernorm_forward, layernorm_backward}.
 
+use super::Shader;
+use super::linear::LinearConfig;
+use crate::gpu::{Binding, GpuContext, Kernel};
 use crate::nn::{Nn, NnError, ParamId, Program, Tensor, expect_shape};
 
 pub const WG: usize = 64;
+
+pub const NN_LAYERNORM: &str = include_str!("../../../shaders/nn/layernorm.wgsl");
+pub const NN_LAYERNORM_BACKWARD: &str = include_str!("../../../shaders/nn/layernorm_backward.wgsl");
+
+pub const SHADERS: &[Shader] = &[
+    Shader::new("nn/layernorm.wgsl", NN_LAYERNORM, "NormDims", size_of::<NormDims>()),
+    Shader::new("nn/layernorm_backward.wgsl", NN_LAYERNORM_BACKWARD, "NormDims", size_of::<NormDims>()),
+];
+
+pub struct Kernels {
+    pub forward: Kernel,
+    pub dx: Kernel,
+    pub dparams: Kernel,
+}
+
+impl Kernels {
+    pub fn new(ctx: &GpuContext, _: &LinearConfig) -> Self {
+        use Binding::{Read, ReadWrite, Uniform};
+        let fwd = [ReadWrite, ReadWrite, ReadWrite, Read, Read, Read, Uniform];
+        let bwd = [ReadWrite, Read, Read, Read, Read, Uniform];
+        Self {
+            forward: Kernel::new(ctx, "nn.layernorm", NN_LAYERNORM, "forward", &fwd),
+            dx: Kernel::new(ctx, "nn.layernorm.dx", NN_LAYERNORM_BACKWARD, "dx", &bwd),
+            dparams: Kernel::new(ctx, "nn.layernorm.dparams", NN_LAYERNORM_BACKWARD, "dparams", &bwd),
+        }
+    }
+}
 
 #[repr(C)]
 #[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
@@ -72,10 +102,9 @@ pub fn record_layernorm_forward(
         expect_shape("layernorm output tangent", (rows, ln.cols), ty.shape())?;
     }
     let u = nn.uniform("layernorm dims", &ln.dims(rows, tx.is_some()));
-    let bind = nn
-        .layernorm
-        .bind(&nn.ctx, &[&y.buf, &ty.buf, &stats.buf, &x.buf, tx.map_or(&nn.dummy, |t| &t.buf), &params.buf, &u]);
-    prog.push(&nn.layernorm, bind, (rows.div_ceil(WG) as u32, 1, 1));
+    let k = &nn.kernels::<Kernels>().forward;
+    let bind = k.bind(&nn.ctx, &[&y.buf, &ty.buf, &stats.buf, &x.buf, tx.map_or(&nn.dummy, |t| &t.buf), &params.buf, &u]);
+    prog.push(k, bind, (rows.div_ceil(WG) as u32, 1, 1));
     Ok(())
 }
 
@@ -99,9 +128,10 @@ pub fn record_layernorm_backward(
     expect_shape("layernorm input gradient", (rows, ln.cols), dx.shape())?;
     expect_shape("layernorm stats", (rows, 2), stats.shape())?;
     let u = nn.uniform("layernorm dims", &ln.dims(rows, false));
-    let bind = nn.layernorm_dx.bind(&nn.ctx, &[&dx.buf, &dy.buf, &x.buf, &stats.buf, &params.buf, &u]);
-    prog.push(&nn.layernorm_dx, bind, (rows.div_ceil(WG) as u32, 1, 1));
-    let bind = nn.layernorm_dparams.bind(&nn.ctx, &[&grads.buf, &dy.buf, &x.buf, &stats.buf, &params.buf, &u]);
-    prog.push(&nn.layernorm_dparams, bind, (ln.cols.div_ceil(WG) as u32, 1, 1));
+    let k = nn.kernels::<Kernels>();
+    let bind = k.dx.bind(&nn.ctx, &[&dx.buf, &dy.buf, &x.buf, &stats.buf, &params.buf, &u]);
+    prog.push(&k.dx, bind, (rows.div_ceil(WG) as u32, 1, 1));
+    let bind = k.dparams.bind(&nn.ctx, &[&grads.buf, &dy.buf, &x.buf, &stats.buf, &params.buf, &u]);
+    prog.push(&k.dparams, bind, (ln.cols.div_ceil(WG) as u32, 1, 1));
     Ok(())
 }

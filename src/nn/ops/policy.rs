@@ -13,10 +13,42 @@
 //!   dL/dlogp = -rho adv / M where the unclipped term is the minimum, 0 where the clipped one
 //!   is. The advantages and the behaviour log-probabilities are constants.
 
+use super::Shader;
+use super::linear::LinearConfig;
+use crate::gpu::{Binding, GpuContext, Kernel};
 use crate::nn::{Nn, NnError, Program, Tensor, expect_shape};
 
 /// Invocations per workgroup of both shaders.
 pub const WG: usize = 64;
+
+pub const NN_GAUSSIAN: &str = include_str!("../../../shaders/nn/gaussian.wgsl");
+pub const NN_PPO: &str = include_str!("../../../shaders/nn/ppo.wgsl");
+
+pub const SHADERS: &[Shader] = &[
+    Shader::new("nn/gaussian.wgsl", NN_GAUSSIAN, "GaussianDims", size_of::<GaussianDims>()),
+    Shader::new("nn/ppo.wgsl", NN_PPO, "PpoDims", size_of::<PpoDims>()),
+];
+
+pub struct Kernels {
+    pub gaussian: Kernel,
+    pub gaussian_backward_mu: Kernel,
+    pub gaussian_backward_s: Kernel,
+    pub ppo: Kernel,
+}
+
+impl Kernels {
+    pub fn new(ctx: &GpuContext, _: &LinearConfig) -> Self {
+        use Binding::{Read, ReadWrite, Uniform};
+        let gauss = [ReadWrite, Read, Read, Read, Read, Uniform];
+        let k = |label, entry| Kernel::new(ctx, label, NN_GAUSSIAN, entry, &gauss);
+        Self {
+            gaussian: k("nn.gaussian", "forward"),
+            gaussian_backward_mu: k("nn.gaussian.backward_mu", "backward_mu"),
+            gaussian_backward_s: k("nn.gaussian.backward_s", "backward_s"),
+            ppo: Kernel::new(ctx, "nn.ppo", NN_PPO, "main", &[ReadWrite, ReadWrite, Read, Read, Read, Uniform]),
+        }
+    }
+}
 
 /// PPO's clip range of the paper.
 pub const PPO_EPS: f32 = 0.2;
@@ -108,8 +140,9 @@ pub fn record_gaussian_log_prob(
     let d = gaussian_dims(mu, s, a, bounds)?;
     expect_shape("gaussian log-probabilities", (mu.rows, 1), logp.shape())?;
     let u = nn.uniform("gaussian dims", &d);
-    let bind = nn.gaussian.bind(&nn.ctx, &[&logp.buf, &nn.dummy, &mu.buf, &s.buf, &a.buf, &u]);
-    prog.push(&nn.gaussian, bind, (mu.rows.div_ceil(WG) as u32, 1, 1));
+    let k = &nn.kernels::<Kernels>().gaussian;
+    let bind = k.bind(&nn.ctx, &[&logp.buf, &nn.dummy, &mu.buf, &s.buf, &a.buf, &u]);
+    prog.push(k, bind, (mu.rows.div_ceil(WG) as u32, 1, 1));
     Ok(())
 }
 
@@ -129,15 +162,16 @@ pub fn record_gaussian_log_prob_backward(
     let d = gaussian_dims(mu, s, a, bounds)?;
     expect_shape("gaussian log-probability gradient", (mu.rows, 1), dlogp.shape())?;
     let u = nn.uniform("gaussian dims", &d);
+    let k = nn.kernels::<Kernels>();
     if let Some(dmu) = dmu {
         expect_shape("gaussian mean gradient", mu.shape(), dmu.shape())?;
-        let bind = nn.gaussian_backward_mu.bind(&nn.ctx, &[&dmu.buf, &dlogp.buf, &mu.buf, &s.buf, &a.buf, &u]);
-        prog.push(&nn.gaussian_backward_mu, bind, (mu.len().div_ceil(WG) as u32, 1, 1));
+        let bind = k.gaussian_backward_mu.bind(&nn.ctx, &[&dmu.buf, &dlogp.buf, &mu.buf, &s.buf, &a.buf, &u]);
+        prog.push(&k.gaussian_backward_mu, bind, (mu.len().div_ceil(WG) as u32, 1, 1));
     }
     if let Some(ds) = ds {
         expect_shape("gaussian scale gradient", s.shape(), ds.shape())?;
-        let bind = nn.gaussian_backward_s.bind(&nn.ctx, &[&ds.buf, &dlogp.buf, &mu.buf, &s.buf, &a.buf, &u]);
-        prog.push(&nn.gaussian_backward_s, bind, (s.len().div_ceil(WG) as u32, 1, 1));
+        let bind = k.gaussian_backward_s.bind(&nn.ctx, &[&ds.buf, &dlogp.buf, &mu.buf, &s.buf, &a.buf, &u]);
+        prog.push(&k.gaussian_backward_s, bind, (s.len().div_ceil(WG) as u32, 1, 1));
     }
     Ok(())
 }
@@ -166,8 +200,9 @@ pub fn record_ppo_loss(
     }
     let d = PpoDims { n: n as u32, pad0: 0, pad1: 0, pad2: 0, eps, pad3: 0.0, pad4: 0.0, pad5: 0.0 };
     let u = nn.uniform("ppo dims", &d);
-    let bind = nn.ppo.bind(&nn.ctx, &[&dlogp.buf, &item_loss.buf, &logp.buf, &logp_b.buf, &adv.buf, &u]);
-    prog.push(&nn.ppo, bind, (1, 1, 1));
+    let k = &nn.kernels::<Kernels>().ppo;
+    let bind = k.bind(&nn.ctx, &[&dlogp.buf, &item_loss.buf, &logp.buf, &logp_b.buf, &adv.buf, &u]);
+    prog.push(k, bind, (1, 1, 1));
     Ok(())
 }
 

@@ -2,9 +2,36 @@
 //! (shaders/nn/pool_backward.wgsl). Shapes: x, tx, dx [S N, C]; mask [S, N]; y, ty, dy, arg
 //! [S, C]. CPU reference: nn::ref_cpu::{pool_forward, pool_backward}.
 
+use super::Shader;
+use super::linear::LinearConfig;
+use crate::gpu::{Binding, GpuContext, Kernel};
 use crate::nn::{Nn, NnError, Program, Tensor, expect_shape};
 
 pub const WG: usize = 64;
+
+pub const NN_POOL: &str = include_str!("../../../shaders/nn/pool.wgsl");
+pub const NN_POOL_BACKWARD: &str = include_str!("../../../shaders/nn/pool_backward.wgsl");
+
+pub const SHADERS: &[Shader] = &[
+    Shader::new("nn/pool.wgsl", NN_POOL, "PoolDims", size_of::<PoolDims>()),
+    Shader::new("nn/pool_backward.wgsl", NN_POOL_BACKWARD, "PoolDims", size_of::<PoolDims>()),
+];
+
+pub struct Kernels {
+    pub forward: Kernel,
+    pub backward: Kernel,
+}
+
+impl Kernels {
+    pub fn new(ctx: &GpuContext, _: &LinearConfig) -> Self {
+        use Binding::{Read, ReadWrite, Uniform};
+        let fwd = [ReadWrite, ReadWrite, ReadWrite, Read, Read, Read, Uniform];
+        Self {
+            forward: Kernel::new(ctx, "nn.pool", NN_POOL, "forward", &fwd),
+            backward: Kernel::new(ctx, "nn.pool.backward", NN_POOL_BACKWARD, "backward", &[ReadWrite, Read, Read, Read, Uniform]),
+        }
+    }
+}
 
 #[repr(C)]
 #[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
@@ -54,9 +81,9 @@ pub fn record_pool_forward(
         expect_shape("pool output tangent", (s, c), ty.shape())?;
     }
     let u = nn.uniform("pool dims", &dims(mask, c, max, tx.is_some()));
-    let bind =
-        nn.pool.bind(&nn.ctx, &[&y.buf, &ty.buf, &arg.buf, &x.buf, tx.map_or(&nn.dummy, |t| &t.buf), &mask.buf, &u]);
-    prog.push(&nn.pool, bind, ((s * c).div_ceil(WG) as u32, 1, 1));
+    let k = &nn.kernels::<Kernels>().forward;
+    let bind = k.bind(&nn.ctx, &[&y.buf, &ty.buf, &arg.buf, &x.buf, tx.map_or(&nn.dummy, |t| &t.buf), &mask.buf, &u]);
+    prog.push(k, bind, ((s * c).div_ceil(WG) as u32, 1, 1));
     Ok(())
 }
 
@@ -75,7 +102,8 @@ pub fn record_pool_backward(
     expect_shape("pool output gradient", (s, c), dy.shape())?;
     expect_shape("pool argmax", (s, c), arg.shape())?;
     let u = nn.uniform("pool dims", &dims(mask, c, max, false));
-    let bind = nn.pool_backward.bind(&nn.ctx, &[&dx.buf, &dy.buf, &arg.buf, &mask.buf, &u]);
-    prog.push(&nn.pool_backward, bind, ((s * c).div_ceil(WG) as u32, 1, 1));
+    let k = &nn.kernels::<Kernels>().backward;
+    let bind = k.bind(&nn.ctx, &[&dx.buf, &dy.buf, &arg.buf, &mask.buf, &u]);
+    prog.push(k, bind, ((s * c).div_ceil(WG) as u32, 1, 1));
     Ok(())
 }

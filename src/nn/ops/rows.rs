@@ -3,11 +3,36 @@
 //! y (+)= a + alpha s[row] b with any of a, s, b absent, which is the scaled add, its tangent and
 //! both its backwards. CPU reference: nn::ref_cpu_ops::{repeat_rows, repeat_rows_backward, combine}.
 
+use super::Shader;
+use super::linear::LinearConfig;
+use crate::gpu::{Binding, GpuContext, Kernel};
 use crate::nn::ops::elementwise::groups;
 use crate::nn::{Nn, NnError, Program, Tensor, expect_shape};
 
 /// Invocations per workgroup of rows.wgsl.
 pub const WG: usize = 256;
+
+pub const NN_ROWS: &str = include_str!("../../../shaders/nn/rows.wgsl");
+
+pub const SHADERS: &[Shader] = &[Shader::new("nn/rows.wgsl", NN_ROWS, "RowDims", size_of::<RowDims>())];
+
+pub struct Kernels {
+    pub repeat: Kernel,
+    pub repeat_backward: Kernel,
+    pub combine: Kernel,
+}
+
+impl Kernels {
+    pub fn new(ctx: &GpuContext, _: &LinearConfig) -> Self {
+        use Binding::{Read, ReadWrite, Uniform};
+        let b = [ReadWrite, Read, Read, Read, Uniform];
+        Self {
+            repeat: Kernel::new(ctx, "nn.rows.repeat", NN_ROWS, "repeat", &b),
+            repeat_backward: Kernel::new(ctx, "nn.rows.repeat_backward", NN_ROWS, "repeat_backward", &b),
+            combine: Kernel::new(ctx, "nn.rows.combine", NN_ROWS, "combine", &b),
+        }
+    }
+}
 
 pub const HAS_A: u32 = 1;
 pub const HAS_S: u32 = 2;
@@ -38,8 +63,9 @@ pub fn record_repeat(nn: &Nn, prog: &mut Program, y: &Tensor, x: &Tensor, k: usi
         return Ok(());
     }
     let u = nn.uniform("repeat dims", &dims(y.rows, y.cols, k, 0, 0.0));
-    let bind = nn.rows_repeat.bind(&nn.ctx, &[&y.buf, &x.buf, &nn.dummy, &nn.dummy, &u]);
-    prog.push(&nn.rows_repeat, bind, groups(y.len()));
+    let k = &nn.kernels::<Kernels>().repeat;
+    let bind = k.bind(&nn.ctx, &[&y.buf, &x.buf, &nn.dummy, &nn.dummy, &u]);
+    prog.push(k, bind, groups(y.len()));
     Ok(())
 }
 
@@ -50,8 +76,9 @@ pub fn record_repeat_backward(nn: &Nn, prog: &mut Program, dx: &Tensor, dy: &Ten
         return Ok(());
     }
     let u = nn.uniform("repeat dims", &dims(dx.rows, dx.cols, k, 0, 0.0));
-    let bind = nn.rows_repeat_backward.bind(&nn.ctx, &[&dx.buf, &dy.buf, &nn.dummy, &nn.dummy, &u]);
-    prog.push(&nn.rows_repeat_backward, bind, groups(dx.len()));
+    let k = &nn.kernels::<Kernels>().repeat_backward;
+    let bind = k.bind(&nn.ctx, &[&dx.buf, &dy.buf, &nn.dummy, &nn.dummy, &u]);
+    prog.push(k, bind, groups(dx.len()));
     Ok(())
 }
 
@@ -84,7 +111,8 @@ pub fn record_combine(
         a.map_or(0, |_| HAS_A) | s.map_or(0, |_| HAS_S) | b.map_or(0, |_| HAS_B) | (accumulate as u32 * ACCUMULATE);
     let u = nn.uniform("combine dims", &dims(y.rows, y.cols, 1, flags, alpha));
     let buf = |t: Option<&'_ Tensor>| t.map(|t| t.buf.clone()).unwrap_or_else(|| nn.dummy.clone());
-    let bind = nn.rows_combine.bind(&nn.ctx, &[&y.buf, &buf(a), &buf(s), &buf(b), &u]);
-    prog.push(&nn.rows_combine, bind, groups(y.len()));
+    let k = &nn.kernels::<Kernels>().combine;
+    let bind = k.bind(&nn.ctx, &[&y.buf, &buf(a), &buf(s), &buf(b), &u]);
+    prog.push(k, bind, groups(y.len()));
     Ok(())
 }
