@@ -28,6 +28,11 @@ impl Tensor {
         Ok(t)
     }
 
+    /// The same buffer seen as [rows, cols] (a view: no copy).
+    pub fn view(&self, rows: usize, cols: usize) -> Tensor {
+        Tensor { buf: self.buf.clone(), rows, cols }
+    }
+
     pub fn len(&self) -> usize {
         self.rows * self.cols
     }

@@ -4,7 +4,12 @@
 
 use super::Shader;
 use super::linear::LinearConfig;
+use super::rows::record_combine;
 use crate::gpu::{Binding, GpuContext, Kernel};
+use crate::nn::ref_cpu;
+use crate::nn::tape::cpu::CpuLoss;
+use crate::nn::tape::gpu::GpuLoss;
+use crate::nn::tape::{Tape, TapeLoss, Var};
 use crate::nn::{Nn, NnError, Program, Tensor, expect_shape};
 
 pub const WG: usize = 64;
@@ -148,4 +153,172 @@ pub fn record_rank_loss(
     let bind = k.bind(&nn.ctx, &[&dgamma.buf, &set_loss.buf, &gamma.buf, &s.buf, gate.map_or(&nn.dummy, |g| &g.buf), &u]);
     prog.push(k, bind, (sets.div_ceil(WG) as u32, 1, 1));
     Ok(())
+}
+
+// ---- on the tape ----
+
+/// sum_r w_r CE(z_r, label_r) / (ln K when `per_ln_k`): labels [B, 1] class indices, weights
+/// [B, 1] (the host's normalisation and validity mask; 0 drops a row).
+#[derive(Clone, Debug)]
+pub struct CrossEntropy {
+    pub z: Var,
+    pub labels: Var,
+    pub weights: Var,
+    pub per_ln_k: bool,
+}
+
+/// Mean over elements of focal binary cross-entropy; labels in {0, 1}, z's shape.
+#[derive(Clone, Debug)]
+pub struct Focal {
+    pub z: Var,
+    pub labels: Var,
+    pub alpha: f32,
+    pub gamma: f32,
+}
+
+/// Mean over sets of the weighted pairwise logistic ranking loss.
+#[derive(Clone, Debug)]
+pub struct Rank {
+    pub gamma: Var,
+    pub s: Var,
+    pub gate: Option<Var>,
+}
+
+impl Tape {
+    /// sum_r w_r CE(z_r, labels_r) (/ ln K when `per_ln_k`).
+    pub fn cross_entropy_loss(&mut self, name: &str, z: Var, labels: Var, weights: Var, per_ln_k: bool, weight: f32) {
+        self.add_loss(name, CrossEntropy { z, labels, weights, per_ln_k }, weight);
+    }
+
+    pub fn focal_loss(&mut self, name: &str, z: Var, labels: Var, alpha: f32, gamma: f32, weight: f32) {
+        self.add_loss(name, Focal { z, labels, alpha, gamma }, weight);
+    }
+
+    pub fn rank_loss(&mut self, name: &str, gamma: Var, s: Var, gate: Option<Var>, weight: f32) {
+        self.add_loss(name, Rank { gamma, s, gate }, weight);
+    }
+}
+
+impl TapeLoss for CrossEntropy {
+    fn differentiated(&self) -> Var {
+        self.z
+    }
+
+    fn inputs(&self) -> Vec<Var> {
+        vec![self.z, self.labels, self.weights]
+    }
+
+    fn check(&self, tape: &Tape) -> Result<(), NnError> {
+        tape.need_shape("cross-entropy labels", self.labels, (tape.rows(self.z), 1))?;
+        tape.need_shape("cross-entropy weights", self.weights, (tape.rows(self.z), 1))
+    }
+
+    fn gpu(&self, cx: &GpuLoss, prog: &mut Program) -> Result<Tensor, NnError> {
+        // The kernel scales by 1 / (B ln K); rows are reweighted by B w_r.
+        let raw = cx.scratch("item losses", cx.rows, 1);
+        record_cross_entropy(cx.nn, prog, cx.dz, &raw, cx.value(self.z), cx.value(self.labels), self.per_ln_k)?;
+        let (b, wv) = (cx.rows as f32, Some(cx.value(self.weights)));
+        cx.seed(prog, wv, b)?;
+        let items = cx.scratch("weighted item losses", cx.rows, 1);
+        record_combine(cx.nn, prog, &items, None, wv, Some(&raw), b, false)?;
+        Ok(items)
+    }
+
+    fn cpu(&self, cx: &CpuLoss) -> Result<(f64, Vec<f64>), NnError> {
+        let (z, labels, weights) = (cx.value(self.z), cx.value(self.labels), cx.value(self.weights));
+        reference::weighted_cross_entropy(z, labels, weights, cx.shape(self.z).1, self.per_ln_k)
+            .map_err(|e| NnError::Shape { what: format!("loss {}", cx.name), expected: e, got: "".into() })
+    }
+}
+
+impl TapeLoss for Focal {
+    fn differentiated(&self) -> Var {
+        self.z
+    }
+
+    fn inputs(&self) -> Vec<Var> {
+        vec![self.z, self.labels]
+    }
+
+    fn check(&self, tape: &Tape) -> Result<(), NnError> {
+        tape.need_shape("focal labels", self.labels, tape.shape(self.z))
+    }
+
+    fn gpu(&self, cx: &GpuLoss, prog: &mut Program) -> Result<Tensor, NnError> {
+        let items = cx.scratch("item losses", cx.rows, cx.cols);
+        let (z, labels) = (cx.value(self.z), cx.value(self.labels));
+        record_focal_bce(cx.nn, prog, cx.dz, &items, z, labels, self.alpha, self.gamma)?;
+        cx.seed(prog, None, 1.0)?;
+        Ok(items)
+    }
+
+    fn cpu(&self, cx: &CpuLoss) -> Result<(f64, Vec<f64>), NnError> {
+        Ok(ref_cpu::focal_bce(cx.value(self.z), cx.value(self.labels), self.alpha as f64, self.gamma as f64))
+    }
+}
+
+impl TapeLoss for Rank {
+    fn differentiated(&self) -> Var {
+        self.gamma
+    }
+
+    fn inputs(&self) -> Vec<Var> {
+        let mut v = vec![self.gamma, self.s];
+        v.extend(self.gate);
+        v
+    }
+
+    fn check(&self, tape: &Tape) -> Result<(), NnError> {
+        tape.need_shape("rank evaluations", self.s, tape.shape(self.gamma))?;
+        match self.gate {
+            Some(g) => tape.need_shape("rank gate", g, tape.shape(self.gamma)),
+            None => Ok(()),
+        }
+    }
+
+    fn gpu(&self, cx: &GpuLoss, prog: &mut Program) -> Result<Tensor, NnError> {
+        let items = cx.scratch("set losses", cx.rows, 1);
+        let (gamma, s, gate) = (cx.value(self.gamma), cx.value(self.s), self.gate.map(|g| cx.value(g)));
+        record_rank_loss(cx.nn, prog, cx.dz, &items, gamma, s, gate)?;
+        cx.seed(prog, None, 1.0)?;
+        Ok(items)
+    }
+
+    fn cpu(&self, cx: &CpuLoss) -> Result<(f64, Vec<f64>), NnError> {
+        let (gamma, s, gate) = (cx.value(self.gamma), cx.value(self.s), self.gate.map(|g| cx.value(g)));
+        Ok(ref_cpu::rank_loss(gamma, s, gate, cx.shape(self.gamma).1))
+    }
+}
+
+/// The f64 reference of the tape's weighted cross-entropy (the kernel's is
+/// nn::ref_cpu::cross_entropy).
+pub mod reference {
+    /// (sum_r w_r CE_r / (ln K), dz) of cross-entropy with per-row weights; labels are class
+    /// indices.
+    pub fn weighted_cross_entropy(
+        z: &[f64],
+        labels: &[f64],
+        weights: &[f64],
+        k: usize,
+        per_ln_k: bool,
+    ) -> Result<(f64, Vec<f64>), String> {
+        let norm = if per_ln_k { (k as f64).ln() } else { 1.0 };
+        let mut dz = vec![0.0; z.len()];
+        let mut loss = 0.0;
+        for (r, zr) in z.chunks(k).enumerate() {
+            let lab = labels[r];
+            if !(lab >= 0.0 && (lab as usize) < k && lab.fract() == 0.0) {
+                return Err(format!("class labels in 0..{k} (row {r}: {lab})"));
+            }
+            let lab = lab as usize;
+            let w = weights[r] / norm;
+            let m = zr.iter().fold(f64::NEG_INFINITY, |a, &v| a.max(v));
+            let lse = m + zr.iter().map(|v| (v - m).exp()).sum::<f64>().ln();
+            loss += w * (lse - zr[lab]);
+            for j in 0..k {
+                dz[r * k + j] = w * ((zr[j] - lse).exp() - if j == lab { 1.0 } else { 0.0 });
+            }
+        }
+        Ok((loss, dz))
+    }
 }

@@ -5,6 +5,10 @@
 use super::Shader;
 use super::linear::LinearConfig;
 use crate::gpu::{Binding, GpuContext, Kernel};
+use crate::nn::ref_cpu;
+use crate::nn::tape::cpu::{CpuBackward, CpuForward, CpuOut};
+use crate::nn::tape::gpu::{GpuBackward, GpuForward, GpuOut};
+use crate::nn::tape::{Tape, TapeOp, Var, shape_err};
 use crate::nn::{Nn, NnError, Program, Tensor, expect_shape};
 
 pub const WG: usize = 64;
@@ -108,4 +112,66 @@ pub fn record_embed_backward(
     let bind = k.bind(&nn.ctx, &[&ds.buf, &de.buf, &s.buf, &u]);
     prog.push(k, bind, (rows.div_ceil(WG) as u32, 1, 1));
     Ok(())
+}
+
+// ---- on the tape ----
+
+/// Sinusoidal embedding of s [rows, 1].
+#[derive(Clone, Debug)]
+pub struct Embed {
+    pub s: Var,
+    pub emb: Embedding,
+}
+
+impl Tape {
+    pub fn embed(&mut self, s: Var, emb: Embedding) -> Var {
+        self.record(Embed { s, emb }, "embed")
+    }
+}
+
+impl TapeOp for Embed {
+    fn name(&self) -> &'static str {
+        "embed"
+    }
+
+    fn inputs(&self) -> Vec<Var> {
+        vec![self.s]
+    }
+
+    fn infer(&self, tape: &Tape) -> Result<(usize, usize, bool), NnError> {
+        let s = tape.node(self.s);
+        if s.cols != 1 {
+            return Err(shape_err("embedding input".into(), "one column".into(), s.cols.to_string()));
+        }
+        Ok((s.rows, 2 * self.emb.half, s.tangent))
+    }
+
+    fn gpu_forward(&self, cx: &GpuForward, prog: &mut Program) -> Result<GpuOut, NnError> {
+        let (e, te) = (cx.fresh("value"), cx.own_tangent());
+        let (s, ts, ter) = (cx.value(self.s), cx.tangent_in(self.s), te.as_ref().unwrap_or(cx.unused()));
+        record_embed_forward(cx.nn, prog, &e, ter, s, ts, self.emb)?;
+        Ok(GpuOut::new(e, te))
+    }
+
+    fn gpu_backward(&self, cx: &GpuBackward, prog: &mut Program) -> Result<(), NnError> {
+        match cx.grad(self.s) {
+            Some(ds) => record_embed_backward(cx.nn, prog, ds, cx.dy, cx.value(self.s), self.emb),
+            None => Ok(()),
+        }
+    }
+
+    fn cpu_forward(&self, cx: &CpuForward) -> Result<CpuOut, NnError> {
+        let Embedding { half, max_period, scale } = self.emb;
+        let (s, ts) = (cx.value(self.s), cx.tangent(self.s));
+        let (e, te) = ref_cpu::embed_forward(s, ts, half, max_period as f64, scale as f64);
+        Ok(CpuOut::new(e, te))
+    }
+
+    fn cpu_backward(&self, cx: &mut CpuBackward) {
+        if cx.needs(self.s) {
+            let Embedding { half, max_period, scale } = self.emb;
+            let ds = ref_cpu::embed_backward(cx.dy, cx.value(self.s), half, max_period as f64, scale as f64);
+            cx.add_grad(self.s, &ds);
+        }
+    }
 }

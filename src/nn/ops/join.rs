@@ -9,7 +9,12 @@
 
 use super::Shader;
 use super::linear::LinearConfig;
+use super::rows::combine_forward;
 use crate::gpu::{Binding, GpuContext, Kernel, grid_2d};
+use crate::nn::ref_cpu::{self, combine};
+use crate::nn::tape::cpu::{CpuBackward, CpuForward, CpuOut, add_into};
+use crate::nn::tape::gpu::{GpuBackward, GpuForward, GpuOut};
+use crate::nn::tape::{Tape, TapeOp, Var, shape_err};
 use crate::nn::{Nn, NnError, Program, Tensor, expect_shape};
 
 /// Invocations per workgroup of add.wgsl and columns.wgsl.
@@ -289,4 +294,228 @@ fn check_parts(what: &str, da: Option<&Tensor>, db: Option<&Tensor>, dy: &Tensor
         expect_shape(&format!("{what} b gradient"), (dy.rows, dy.cols - f1), db.shape())?;
     }
     Ok(())
+}
+
+// ---- on the tape: add, concat, columns ----
+
+/// a + b.
+#[derive(Clone, Debug)]
+pub struct Add {
+    pub a: Var,
+    pub b: Var,
+}
+
+/// The parts side by side, along features.
+#[derive(Clone, Debug)]
+pub struct Concat {
+    pub parts: Vec<Var>,
+}
+
+/// Columns `off .. off + width` of x.
+#[derive(Clone, Debug)]
+pub struct Columns {
+    pub x: Var,
+    pub off: usize,
+    pub width: usize,
+}
+
+impl Tape {
+    pub fn add(&mut self, a: Var, b: Var) -> Var {
+        self.record(Add { a, b }, "add")
+    }
+
+    pub fn concat(&mut self, parts: &[Var]) -> Var {
+        self.record(Concat { parts: parts.to_vec() }, "concat")
+    }
+
+    /// Columns `off .. off + width` of x.
+    pub fn columns(&mut self, x: Var, off: usize, width: usize) -> Var {
+        self.record(Columns { x, off, width }, "columns")
+    }
+
+    /// x with zero columns appended up to a multiple of `m` columns (x itself when it is one).
+    pub fn pad_columns(&mut self, x: Var, m: usize) -> Var {
+        if !self.valid(x) {
+            return self.fail(shape_err("pad input".into(), "a value of this tape".into(), format!("{x:?}")), "pad");
+        }
+        let (rows, cols) = self.shape(x);
+        let extra = cols.next_multiple_of(m.max(1)) - cols;
+        if extra == 0 {
+            return x;
+        }
+        let z = self.zeros(rows, extra);
+        self.concat(&[x, z])
+    }
+}
+
+impl TapeOp for Add {
+    fn name(&self) -> &'static str {
+        "add"
+    }
+
+    fn inputs(&self) -> Vec<Var> {
+        vec![self.a, self.b]
+    }
+
+    fn infer(&self, tape: &Tape) -> Result<(usize, usize, bool), NnError> {
+        tape.same_shape("add operands", self.a, self.b)?;
+        let (a, b) = (tape.node(self.a), tape.node(self.b));
+        Ok((a.rows, a.cols, a.tangent || b.tangent))
+    }
+
+    fn gpu_forward(&self, cx: &GpuForward, prog: &mut Program) -> Result<GpuOut, NnError> {
+        combine_forward(cx, prog, self.a, None, self.b, 1.0)
+    }
+
+    fn gpu_backward(&self, cx: &GpuBackward, prog: &mut Program) -> Result<(), NnError> {
+        record_add_backward(cx.nn, prog, cx.grad(self.a), cx.grad(self.b), cx.dy)
+    }
+
+    fn cpu_forward(&self, cx: &CpuForward) -> Result<CpuOut, NnError> {
+        let (node, (a, b)) = (cx.node, (self.a, self.b));
+        let tangent =
+            if node.tangent { combine(cx.tangent(a), None, cx.tangent(b), 1.0, node.cols, node.len()) } else { Vec::new() };
+        Ok(CpuOut::new(ref_cpu::add(cx.value(a), cx.value(b)), tangent))
+    }
+
+    fn cpu_backward(&self, cx: &mut CpuBackward) {
+        let dy = cx.dy;
+        cx.add_grad(self.a, dy);
+        cx.add_grad(self.b, dy);
+    }
+}
+
+impl TapeOp for Concat {
+    fn name(&self) -> &'static str {
+        "concat"
+    }
+
+    fn inputs(&self) -> Vec<Var> {
+        self.parts.clone()
+    }
+
+    fn infer(&self, tape: &Tape) -> Result<(usize, usize, bool), NnError> {
+        let n = |v: &Var| tape.node(*v);
+        let first = self.parts.first().ok_or_else(|| shape_err("concat".into(), "parts".into(), "none".into()))?;
+        let rows = n(first).rows;
+        if let Some(p) = self.parts.iter().find(|p| n(p).rows != rows) {
+            return Err(shape_err("concat part rows".into(), rows.to_string(), n(p).rows.to_string()));
+        }
+        Ok((rows, self.parts.iter().map(|p| n(p).cols).sum(), self.parts.iter().any(|p| n(p).tangent)))
+    }
+
+    fn gpu_forward(&self, cx: &GpuForward, prog: &mut Program) -> Result<GpuOut, NnError> {
+        let (y, ty) = (cx.fresh("value"), cx.own_tangent());
+        let mut off = 0;
+        for &p in &self.parts {
+            let pc = cx.node_of(p).cols;
+            record_columns(cx.nn, prog, &y, off, cx.value(p), 0, pc, false)?;
+            if let (Some(ty), Some(tp)) = (&ty, cx.tangent(p)) {
+                record_columns(cx.nn, prog, ty, off, tp, 0, pc, false)?;
+            }
+            off += pc;
+        }
+        Ok(GpuOut::new(y, ty))
+    }
+
+    fn gpu_backward(&self, cx: &GpuBackward, prog: &mut Program) -> Result<(), NnError> {
+        let mut off = 0;
+        for &p in &self.parts {
+            let pc = cx.node_of(p).cols;
+            if let Some(dp) = cx.grad(p) {
+                record_columns(cx.nn, prog, dp, 0, cx.dy, off, pc, true)?;
+            }
+            off += pc;
+        }
+        Ok(())
+    }
+
+    fn cpu_forward(&self, cx: &CpuForward) -> Result<CpuOut, NnError> {
+        let rows = cx.node.rows;
+        let value = concat_rows(self.parts.iter().map(|&p| (cx.value(p), cx.node_of(p).cols)), rows);
+        let tangent = if cx.node.tangent {
+            let zero = |p: Var| vec![0.0; cx.node_of(p).len()];
+            let tz: Vec<Vec<f64>> =
+                self.parts.iter().map(|&p| cx.tangent(p).map_or_else(|| zero(p), <[f64]>::to_vec)).collect();
+            concat_rows(tz.iter().zip(&self.parts).map(|(t, &p)| (t.as_slice(), cx.node_of(p).cols)), rows)
+        } else {
+            Vec::new()
+        };
+        Ok(CpuOut::new(value, tangent))
+    }
+
+    fn cpu_backward(&self, cx: &mut CpuBackward) {
+        let (dy, cols) = (cx.dy, cx.node.cols);
+        let mut off = 0;
+        for &p in &self.parts {
+            let pc = cx.node_of(p).cols;
+            if cx.needs(p) {
+                let part: Vec<f64> = dy.chunks(cols).flat_map(|r| r[off..off + pc].iter().copied()).collect();
+                cx.add_grad(p, &part);
+            }
+            off += pc;
+        }
+    }
+}
+
+/// Row-wise concatenation of parts (data, cols) with `rows` rows.
+fn concat_rows<'a>(parts: impl Iterator<Item = (&'a [f64], usize)> + Clone, rows: usize) -> Vec<f64> {
+    let mut out = Vec::new();
+    for r in 0..rows {
+        for (data, c) in parts.clone() {
+            out.extend_from_slice(&data[r * c..(r + 1) * c]);
+        }
+    }
+    out
+}
+
+impl TapeOp for Columns {
+    fn name(&self) -> &'static str {
+        "columns"
+    }
+
+    fn inputs(&self) -> Vec<Var> {
+        vec![self.x]
+    }
+
+    fn infer(&self, tape: &Tape) -> Result<(usize, usize, bool), NnError> {
+        let (off, end, x) = (self.off, self.off + self.width, tape.node(self.x));
+        if end > x.cols {
+            return Err(shape_err("column block".into(), format!("columns {off}..{end} within"), x.cols.to_string()));
+        }
+        Ok((x.rows, self.width, x.tangent))
+    }
+
+    fn gpu_forward(&self, cx: &GpuForward, prog: &mut Program) -> Result<GpuOut, NnError> {
+        let (y, ty) = (cx.fresh("value"), cx.own_tangent());
+        record_columns(cx.nn, prog, &y, 0, cx.value(self.x), self.off, self.width, false)?;
+        if let (Some(ty), Some(tx)) = (&ty, cx.tangent(self.x)) {
+            record_columns(cx.nn, prog, ty, 0, tx, self.off, self.width, false)?;
+        }
+        Ok(GpuOut::new(y, ty))
+    }
+
+    fn gpu_backward(&self, cx: &GpuBackward, prog: &mut Program) -> Result<(), NnError> {
+        match cx.grad(self.x) {
+            Some(dx) => record_columns(cx.nn, prog, dx, self.off, cx.dy, 0, self.width, true),
+            None => Ok(()),
+        }
+    }
+
+    fn cpu_forward(&self, cx: &CpuForward) -> Result<CpuOut, NnError> {
+        let xc = cx.node_of(self.x).cols;
+        let take = |src: &[f64]| -> Vec<f64> {
+            src.chunks(xc).flat_map(|r| r[self.off..self.off + self.width].iter().copied()).collect()
+        };
+        Ok(CpuOut::new(take(cx.value(self.x)), cx.tangent(self.x).map(take).unwrap_or_default()))
+    }
+
+    fn cpu_backward(&self, cx: &mut CpuBackward) {
+        let (dy, xc, (off, w)) = (cx.dy, cx.node_of(self.x).cols, (self.off, self.width));
+        if let Some(dx) = cx.grad_mut(self.x) {
+            for (r, row) in dy.chunks(w).enumerate() {
+                add_into(&mut dx[r * xc + off..r * xc + off + w], row);
+            }
+        }
+    }
 }

@@ -15,7 +15,11 @@
 use super::Shader;
 use super::linear_blocked::{self, Blocking, LANES};
 use crate::gpu::{Binding, GpuContext, Kernel};
-use crate::nn::{LinearLayer, Nn, NnError, Program, Tensor, expect_shape};
+use crate::nn::ref_cpu;
+use crate::nn::tape::cpu::{CpuBackward, CpuForward, CpuOut, Saved};
+use crate::nn::tape::gpu::{GpuBackward, GpuForward, GpuOut};
+use crate::nn::tape::{Tape, TapeOp, Var, Weights, shape_err};
+use crate::nn::{LinearLayer, Nn, NnError, ParamId, Program, Tensor, expect_shape};
 
 // act.wgsl holds the activations, prepended to every kernel that applies one; linear_dims.wgsl
 // and matmul_dims.wgsl the uniforms several kernels share.
@@ -429,4 +433,77 @@ pub fn record_linear_backward(
         prog.push(kernel, bind, grid);
     }
     Ok(())
+}
+
+// ---- on the tape ----
+
+/// Fused `act(x W + b)` (+ x when residual).
+#[derive(Clone, Debug)]
+pub struct Linear {
+    pub x: Var,
+    pub layer: LinearLayer,
+    pub weights: Weights,
+}
+
+impl Tape {
+    pub fn linear(&mut self, x: Var, layer: &LinearLayer, weights: Weights, label: &str) -> Var {
+        self.record(Linear { x, layer: layer.clone(), weights }, label)
+    }
+}
+
+impl TapeOp for Linear {
+    fn name(&self) -> &'static str {
+        "linear"
+    }
+
+    fn inputs(&self) -> Vec<Var> {
+        vec![self.x]
+    }
+
+    fn params(&self) -> Option<(Weights, Vec<ParamId>)> {
+        Some((self.weights, vec![self.layer.w, self.layer.b]))
+    }
+
+    fn infer(&self, tape: &Tape) -> Result<(usize, usize, bool), NnError> {
+        let x = tape.node(self.x);
+        if x.cols != self.layer.inp {
+            return Err(shape_err("linear input width".into(), self.layer.inp.to_string(), x.cols.to_string()));
+        }
+        Ok((x.rows, self.layer.out, x.tangent))
+    }
+
+    fn gpu_forward(&self, cx: &GpuForward, prog: &mut Program) -> Result<GpuOut, NnError> {
+        let (y, z, ty) = (cx.fresh("value"), cx.fresh("pre-activation"), cx.own_tangent());
+        let out = ForwardOut { y: &y, z: &z, ty: ty.as_ref().unwrap_or(cx.unused()) };
+        let (x, tx) = (cx.value(self.x), cx.tangent_in(self.x));
+        record_linear_forward(cx.nn, prog, out, x, tx, cx.weights(self.weights), &self.layer)?;
+        Ok(GpuOut::new(y, ty).saving(z))
+    }
+
+    fn gpu_backward(&self, cx: &GpuBackward, prog: &mut Program) -> Result<(), NnError> {
+        let learn = cx.learns(self.weights, self.layer.w);
+        let dx = cx.grad(self.x);
+        if !learn && dx.is_none() {
+            return Ok(());
+        }
+        let sink = cx.param_grads(learn);
+        let dz = cx.scratch("linear dz", cx.node.rows, cx.node.cols);
+        let inp = BackwardIn { dy: cx.dy, x: cx.value(self.x), z: cx.saved() };
+        record_linear_backward(cx.nn, prog, dx, sink, &dz, inp, cx.weights(self.weights), &self.layer)
+    }
+
+    fn cpu_forward(&self, cx: &CpuForward) -> Result<CpuOut, NnError> {
+        let w = cx.weights(self.weights);
+        let (y, z, ty) =
+            ref_cpu::linear_forward(&self.layer, w, cx.value(self.x), cx.tangent(self.x), cx.node.rows);
+        Ok(CpuOut::new(y, ty).saving(Saved::Values(z)))
+    }
+
+    fn cpu_backward(&self, cx: &mut CpuBackward) {
+        let Saved::Values(z) = cx.saved() else { unreachable!("linear saves z") };
+        let (w, dy, x, rows) = (cx.weights(self.weights), cx.dy, cx.value(self.x), cx.node.rows);
+        let learn = cx.learns(self.weights, self.layer.w);
+        let dx = ref_cpu::linear_backward(&self.layer, w, cx.param_grads(learn), dy, x, z, rows);
+        cx.add_grad(self.x, &dx);
+    }
 }

@@ -4,6 +4,10 @@
 use super::Shader;
 use super::linear::LinearConfig;
 use crate::gpu::{Binding, GpuContext, Kernel};
+use crate::nn::ref_cpu;
+use crate::nn::tape::cpu::CpuLoss;
+use crate::nn::tape::gpu::GpuLoss;
+use crate::nn::tape::{Tape, TapeLoss, Var};
 use crate::nn::{Nn, NnError, Program, Tensor, expect_shape};
 
 /// Rows per workgroup of loss.wgsl.
@@ -125,4 +129,73 @@ pub fn record_reduce(
     let bind = k.bind(&nn.ctx, &[&out.buf, &inp.buf, &u]);
     prog.push(k, bind, (1, 1, 1));
     Ok(u)
+}
+
+// ---- on the tape ----
+
+/// Mean over rows of sum_j g(y - target), g = |.| (L1) or (.)^2, with the adaptive row weight
+/// 1 / (e + c)^p held constant (p = 0: none); divided by the width too when `per_element`. The
+/// target is a constant of the loss.
+#[derive(Clone, Debug)]
+pub struct Regression {
+    pub y: Var,
+    pub target: Var,
+    pub l1: bool,
+    pub p: f32,
+    pub c: f32,
+    pub per_element: bool,
+}
+
+impl Tape {
+    /// Mean over rows of the L1 (or squared) error against a constant target.
+    pub fn regression_loss(&mut self, name: &str, y: Var, target: Var, l1: bool, weight: f32) {
+        self.add_loss(name, Regression { y, target, l1, p: 0.0, c: 1e-3, per_element: false }, weight);
+    }
+
+    /// Mean over every element of the L1 (or squared) error against a constant target.
+    pub fn regression_loss_mean(&mut self, name: &str, y: Var, target: Var, l1: bool, weight: f32) {
+        self.add_loss(name, Regression { y, target, l1, p: 0.0, c: 1e-3, per_element: true }, weight);
+    }
+
+    /// Regression with MeanFlow's adaptive row weight 1 / (e + c)^p.
+    #[allow(clippy::too_many_arguments)]
+    pub fn adaptive_regression_loss(&mut self, name: &str, y: Var, target: Var, l1: bool, p: f32, c: f32, weight: f32) {
+        self.add_loss(name, Regression { y, target, l1, p, c, per_element: false }, weight);
+    }
+}
+
+/// The n of a regression's mean over `rows` x `cols` outputs (its scale is 1 / n): rows, or
+/// every element when `per_element`; at least 1.
+pub fn mean_count(rows: usize, cols: usize, per_element: bool) -> usize {
+    if per_element { rows * cols } else { rows }.max(1)
+}
+
+impl TapeLoss for Regression {
+    fn differentiated(&self) -> Var {
+        self.y
+    }
+
+    fn inputs(&self) -> Vec<Var> {
+        vec![self.y, self.target]
+    }
+
+    fn check(&self, tape: &Tape) -> Result<(), NnError> {
+        tape.need_shape("regression target", self.target, tape.shape(self.y))
+    }
+
+    fn gpu(&self, cx: &GpuLoss, prog: &mut Program) -> Result<Tensor, NnError> {
+        let items = cx.scratch("row losses", 1, cx.rows);
+        let scale = 1.0 / mean_count(cx.rows, cx.cols, self.per_element) as f32;
+        let spec = RegressionLoss { l1: self.l1, p: self.p, c: self.c, scale };
+        record_regression_loss(cx.nn, prog, cx.dz, &items, cx.value(self.y), cx.value(self.target), spec)?;
+        cx.seed(prog, None, 1.0)?;
+        Ok(items)
+    }
+
+    fn cpu(&self, cx: &CpuLoss) -> Result<(f64, Vec<f64>), NnError> {
+        let (rows, cols) = cx.shape(self.y);
+        let scale = 1.0 / mean_count(rows, cols, self.per_element) as f64;
+        let (y, target) = (cx.value(self.y), cx.held(self.target));
+        Ok(ref_cpu::regression_loss(y, target, cols, self.l1, self.p as f64, self.c as f64, scale))
+    }
 }

@@ -6,8 +6,12 @@
 
 use super::Shader;
 use super::linear::LinearConfig;
-use super::loss::{LossDims, RegressionLoss};
+use super::loss::{LossDims, RegressionLoss, mean_count};
 use crate::gpu::{Binding, GpuContext, Kernel};
+use crate::nn::ref_cpu;
+use crate::nn::tape::cpu::CpuLoss;
+use crate::nn::tape::gpu::GpuLoss;
+use crate::nn::tape::{Tape, TapeLoss, Var, shape_err};
 use crate::nn::{Nn, NnError, Program, Tensor, expect_shape};
 
 /// Rows per workgroup of meanflow_loss.wgsl.
@@ -55,4 +59,64 @@ pub fn record_meanflow_loss(
     let bind = k.bind(&nn.ctx, &[&du.buf, &row_loss.buf, &u.buf, &tu.buf, &v.buf, &h.buf, &uni]);
     prog.push(k, bind, (b.div_ceil(WG) as u32, 1, 1));
     Ok(())
+}
+
+// ---- on the tape ----
+
+/// MeanFlow's regression of u against the stop-gradient target v - h du/dt, du/dt being u's own
+/// tangent (h [rows, 1] = t - r): the target and the loss in one kernel.
+#[derive(Clone, Debug)]
+pub struct MeanFlow {
+    pub u: Var,
+    pub v: Var,
+    pub h: Var,
+    pub l1: bool,
+    pub per_element: bool,
+}
+
+impl Tape {
+    /// MeanFlow: u against sg(v - h du/dt) from u's own tangent, L1 or squared, mean over rows
+    /// (or over every element with `per_element`).
+    #[allow(clippy::too_many_arguments)]
+    pub fn meanflow_loss(&mut self, name: &str, u: Var, v: Var, h: Var, l1: bool, per_element: bool, weight: f32) {
+        self.add_loss(name, MeanFlow { u, v, h, l1, per_element }, weight);
+    }
+}
+
+impl TapeLoss for MeanFlow {
+    fn differentiated(&self) -> Var {
+        self.u
+    }
+
+    fn inputs(&self) -> Vec<Var> {
+        vec![self.u, self.v, self.h]
+    }
+
+    fn check(&self, tape: &Tape) -> Result<(), NnError> {
+        if !tape.has_tangent(self.u) {
+            return Err(shape_err("meanflow loss output".into(), "a tangent".into(), "none".into()));
+        }
+        tape.need_shape("meanflow velocity", self.v, tape.shape(self.u))?;
+        tape.need_shape("meanflow t - r", self.h, (tape.rows(self.u), 1))
+    }
+
+    fn gpu(&self, cx: &GpuLoss, prog: &mut Program) -> Result<Tensor, NnError> {
+        let items = cx.scratch("row losses", 1, cx.rows);
+        let scale = 1.0 / mean_count(cx.rows, cx.cols, self.per_element) as f32;
+        let spec = RegressionLoss { l1: self.l1, p: 0.0, c: 1e-3, scale };
+        let tu = cx.tangent(self.u).expect("a meanflow loss checks its tangent");
+        let (u, v, h) = (cx.value(self.u), cx.value(self.v), cx.value(self.h));
+        record_meanflow_loss(cx.nn, prog, cx.dz, &items, u, tu, v, h, spec)?;
+        cx.seed(prog, None, 1.0)?;
+        Ok(items)
+    }
+
+    fn cpu(&self, cx: &CpuLoss) -> Result<(f64, Vec<f64>), NnError> {
+        // The tangent is part of the stop-gradient target: frozen like the others.
+        let tu = cx.held_tangent(self.u);
+        let (rows, cols) = cx.shape(self.u);
+        let scale = 1.0 / mean_count(rows, cols, self.per_element) as f64;
+        let (u, v, h) = (cx.value(self.u), cx.value(self.v), cx.value(self.h));
+        Ok(ref_cpu::meanflow_loss(u, tu, v, h, cols, self.l1, 0.0, 1e-3, scale))
+    }
 }

@@ -47,4 +47,6 @@ macro_rules! with_kernels {
 
 with_kernels!(classify, elementwise, embed, join, linear, loss, meanflow_loss, norm, policy, pool, rows);
 
+pub mod leaf;
 pub mod linear_blocked;
+pub mod view;

@@ -6,6 +6,10 @@
 use super::Shader;
 use super::linear::LinearConfig;
 use crate::gpu::{Binding, GpuContext, Kernel};
+use crate::nn::ref_cpu;
+use crate::nn::tape::cpu::{CpuBackward, CpuForward, CpuOut, slice};
+use crate::nn::tape::gpu::{GpuBackward, GpuForward, GpuOut};
+use crate::nn::tape::{Tape, TapeOp, Var, Weights, shape_err};
 use crate::nn::{Nn, NnError, ParamId, Program, Tensor, expect_shape};
 
 pub const WG: usize = 64;
@@ -134,4 +138,87 @@ pub fn record_layernorm_backward(
     let bind = k.dparams.bind(&nn.ctx, &[&grads.buf, &dy.buf, &x.buf, &stats.buf, &params.buf, &u]);
     prog.push(&k.dparams, bind, (ln.cols.div_ceil(WG) as u32, 1, 1));
     Ok(())
+}
+
+// ---- on the tape ----
+
+/// LayerNorm of x's rows with `ln`'s gain and bias.
+#[derive(Clone, Debug)]
+pub struct Norm {
+    pub x: Var,
+    pub ln: LayerNorm,
+    pub weights: Weights,
+}
+
+impl Tape {
+    pub fn layernorm(&mut self, x: Var, ln: &LayerNorm, weights: Weights, label: &str) -> Var {
+        self.record(Norm { x, ln: *ln, weights }, label)
+    }
+}
+
+impl TapeOp for Norm {
+    fn name(&self) -> &'static str {
+        "layernorm"
+    }
+
+    fn inputs(&self) -> Vec<Var> {
+        vec![self.x]
+    }
+
+    fn params(&self) -> Option<(Weights, Vec<ParamId>)> {
+        Some((self.weights, vec![self.ln.gain, self.ln.bias]))
+    }
+
+    fn infer(&self, tape: &Tape) -> Result<(usize, usize, bool), NnError> {
+        let x = tape.node(self.x);
+        if x.cols != self.ln.cols {
+            return Err(shape_err("layernorm input width".into(), self.ln.cols.to_string(), x.cols.to_string()));
+        }
+        Ok((x.rows, self.ln.cols, x.tangent))
+    }
+
+    fn gpu_forward(&self, cx: &GpuForward, prog: &mut Program) -> Result<GpuOut, NnError> {
+        let (y, ty) = (cx.fresh("value"), cx.own_tangent());
+        let stats = cx.scratch("layernorm stats", cx.node.rows, 2);
+        let (x, tx, tyr) = (cx.value(self.x), cx.tangent_in(self.x), ty.as_ref().unwrap_or(cx.unused()));
+        record_layernorm_forward(cx.nn, prog, &y, tyr, &stats, x, tx, cx.weights(self.weights), &self.ln)?;
+        Ok(GpuOut::new(y, ty).saving(stats))
+    }
+
+    fn gpu_backward(&self, cx: &GpuBackward, prog: &mut Program) -> Result<(), NnError> {
+        let learn = cx.learns(self.weights, self.ln.gain);
+        let dx = cx.grad(self.x);
+        if !learn && dx.is_none() {
+            return Ok(());
+        }
+        // The kernel writes dx whenever it runs: an input without a gradient gets scratch.
+        let scratch;
+        let dx = match dx {
+            Some(d) => d,
+            None => {
+                scratch = cx.scratch("unused layernorm dx", cx.node.rows, cx.node.cols);
+                &scratch
+            }
+        };
+        let sink = cx.param_grads(learn);
+        let (x, params) = (cx.value(self.x), cx.weights(self.weights));
+        record_layernorm_backward(cx.nn, prog, dx, sink, cx.dy, x, cx.saved(), params, &self.ln)
+    }
+
+    fn cpu_forward(&self, cx: &CpuForward) -> Result<CpuOut, NnError> {
+        let w = cx.weights(self.weights);
+        let (g, b) = (slice(w, self.ln.gain), slice(w, self.ln.bias));
+        let (y, ty, _) = ref_cpu::layernorm_forward(cx.value(self.x), cx.tangent(self.x), g, b, self.ln.eps as f64);
+        Ok(CpuOut::new(y, ty))
+    }
+
+    fn cpu_backward(&self, cx: &mut CpuBackward) {
+        let gain = slice(cx.weights(self.weights), self.ln.gain);
+        let (dx, dg, db) = ref_cpu::layernorm_backward(cx.dy, cx.value(self.x), gain, self.ln.eps as f64);
+        if cx.learns(self.weights, self.ln.gain) {
+            cx.add_param_grad(self.ln.gain, &dg);
+            cx.add_param_grad(self.ln.bias, &db);
+        }
+        cx.add_grad(self.x, &dx);
+    }
 }

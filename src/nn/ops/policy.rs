@@ -16,6 +16,9 @@
 use super::Shader;
 use super::linear::LinearConfig;
 use crate::gpu::{Binding, GpuContext, Kernel};
+use crate::nn::tape::cpu::{CpuBackward, CpuForward, CpuLoss, CpuOut};
+use crate::nn::tape::gpu::{GpuBackward, GpuForward, GpuLoss, GpuOut};
+use crate::nn::tape::{Tape, TapeLoss, TapeOp, Var, fmt_shape, shape_err};
 use crate::nn::{Nn, NnError, Program, Tensor, expect_shape};
 
 /// Invocations per workgroup of both shaders.
@@ -204,6 +207,136 @@ pub fn record_ppo_loss(
     let bind = k.bind(&nn.ctx, &[&dlogp.buf, &item_loss.buf, &logp.buf, &logp_b.buf, &adv.buf, &u]);
     prog.push(k, bind, (1, 1, 1));
     Ok(())
+}
+
+// ---- on the tape: the log-probability op and the clipped objective ----
+
+/// Diagonal-Gaussian log-probability [N, 1] of constant actions a [N, C] under mean mu [N, C]
+/// and scale logits s [1, C] or [N, C]; no tangents.
+#[derive(Clone, Debug)]
+pub struct GaussianLogProb {
+    pub mu: Var,
+    pub s: Var,
+    pub a: Var,
+    pub bounds: GaussianBounds,
+}
+
+/// PPO's clipped objective on log-probabilities logp [N, 1] against the constant behaviour
+/// log-probabilities logp_b and detached advantages adv [N, 1].
+#[derive(Clone, Debug)]
+pub struct Ppo {
+    pub logp: Var,
+    pub logp_b: Var,
+    pub adv: Var,
+    pub eps: f32,
+}
+
+impl Tape {
+    /// log N(a; mu, sigma(s)^2) per row: mu [N, C], scale logits s [1, C] (shared) or [N, C],
+    /// constant actions a [N, C] -> [N, 1]. Gradients flow to mu and s.
+    pub fn gaussian_log_prob(&mut self, mu: Var, s: Var, a: Var, bounds: GaussianBounds) -> Var {
+        self.record(GaussianLogProb { mu, s, a, bounds }, "gaussian_log_prob")
+    }
+
+    /// PPO's clipped objective on `logp` [N, 1] (online log-probabilities, differentiated)
+    /// against constants `logp_b` (behaviour) and `adv` (detached advantages), clip range `eps`.
+    pub fn ppo_loss(&mut self, name: &str, logp: Var, logp_b: Var, adv: Var, eps: f32, weight: f32) {
+        self.add_loss(name, Ppo { logp, logp_b, adv, eps }, weight);
+    }
+}
+
+impl TapeOp for GaussianLogProb {
+    fn name(&self) -> &'static str {
+        "gaussian_log_prob"
+    }
+
+    fn inputs(&self) -> Vec<Var> {
+        vec![self.mu, self.s, self.a]
+    }
+
+    fn grad_inputs(&self) -> Vec<Var> {
+        vec![self.mu, self.s]
+    }
+
+    fn constants(&self) -> Vec<Var> {
+        vec![self.a]
+    }
+
+    fn infer(&self, tape: &Tape) -> Result<(usize, usize, bool), NnError> {
+        tape.same_shape("gaussian log-probability mean and actions", self.mu, self.a)?;
+        let (rows, cols) = tape.shape(self.mu);
+        let s = tape.shape(self.s);
+        if s != (1, cols) && s != (rows, cols) {
+            let expected = format!("{} or {}", fmt_shape((1, cols)), fmt_shape((rows, cols)));
+            return Err(shape_err("gaussian scale logits".into(), expected, fmt_shape(s)));
+        }
+        if let Some(v) = [self.mu, self.s].into_iter().find(|&v| tape.has_tangent(v)) {
+            let what = format!("gaussian log-probability input '{}'", tape.node(v).label);
+            return Err(shape_err(what, "no tangent".into(), "a tangent".into()));
+        }
+        let b = self.bounds;
+        if !b.valid() {
+            let got = format!("({}, {})", b.min, b.max);
+            return Err(shape_err("gaussian scale bounds".into(), "0 < min < max".into(), got));
+        }
+        Ok((rows, 1, false))
+    }
+
+    fn gpu_forward(&self, cx: &GpuForward, prog: &mut Program) -> Result<GpuOut, NnError> {
+        let y = cx.fresh("value");
+        let (mu, s, a) = (cx.value(self.mu), cx.value(self.s), cx.value(self.a));
+        record_gaussian_log_prob(cx.nn, prog, &y, mu, s, a, self.bounds)?;
+        Ok(GpuOut::new(y, None))
+    }
+
+    fn gpu_backward(&self, cx: &GpuBackward, prog: &mut Program) -> Result<(), NnError> {
+        let (dmu, ds) = (cx.grad(self.mu), cx.grad(self.s));
+        let (mu, s, a) = (cx.value(self.mu), cx.value(self.s), cx.value(self.a));
+        record_gaussian_log_prob_backward(cx.nn, prog, dmu, ds, cx.dy, mu, s, a, self.bounds)
+    }
+
+    fn cpu_forward(&self, cx: &CpuForward) -> Result<CpuOut, NnError> {
+        let (mu, s, a) = (cx.value(self.mu), cx.value(self.s), cx.value(self.a));
+        let cols = cx.node_of(self.mu).cols;
+        Ok(CpuOut::new(reference::gaussian_log_prob(mu, s, a, cols, self.bounds), Vec::new()))
+    }
+
+    fn cpu_backward(&self, cx: &mut CpuBackward) {
+        let (mu, s, a) = (cx.value(self.mu), cx.value(self.s), cx.value(self.a));
+        let cols = cx.node_of(self.mu).cols;
+        let (dmu, ds) = reference::gaussian_log_prob_backward(cx.dy, mu, s, a, cols, self.bounds);
+        cx.add_grad(self.mu, &dmu);
+        cx.add_grad(self.s, &ds);
+    }
+}
+
+impl TapeLoss for Ppo {
+    fn differentiated(&self) -> Var {
+        self.logp
+    }
+
+    fn inputs(&self) -> Vec<Var> {
+        vec![self.logp, self.logp_b, self.adv]
+    }
+
+    fn check(&self, tape: &Tape) -> Result<(), NnError> {
+        let n = tape.rows(self.logp);
+        tape.need_shape("ppo log-probabilities", self.logp, (n, 1))?;
+        tape.need_shape("ppo behaviour log-probabilities", self.logp_b, (n, 1))?;
+        tape.need_shape("ppo advantages", self.adv, (n, 1))
+    }
+
+    fn gpu(&self, cx: &GpuLoss, prog: &mut Program) -> Result<Tensor, NnError> {
+        let items = cx.scratch("item losses", cx.rows, 1);
+        let (lp, lb, av) = (cx.value(self.logp), cx.value(self.logp_b), cx.value(self.adv));
+        record_ppo_loss(cx.nn, prog, cx.dz, &items, lp, lb, av, self.eps)?;
+        cx.seed(prog, None, 1.0)?;
+        Ok(items)
+    }
+
+    fn cpu(&self, cx: &CpuLoss) -> Result<(f64, Vec<f64>), NnError> {
+        Ok(reference::ppo_loss(cx.value(self.logp), cx.value(self.logp_b), cx.value(self.adv), self.eps as f64))
+    }
 }
 
 /// The f64 reference of both kernels (and what the tape's CPU twin runs).

@@ -5,6 +5,10 @@
 use super::Shader;
 use super::linear::LinearConfig;
 use crate::gpu::{Binding, GpuContext, Kernel};
+use crate::nn::ref_cpu;
+use crate::nn::tape::cpu::{CpuBackward, CpuForward, CpuOut, Saved};
+use crate::nn::tape::gpu::{GpuBackward, GpuForward, GpuOut};
+use crate::nn::tape::{Tape, TapeOp, Var, shape_err};
 use crate::nn::{Nn, NnError, Program, Tensor, expect_shape};
 
 pub const WG: usize = 64;
@@ -106,4 +110,79 @@ pub fn record_pool_backward(
     let bind = k.bind(&nn.ctx, &[&dx.buf, &dy.buf, &arg.buf, &mask.buf, &u]);
     prog.push(k, bind, ((s * c).div_ceil(WG) as u32, 1, 1));
     Ok(())
+}
+
+// ---- on the tape ----
+
+/// Masked mean or max over the N elements of each of S sets: x [S N, C], mask [S, N].
+#[derive(Clone, Debug)]
+pub struct Pool {
+    pub x: Var,
+    pub mask: Var,
+    pub max: bool,
+}
+
+impl Tape {
+    /// Masked pooling of x [S N, C] over its sets; mask [S, N] (1 keeps an element).
+    pub fn pool(&mut self, x: Var, mask: Var, max: bool) -> Var {
+        self.record(Pool { x, mask, max }, if max { "max_pool" } else { "mean_pool" })
+    }
+}
+
+impl TapeOp for Pool {
+    fn name(&self) -> &'static str {
+        "pool"
+    }
+
+    fn inputs(&self) -> Vec<Var> {
+        vec![self.x, self.mask]
+    }
+
+    fn grad_inputs(&self) -> Vec<Var> {
+        vec![self.x]
+    }
+
+    fn constants(&self) -> Vec<Var> {
+        vec![self.mask]
+    }
+
+    fn infer(&self, tape: &Tape) -> Result<(usize, usize, bool), NnError> {
+        let ((s, k), x) = (tape.shape(self.mask), tape.node(self.x));
+        if x.rows != s * k {
+            let what = "pool input rows (sets x elements)".to_owned();
+            return Err(shape_err(what, (s * k).to_string(), x.rows.to_string()));
+        }
+        Ok((s, x.cols, x.tangent))
+    }
+
+    fn gpu_forward(&self, cx: &GpuForward, prog: &mut Program) -> Result<GpuOut, NnError> {
+        let (y, ty) = (cx.fresh("value"), cx.own_tangent());
+        let arg = cx.scratch("pool argmax", cx.node.rows, cx.node.cols);
+        let (x, tx, tyr) = (cx.value(self.x), cx.tangent_in(self.x), ty.as_ref().unwrap_or(cx.unused()));
+        record_pool_forward(cx.nn, prog, &y, tyr, &arg, x, tx, cx.value(self.mask), self.max)?;
+        Ok(GpuOut::new(y, ty).saving(arg))
+    }
+
+    fn gpu_backward(&self, cx: &GpuBackward, prog: &mut Program) -> Result<(), NnError> {
+        match cx.grad(self.x) {
+            Some(dx) => record_pool_backward(cx.nn, prog, dx, cx.dy, cx.saved(), cx.value(self.mask), self.max),
+            None => Ok(()),
+        }
+    }
+
+    fn cpu_forward(&self, cx: &CpuForward) -> Result<CpuOut, NnError> {
+        let n = cx.node_of(self.mask).cols;
+        let (x, mask) = (cx.value(self.x), cx.value(self.mask));
+        let (y, ty, arg) = ref_cpu::pool_forward(x, cx.tangent(self.x), mask, n, cx.node.cols, self.max);
+        Ok(CpuOut::new(y, if cx.node.tangent { ty } else { Vec::new() }).saving(Saved::Indices(arg)))
+    }
+
+    fn cpu_backward(&self, cx: &mut CpuBackward) {
+        if cx.needs(self.x) {
+            let Saved::Indices(arg) = cx.saved() else { unreachable!("pool saves its argmax") };
+            let n = cx.node_of(self.mask).cols;
+            let dx = ref_cpu::pool_backward(cx.dy, arg, cx.value(self.mask), n, cx.node.cols, self.max);
+            cx.add_grad(self.x, &dx);
+        }
+    }
 }

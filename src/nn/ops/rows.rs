@@ -7,6 +7,10 @@ use super::Shader;
 use super::linear::LinearConfig;
 use crate::gpu::{Binding, GpuContext, Kernel};
 use crate::nn::ops::elementwise::groups;
+use crate::nn::ref_cpu::{combine, repeat_rows, repeat_rows_backward};
+use crate::nn::tape::cpu::{CpuBackward, CpuForward, CpuOut};
+use crate::nn::tape::gpu::{GpuBackward, GpuForward, GpuOut};
+use crate::nn::tape::{Tape, TapeOp, Var};
 use crate::nn::{Nn, NnError, Program, Tensor, expect_shape};
 
 /// Invocations per workgroup of rows.wgsl.
@@ -115,4 +119,155 @@ pub fn record_combine(
     let bind = k.bind(&nn.ctx, &[&y.buf, &buf(a), &buf(s), &buf(b), &u]);
     prog.push(k, bind, groups(y.len()));
     Ok(())
+}
+
+// ---- on the tape: repeat, scaled add ----
+
+/// Every row of x k times.
+#[derive(Clone, Debug)]
+pub struct Repeat {
+    pub x: Var,
+    pub k: usize,
+}
+
+/// `a + alpha s[row] b`; s [rows, 1] is a constant.
+#[derive(Clone, Debug)]
+pub struct ScaledAdd {
+    pub a: Var,
+    pub s: Var,
+    pub b: Var,
+    pub alpha: f32,
+}
+
+impl Tape {
+    /// Every row of x repeated k times in a row (x [S, C] -> [S k, C]).
+    pub fn repeat(&mut self, x: Var, k: usize) -> Var {
+        self.record(Repeat { x, k }, "repeat")
+    }
+
+    /// a + alpha s[row] b with s [rows, 1] a constant (no tangent, no gradient).
+    pub fn scaled_add(&mut self, a: Var, s: Var, b: Var, alpha: f32) -> Var {
+        self.record(ScaledAdd { a, s, b, alpha }, "scaled_add")
+    }
+}
+
+impl TapeOp for Repeat {
+    fn name(&self) -> &'static str {
+        "repeat"
+    }
+
+    fn inputs(&self) -> Vec<Var> {
+        vec![self.x]
+    }
+
+    fn infer(&self, tape: &Tape) -> Result<(usize, usize, bool), NnError> {
+        let x = tape.node(self.x);
+        Ok((x.rows * self.k, x.cols, x.tangent))
+    }
+
+    fn gpu_forward(&self, cx: &GpuForward, prog: &mut Program) -> Result<GpuOut, NnError> {
+        let (y, ty) = (cx.fresh("value"), cx.own_tangent());
+        record_repeat(cx.nn, prog, &y, cx.value(self.x), self.k)?;
+        if let (Some(ty), Some(tx)) = (&ty, cx.tangent(self.x)) {
+            record_repeat(cx.nn, prog, ty, tx, self.k)?;
+        }
+        Ok(GpuOut::new(y, ty))
+    }
+
+    fn gpu_backward(&self, cx: &GpuBackward, prog: &mut Program) -> Result<(), NnError> {
+        match cx.grad(self.x) {
+            Some(dx) => record_repeat_backward(cx.nn, prog, dx, cx.dy, self.k),
+            None => Ok(()),
+        }
+    }
+
+    fn cpu_forward(&self, cx: &CpuForward) -> Result<CpuOut, NnError> {
+        let (c, k) = (cx.node.cols, self.k);
+        let tangent = cx.tangent(self.x).map(|tx| repeat_rows(tx, c, k)).unwrap_or_default();
+        Ok(CpuOut::new(repeat_rows(cx.value(self.x), c, k), tangent))
+    }
+
+    fn cpu_backward(&self, cx: &mut CpuBackward) {
+        if cx.needs(self.x) {
+            let dx = repeat_rows_backward(cx.dy, cx.node.cols, self.k);
+            cx.add_grad(self.x, &dx);
+        }
+    }
+}
+
+/// The forward of y = a + alpha s[row] b (s = None: 1) and of its tangent ta + alpha s tb.
+pub(crate) fn combine_forward(
+    cx: &GpuForward,
+    prog: &mut Program,
+    a: Var,
+    s: Option<Var>,
+    b: Var,
+    alpha: f32,
+) -> Result<GpuOut, NnError> {
+    let (y, ty) = (cx.fresh("value"), cx.own_tangent());
+    let sv = s.map(|s| cx.value(s));
+    record_combine(cx.nn, prog, &y, Some(cx.value(a)), sv, Some(cx.value(b)), alpha, false)?;
+    if let Some(ty) = &ty {
+        record_combine(cx.nn, prog, ty, cx.tangent(a), sv, cx.tangent(b), alpha, false)?;
+    }
+    Ok(GpuOut::new(y, ty))
+}
+
+impl TapeOp for ScaledAdd {
+    fn name(&self) -> &'static str {
+        "scaled_add"
+    }
+
+    fn inputs(&self) -> Vec<Var> {
+        vec![self.a, self.s, self.b]
+    }
+
+    fn grad_inputs(&self) -> Vec<Var> {
+        vec![self.a, self.b]
+    }
+
+    fn constants(&self) -> Vec<Var> {
+        vec![self.s]
+    }
+
+    fn infer(&self, tape: &Tape) -> Result<(usize, usize, bool), NnError> {
+        tape.same_shape("scaled add operands", self.a, self.b)?;
+        let (a, b) = (tape.node(self.a), tape.node(self.b));
+        tape.need_shape("scaled add row scale", self.s, (a.rows, 1))?;
+        Ok((a.rows, a.cols, a.tangent || b.tangent))
+    }
+
+    fn gpu_forward(&self, cx: &GpuForward, prog: &mut Program) -> Result<GpuOut, NnError> {
+        combine_forward(cx, prog, self.a, Some(self.s), self.b, self.alpha)
+    }
+
+    fn gpu_backward(&self, cx: &GpuBackward, prog: &mut Program) -> Result<(), NnError> {
+        if let Some(da) = cx.grad(self.a) {
+            record_combine(cx.nn, prog, da, Some(cx.dy), None, None, 1.0, true)?;
+        }
+        if let Some(db) = cx.grad(self.b) {
+            record_combine(cx.nn, prog, db, None, Some(cx.value(self.s)), Some(cx.dy), self.alpha, true)?;
+        }
+        Ok(())
+    }
+
+    fn cpu_forward(&self, cx: &CpuForward) -> Result<CpuOut, NnError> {
+        let (node, al, s) = (cx.node, self.alpha as f64, Some(cx.value(self.s)));
+        let value = combine(Some(cx.value(self.a)), s, Some(cx.value(self.b)), al, node.cols, node.len());
+        let tangent = if node.tangent {
+            combine(cx.tangent(self.a), s, cx.tangent(self.b), al, node.cols, node.len())
+        } else {
+            Vec::new()
+        };
+        Ok(CpuOut::new(value, tangent))
+    }
+
+    fn cpu_backward(&self, cx: &mut CpuBackward) {
+        let (dy, node) = (cx.dy, cx.node);
+        cx.add_grad(self.a, dy);
+        if cx.needs(self.b) {
+            let d = combine(None, Some(cx.value(self.s)), Some(dy), self.alpha as f64, node.cols, node.len());
+            cx.add_grad(self.b, &d);
+        }
+    }
 }

@@ -7,7 +7,8 @@
 
 use super::cpu::{CpuTape, Feed, Forward};
 use super::gpu::{GpuTape, Mode};
-use super::{Op, Tape, Var};
+use super::{Tape, Var};
+use crate::nn::ops::view::{View, ViewKind};
 use crate::nn::ref_cpu::{dot, to_f64};
 use crate::nn::{Nn, ParamId, ParamLayout, ParamStore};
 use crate::util::Rng;
@@ -93,7 +94,7 @@ impl<'a> Check<'a> {
             count += 1;
         }
         for (v, node) in self.tape.nodes().iter().enumerate() {
-            if !matches!(node.op, Op::Input { grad: true }) || g.nodes[v].is_empty() {
+            if !node.input().is_some_and(|i| i.grad) || g.nodes[v].is_empty() {
                 continue;
             }
             let x = self.feed.value(Var(v)).ok_or("an input without a value")?.to_vec();
@@ -133,7 +134,8 @@ impl<'a> Check<'a> {
     /// (the tape's tangents must all come from inputs: no `with_tangent`). Returns the number of
     /// nodes compared.
     pub fn tangents(&self) -> Result<usize, String> {
-        if self.tape.nodes().iter().any(|n| matches!(n.op, Op::WithTangent { .. })) {
+        let seeded = |v: &View| matches!(v.kind, ViewKind::WithTangent { .. });
+        if self.tape.nodes().iter().any(|n| n.op.downcast::<View>().is_some_and(seeded)) {
             return Err("tangents(): the tape seeds tangents with with_tangent; check them against its own path".into());
         }
         let base = self.run(&self.params, &self.feed, None)?;
@@ -148,7 +150,8 @@ impl<'a> Check<'a> {
         let (p, m) = (shifted(FD_STEP)?, shifted(-FD_STEP)?);
         let mut count = 0;
         for (i, node) in self.tape.nodes().iter().enumerate() {
-            if !node.tangent || matches!(node.op, Op::Input { .. } | Op::TangentOf { .. }) {
+            // Inputs' tangents are fed, not computed (a tangent_of node carries none).
+            if !node.tangent || node.input().is_some() {
                 continue;
             }
             let fd: Vec<f64> = p.values[i].iter().zip(&m.values[i]).map(|(a, b)| (a - b) / (2.0 * FD_STEP)).collect();

@@ -3,22 +3,20 @@
 //! step is one command buffer: clear every gradient, forward, backward, then whatever the caller
 //! appends (the optimizer). Nothing is read back unless asked.
 //!
+//! The walk is generic: each node's op records its own kernels
+//! ([`TapeOp::gpu_forward`](super::TapeOp::gpu_forward), its `gpu_backward`) against the buffers of the nodes before it, handed over in a
+//! [`GpuForward`] or [`GpuBackward`]; each loss through a [`GpuLoss`].
+//!
 //! Storage: a node owns its value (and tangent) buffer unless it is a view (`reshape`, `detach`,
 //! `no_tangent`, `tangent_of`, `with_tangent`), which shares its source's buffers, gradients
-//! included. Linear nodes keep their pre-activation for the backward, LayerNorm its row
-//! statistics, pooling its argmax.
+//! included (`TapeOp::gradient_view`). Ops keep what their backward reads beside (`saved`):
+//! linear nodes their pre-activation, LayerNorm its row statistics, pooling its argmax.
 
-use super::{LossKind, Op, Tape, Var, Weights};
-use crate::nn::ops::classify::{record_cross_entropy, record_focal_bce, record_rank_loss};
-use crate::nn::ops::embed::{record_embed_backward, record_embed_forward};
-use crate::nn::ops::join::{record_add_backward, record_columns};
-use crate::nn::ops::linear::{BackwardIn, ForwardOut, record_linear_backward, record_linear_forward};
-use crate::nn::ops::loss::{ReduceDims, RegressionLoss, record_reduce, record_regression_loss};
-use crate::nn::ops::meanflow_loss::record_meanflow_loss;
-use crate::nn::ops::norm::{record_layernorm_backward, record_layernorm_forward};
-use crate::nn::ops::policy::{record_gaussian_log_prob, record_gaussian_log_prob_backward, record_ppo_loss};
-use crate::nn::ops::pool::{record_pool_backward, record_pool_forward};
-use crate::nn::ops::rows::{record_combine, record_repeat, record_repeat_backward};
+use std::cell::OnceCell;
+
+use super::{Node, Tape, Var, Weights};
+use crate::nn::ops::loss::{ReduceDims, record_reduce};
+use crate::nn::ops::rows::record_combine;
 use crate::nn::{Nn, NnError, ParamId, ParamStore, Program, Tensor};
 
 /// What a compiled tape does.
@@ -56,8 +54,190 @@ pub struct GpuTape {
     history: usize,
 }
 
-fn alias(t: &Tensor, rows: usize, cols: usize) -> Tensor {
-    Tensor { buf: t.buf.clone(), rows, cols }
+/// An op's outputs on the GPU: its value, its tangent (when the node carries one) and what its
+/// backward reads.
+pub struct GpuOut {
+    pub value: Tensor,
+    pub tangent: Option<Tensor>,
+    pub saved: Option<Tensor>,
+}
+
+impl GpuOut {
+    pub fn new(value: Tensor, tangent: Option<Tensor>) -> Self {
+        Self { value, tangent, saved: None }
+    }
+
+    pub fn saving(self, saved: Tensor) -> Self {
+        Self { saved: Some(saved), ..self }
+    }
+}
+
+fn weights(store: &ParamStore, w: Weights) -> &Tensor {
+    match w {
+        Weights::Live => &store.params,
+        Weights::Ema => store.ema.as_ref().expect("compile checks that an EMA-reading tape has the copy"),
+    }
+}
+
+/// What an op's forward sees: the engine, its node, the buffers of the nodes before it.
+pub struct GpuForward<'a> {
+    pub nn: &'a Nn,
+    pub node: &'a Node,
+    nodes: &'a [Node],
+    vals: &'a [Tensor],
+    tans: &'a [Option<Tensor>],
+    store: &'a ParamStore,
+    unused: &'a Tensor,
+}
+
+impl<'a> GpuForward<'a> {
+    pub fn value(&self, v: Var) -> &'a Tensor {
+        &self.vals[v.0]
+    }
+
+    /// v's tangent, when v carries one.
+    pub fn tangent(&self, v: Var) -> Option<&'a Tensor> {
+        self.tans[v.0].as_ref()
+    }
+
+    /// v's tangent when this node carries one (a kernel's optional tangent input).
+    pub fn tangent_in(&self, v: Var) -> Option<&'a Tensor> {
+        self.tangent(v).filter(|_| self.node.tangent)
+    }
+
+    pub fn node_of(&self, v: Var) -> &'a Node {
+        &self.nodes[v.0]
+    }
+
+    /// A new zero buffer of this node's shape, labelled `what` and the node's label.
+    pub fn fresh(&self, what: &str) -> Tensor {
+        Tensor::zeros(&self.nn.ctx, &format!("{what} {}", self.node.label), self.node.rows, self.node.cols)
+    }
+
+    /// A new tangent buffer when this node carries a tangent.
+    pub fn own_tangent(&self) -> Option<Tensor> {
+        self.node.tangent.then(|| self.fresh("tangent"))
+    }
+
+    pub fn scratch(&self, label: &str, rows: usize, cols: usize) -> Tensor {
+        Tensor::zeros(&self.nn.ctx, label, rows, cols)
+    }
+
+    /// Bound where a kernel's optional output is unused (never nn.dummy, which kernels bind
+    /// read-only in the same dispatch).
+    pub fn unused(&self) -> &'a Tensor {
+        self.unused
+    }
+
+    pub fn weights(&self, w: Weights) -> &'a Tensor {
+        weights(self.store, w)
+    }
+}
+
+/// What an op's backward sees: its node's gradient `dy`, the forward's buffers, the gradients
+/// of the inputs that get one, and where parameter gradients go.
+pub struct GpuBackward<'a> {
+    pub nn: &'a Nn,
+    pub node: &'a Node,
+    pub dy: &'a Tensor,
+    nodes: &'a [Node],
+    vals: &'a [Tensor],
+    grads: &'a [Option<Tensor>],
+    needs: &'a [bool],
+    saved: Option<&'a Tensor>,
+    store: &'a ParamStore,
+    trainable: &'a dyn Fn(ParamId) -> bool,
+    frozen: &'a OnceCell<Tensor>,
+}
+
+impl<'a> GpuBackward<'a> {
+    pub fn value(&self, v: Var) -> &'a Tensor {
+        &self.vals[v.0]
+    }
+
+    pub fn node_of(&self, v: Var) -> &'a Node {
+        &self.nodes[v.0]
+    }
+
+    /// v's gradient, when v gets one.
+    pub fn grad(&self, v: Var) -> Option<&'a Tensor> {
+        self.grads[v.0].as_ref().filter(|_| self.needs[v.0])
+    }
+
+    /// What this node's forward saved.
+    pub fn saved(&self) -> &'a Tensor {
+        self.saved.unwrap_or_else(|| panic!("the forward of '{}' saves what its backward reads", self.node.label))
+    }
+
+    pub fn weights(&self, w: Weights) -> &'a Tensor {
+        weights(self.store, w)
+    }
+
+    /// Whether parameter `id` read from `w` is learned (live and trainable).
+    pub fn learns(&self, w: Weights, id: ParamId) -> bool {
+        w == Weights::Live && (self.trainable)(id)
+    }
+
+    /// Where parameter gradients go: the store's when `learn`, else a sink nobody reads (a
+    /// kernel that writes dx writes its parameter gradients too).
+    pub fn param_grads(&self, learn: bool) -> &'a Tensor {
+        if learn {
+            &self.store.grads
+        } else {
+            let n = self.store.len();
+            self.frozen.get_or_init(|| Tensor::zeros(&self.nn.ctx, "frozen gradients", 1, n))
+        }
+    }
+
+    pub fn scratch(&self, label: &str, rows: usize, cols: usize) -> Tensor {
+        Tensor::zeros(&self.nn.ctx, label, rows, cols)
+    }
+}
+
+/// What a loss records against: the values and tangents, the gradient scratch `dz` (shaped
+/// like the differentiated input) and that input's gradient.
+pub struct GpuLoss<'a> {
+    pub nn: &'a Nn,
+    /// The differentiated input's shape.
+    pub rows: usize,
+    pub cols: usize,
+    pub dz: &'a Tensor,
+    vals: &'a [Tensor],
+    tans: &'a [Option<Tensor>],
+    seed: Option<&'a Tensor>,
+    weight: f32,
+}
+
+impl<'a> GpuLoss<'a> {
+    pub fn value(&self, v: Var) -> &'a Tensor {
+        &self.vals[v.0]
+    }
+
+    pub fn tangent(&self, v: Var) -> Option<&'a Tensor> {
+        self.tans[v.0].as_ref()
+    }
+
+    pub fn scratch(&self, label: &str, rows: usize, cols: usize) -> Tensor {
+        Tensor::zeros(&self.nn.ctx, label, rows, cols)
+    }
+
+    /// Adds weight x `factor` x s[row] x dz into the differentiated input's gradient, when it
+    /// gets one (s = None: 1).
+    pub fn seed(&self, prog: &mut Program, s: Option<&Tensor>, factor: f32) -> Result<(), NnError> {
+        match self.seed {
+            Some(g) => record_combine(self.nn, prog, g, None, s, Some(self.dz), self.weight * factor, true),
+            None => Ok(()),
+        }
+    }
+}
+
+/// Every node's buffers, in node order.
+struct Buffers {
+    vals: Vec<Tensor>,
+    tans: Vec<Option<Tensor>>,
+    grads: Vec<Option<Tensor>>,
+    saved: Vec<Option<Tensor>>,
+    clears: Vec<wgpu::Buffer>,
 }
 
 fn not_input(label: &str) -> NnError {
@@ -79,362 +259,45 @@ impl GpuTape {
         trainable: &dyn Fn(ParamId) -> bool,
         history: usize,
     ) -> Result<Self, NnError> {
-        let ctx = &nn.ctx;
-        let nodes = tape.nodes().to_vec();
+        let nodes = tape.nodes();
         let needs = if mode == Mode::Train { tape.gradient_flags(trainable) } else { vec![false; nodes.len()] };
-        // Bound where a kernel's optional output is unused (never nn.dummy, which kernels bind
-        // read-only in the same dispatch).
-        let dummy = Tensor::zeros(ctx, "unused output", 1, 4);
-        let mut vals: Vec<Tensor> = Vec::with_capacity(nodes.len());
-        let mut tans: Vec<Option<Tensor>> = Vec::with_capacity(nodes.len());
-        let mut grads: Vec<Option<Tensor>> = Vec::with_capacity(nodes.len());
-        let mut aux: Vec<Option<Tensor>> = Vec::with_capacity(nodes.len());
-        let mut clears = vec![store.grads.buf.clone()];
-        let mut fwd = Program::new();
-        let uses_ema = nodes.iter().any(|n| {
-            matches!(
-                n.op,
-                Op::Linear { weights: Weights::Ema, .. }
-                    | Op::LayerNorm { weights: Weights::Ema, .. }
-                    | Op::Param { weights: Weights::Ema, .. }
-            )
-        });
-        if uses_ema && store.ema.is_none() {
+        if nodes.iter().any(|n| n.op.reads_ema()) && store.ema.is_none() {
             return Err(NnError::Shape {
                 what: "EMA weights read by the tape".into(),
                 expected: "an EMA copy (ParamStore::enable_ema)".into(),
                 got: "none".into(),
             });
         }
-        let weights = |w: Weights| -> &Tensor {
-            match w {
-                Weights::Live => &store.params,
-                Weights::Ema => store.ema.as_ref().expect("checked above"),
-            }
-        };
-        for (i, node) in nodes.iter().enumerate() {
-            let (r, c) = (node.rows, node.cols);
-            let fresh = |what: &str| Tensor::zeros(ctx, &format!("{what} {}", node.label), r, c);
-            let t_of = |v: &Var, tans: &[Option<Tensor>]| -> Option<Tensor> {
-                tans[v.0].as_ref().map(|t| alias(t, t.rows, t.cols))
-            };
-            let own_tan = || node.tangent.then(|| fresh("tangent"));
-            let (val, tan, ax): (Tensor, Option<Tensor>, Option<Tensor>) = match &node.op {
-                Op::Input { .. } => (fresh("input"), own_tan(), None),
-                // wgpu zero-fills new buffers and nothing writes this one.
-                Op::Zeros => (fresh("zeros"), None, None),
-                Op::Linear { x, layer, weights: w } => {
-                    let (y, z, ty) = (fresh("value"), fresh("pre-activation"), own_tan());
-                    let tx = if node.tangent { t_of(x, &tans) } else { None };
-                    let out = ForwardOut { y: &y, z: &z, ty: ty.as_ref().unwrap_or(&dummy) };
-                    record_linear_forward(nn, &mut fwd, out, &vals[x.0], tx.as_ref(), weights(*w), layer)?;
-                    (y, ty, Some(z))
-                }
-                Op::LayerNorm { x, ln, weights: w } => {
-                    let (y, ty) = (fresh("value"), own_tan());
-                    let stats = Tensor::zeros(ctx, "layernorm stats", r, 2);
-                    let tx = if node.tangent { t_of(x, &tans) } else { None };
-                    let tyr = ty.as_ref().unwrap_or(&dummy);
-                    record_layernorm_forward(nn, &mut fwd, &y, tyr, &stats, &vals[x.0], tx.as_ref(), weights(*w), ln)?;
-                    (y, ty, Some(stats))
-                }
-                Op::Add { a, b } => {
-                    let (y, ty) = (fresh("value"), own_tan());
-                    record_combine(nn, &mut fwd, &y, Some(&vals[a.0]), None, Some(&vals[b.0]), 1.0, false)?;
-                    if let Some(ty) = &ty {
-                        let (ta, tb) = (t_of(a, &tans), t_of(b, &tans));
-                        record_combine(nn, &mut fwd, ty, ta.as_ref(), None, tb.as_ref(), 1.0, false)?;
-                    }
-                    (y, ty, None)
-                }
-                Op::ScaledAdd { a, s, b, alpha } => {
-                    let (y, ty) = (fresh("value"), own_tan());
-                    let sv = Some(&vals[s.0]);
-                    record_combine(nn, &mut fwd, &y, Some(&vals[a.0]), sv, Some(&vals[b.0]), *alpha, false)?;
-                    if let Some(ty) = &ty {
-                        let (ta, tb) = (t_of(a, &tans), t_of(b, &tans));
-                        record_combine(nn, &mut fwd, ty, ta.as_ref(), sv, tb.as_ref(), *alpha, false)?;
-                    }
-                    (y, ty, None)
-                }
-                Op::Concat { parts } => {
-                    let (y, ty) = (fresh("value"), own_tan());
-                    let mut off = 0;
-                    for p in parts {
-                        let pc = nodes[p.0].cols;
-                        record_columns(nn, &mut fwd, &y, off, &vals[p.0], 0, pc, false)?;
-                        if let (Some(ty), Some(tp)) = (&ty, &tans[p.0]) {
-                            record_columns(nn, &mut fwd, ty, off, tp, 0, pc, false)?;
-                        }
-                        off += pc;
-                    }
-                    (y, ty, None)
-                }
-                Op::Columns { x, off } => {
-                    let (y, ty) = (fresh("value"), own_tan());
-                    record_columns(nn, &mut fwd, &y, 0, &vals[x.0], *off, c, false)?;
-                    if let (Some(ty), Some(tx)) = (&ty, &tans[x.0]) {
-                        record_columns(nn, &mut fwd, ty, 0, tx, *off, c, false)?;
-                    }
-                    (y, ty, None)
-                }
-                Op::Pool { x, mask, max } => {
-                    let (y, ty) = (fresh("value"), own_tan());
-                    let arg = Tensor::zeros(ctx, "pool argmax", r, c);
-                    let tx = if node.tangent { t_of(x, &tans) } else { None };
-                    let tyr = ty.as_ref().unwrap_or(&dummy);
-                    record_pool_forward(nn, &mut fwd, &y, tyr, &arg, &vals[x.0], tx.as_ref(), &vals[mask.0], *max)?;
-                    (y, ty, Some(arg))
-                }
-                Op::Repeat { x, k } => {
-                    let (y, ty) = (fresh("value"), own_tan());
-                    record_repeat(nn, &mut fwd, &y, &vals[x.0], *k)?;
-                    if let (Some(ty), Some(tx)) = (&ty, &tans[x.0]) {
-                        record_repeat(nn, &mut fwd, ty, tx, *k)?;
-                    }
-                    (y, ty, None)
-                }
-                Op::Embed { s, emb } => {
-                    let (e, te) = (fresh("value"), own_tan());
-                    let ts = if node.tangent { t_of(s, &tans) } else { None };
-                    record_embed_forward(
-                        nn,
-                        &mut fwd,
-                        &e,
-                        te.as_ref().unwrap_or(&dummy),
-                        &vals[s.0],
-                        ts.as_ref(),
-                        *emb,
-                    )?;
-                    (e, te, None)
-                }
-                Op::Reshape { x } => (alias(&vals[x.0], r, c), tans[x.0].as_ref().map(|t| alias(t, r, c)), None),
-                Op::Detach { x } => (alias(&vals[x.0], r, c), t_of(x, &tans), None),
-                Op::NoTangent { x } => (alias(&vals[x.0], r, c), None, None),
-                Op::TangentOf { x } => {
-                    let t = tans[x.0].as_ref().expect("tangent_of checks its input");
-                    (alias(t, r, c), None, None)
-                }
-                Op::WithTangent { x, t } => (alias(&vals[x.0], r, c), Some(alias(&vals[t.0], r, c)), None),
-                Op::Param { id, weights: w } => {
-                    let y = fresh("value");
-                    record_columns(nn, &mut fwd, &y, 0, weights(*w), id.offset, id.len, false)?;
-                    (y, None, None)
-                }
-                Op::GaussianLogProb { mu, s, a, bounds } => {
-                    let y = fresh("value");
-                    record_gaussian_log_prob(nn, &mut fwd, &y, &vals[mu.0], &vals[s.0], &vals[a.0], *bounds)?;
-                    (y, None, None)
-                }
-            };
-            let grad = if needs[i] {
-                match &node.op {
-                    Op::Reshape { x } | Op::NoTangent { x } | Op::WithTangent { x, .. } => {
-                        grads[x.0].as_ref().map(|g: &Tensor| alias(g, r, c))
-                    }
-                    _ => {
-                        let g = fresh("gradient");
-                        clears.push(g.buf.clone());
-                        Some(g)
-                    }
-                }
-            } else {
-                None
-            };
-            vals.push(val);
-            tans.push(tan);
-            grads.push(grad);
-            aux.push(ax);
-        }
-
-        // Losses: item losses and raw gradients into scratch, the weighted gradient added into
-        // the differentiated input's gradient, the sum into the loss ring.
+        let mut forward = Program::new();
+        let b = Self::record_forward(nn, nodes, store, &needs, &mut forward)?;
         let history = history.max(1);
-        let nl = tape.losses().len();
-        let ring = Tensor::zeros(ctx, "loss ring", history, nl.max(1));
-        let mut losses = Vec::new();
-        if mode != Mode::Forward {
-            for (li, l) in tape.losses().iter().enumerate() {
-                let w = l.weight;
-                let v = l.kind.differentiated();
-                let (rows, cols) = tape.shape(v);
-                let dz = Tensor::zeros(ctx, "loss gradient", rows, cols);
-                let seed = grads[v.0].as_ref().filter(|_| needs[v.0]);
-                let items = match &l.kind {
-                    LossKind::Regression { y, target, l1, p, c, per_element } => {
-                        let items = Tensor::zeros(ctx, "row losses", 1, rows);
-                        let n = if *per_element { rows * cols } else { rows };
-                        let spec = RegressionLoss { l1: *l1, p: *p, c: *c, scale: 1.0 / n.max(1) as f32 };
-                        record_regression_loss(nn, &mut fwd, &dz, &items, &vals[y.0], &vals[target.0], spec)?;
-                        if let Some(g) = seed {
-                            record_combine(nn, &mut fwd, g, None, None, Some(&dz), w, true)?;
-                        }
-                        items
-                    }
-                    LossKind::MeanFlow { u, v, h, l1, per_element } => {
-                        let items = Tensor::zeros(ctx, "row losses", 1, rows);
-                        let n = if *per_element { rows * cols } else { rows };
-                        let spec = RegressionLoss { l1: *l1, p: 0.0, c: 1e-3, scale: 1.0 / n.max(1) as f32 };
-                        let tu = tans[u.0].as_ref().expect("a meanflow loss checks its tangent");
-                        record_meanflow_loss(nn, &mut fwd, &dz, &items, &vals[u.0], tu, &vals[v.0], &vals[h.0], spec)?;
-                        if let Some(g) = seed {
-                            record_combine(nn, &mut fwd, g, None, None, Some(&dz), w, true)?;
-                        }
-                        items
-                    }
-                    LossKind::CrossEntropy { z, labels, weights, per_ln_k } => {
-                        // The kernel scales by 1 / (B ln K); rows are reweighted by B w_r.
-                        let raw = Tensor::zeros(ctx, "item losses", rows, 1);
-                        record_cross_entropy(nn, &mut fwd, &dz, &raw, &vals[z.0], &vals[labels.0], *per_ln_k)?;
-                        let b = rows as f32;
-                        let wv = Some(&vals[weights.0]);
-                        if let Some(g) = seed {
-                            record_combine(nn, &mut fwd, g, None, wv, Some(&dz), w * b, true)?;
-                        }
-                        let items = Tensor::zeros(ctx, "weighted item losses", rows, 1);
-                        record_combine(nn, &mut fwd, &items, None, wv, Some(&raw), b, false)?;
-                        items
-                    }
-                    LossKind::Focal { z, labels, alpha, gamma } => {
-                        let items = Tensor::zeros(ctx, "item losses", rows, cols);
-                        record_focal_bce(nn, &mut fwd, &dz, &items, &vals[z.0], &vals[labels.0], *alpha, *gamma)?;
-                        if let Some(g) = seed {
-                            record_combine(nn, &mut fwd, g, None, None, Some(&dz), w, true)?;
-                        }
-                        items
-                    }
-                    LossKind::Rank { gamma, s, gate } => {
-                        let items = Tensor::zeros(ctx, "set losses", rows, 1);
-                        let gv = gate.map(|g| &vals[g.0]);
-                        record_rank_loss(nn, &mut fwd, &dz, &items, &vals[gamma.0], &vals[s.0], gv)?;
-                        if let Some(g) = seed {
-                            record_combine(nn, &mut fwd, g, None, None, Some(&dz), w, true)?;
-                        }
-                        items
-                    }
-                    LossKind::Ppo { logp, logp_b, adv, eps } => {
-                        let items = Tensor::zeros(ctx, "item losses", rows, 1);
-                        let (lp, lb, av) = (&vals[logp.0], &vals[logp_b.0], &vals[adv.0]);
-                        record_ppo_loss(nn, &mut fwd, &dz, &items, lp, lb, av, *eps)?;
-                        if let Some(g) = seed {
-                            record_combine(nn, &mut fwd, g, None, None, Some(&dz), w, true)?;
-                        }
-                        items
-                    }
-                };
-                let reduce_dims = record_reduce(nn, &mut fwd, &ring, &items, false, li)?;
-                losses.push(LossSlot { items, reduce_dims });
-            }
-        }
-
-        let mut bwd = Program::new();
+        let ring = Tensor::zeros(&nn.ctx, "loss ring", history, tape.losses().len().max(1));
+        let losses = if mode == Mode::Forward {
+            Vec::new()
+        } else {
+            Self::record_losses(nn, tape, &b, &needs, &ring, &mut forward)?
+        };
+        let mut backward = Program::new();
         if mode == Mode::Train {
-            let mut junk_params: Option<Tensor> = None;
-            for i in (0..nodes.len()).rev() {
-                if !needs[i] {
-                    continue;
-                }
-                let node = &nodes[i];
-                let dy = grads[i].as_ref().expect("a node that needs a gradient has one");
-                let gin = |v: &Var| grads[v.0].as_ref().filter(|_| needs[v.0]);
-                match &node.op {
-                    Op::Input { .. }
-                    | Op::Zeros
-                    | Op::Detach { .. }
-                    | Op::TangentOf { .. }
-                    | Op::Reshape { .. }
-                    | Op::NoTangent { .. }
-                    | Op::WithTangent { .. } => {}
-                    Op::Linear { x, layer, weights: w } => {
-                        let learn = *w == Weights::Live && trainable(layer.w);
-                        let dx = gin(x);
-                        if !learn && dx.is_none() {
-                            continue;
-                        }
-                        let sink = if learn {
-                            &store.grads
-                        } else {
-                            junk_params.get_or_insert_with(|| Tensor::zeros(ctx, "frozen gradients", 1, store.len()))
-                        };
-                        let dz = Tensor::zeros(ctx, "linear dz", node.rows, node.cols);
-                        let z = aux[i].as_ref().expect("linear saves z");
-                        let inp = BackwardIn { dy, x: &vals[x.0], z };
-                        record_linear_backward(nn, &mut bwd, dx, sink, &dz, inp, weights(*w), layer)?;
-                    }
-                    Op::LayerNorm { x, ln, weights: w } => {
-                        let learn = *w == Weights::Live && trainable(ln.gain);
-                        let dx = gin(x);
-                        if !learn && dx.is_none() {
-                            continue;
-                        }
-                        let scratch;
-                        let dxr = match dx {
-                            Some(d) => d,
-                            None => {
-                                scratch = Tensor::zeros(ctx, "unused layernorm dx", node.rows, node.cols);
-                                &scratch
-                            }
-                        };
-                        let sink = if learn {
-                            &store.grads
-                        } else {
-                            junk_params.get_or_insert_with(|| Tensor::zeros(ctx, "frozen gradients", 1, store.len()))
-                        };
-                        let stats = aux[i].as_ref().expect("layernorm saves stats");
-                        record_layernorm_backward(nn, &mut bwd, dxr, sink, dy, &vals[x.0], stats, weights(*w), ln)?;
-                    }
-                    Op::Add { a, b } => record_add_backward(nn, &mut bwd, gin(a), gin(b), dy)?,
-                    Op::ScaledAdd { a, s, b, alpha } => {
-                        if let Some(da) = gin(a) {
-                            record_combine(nn, &mut bwd, da, Some(dy), None, None, 1.0, true)?;
-                        }
-                        if let Some(db) = gin(b) {
-                            record_combine(nn, &mut bwd, db, None, Some(&vals[s.0]), Some(dy), *alpha, true)?;
-                        }
-                    }
-                    Op::Concat { parts } => {
-                        let mut off = 0;
-                        for p in parts {
-                            let pc = nodes[p.0].cols;
-                            if let Some(dp) = gin(p) {
-                                record_columns(nn, &mut bwd, dp, 0, dy, off, pc, true)?;
-                            }
-                            off += pc;
-                        }
-                    }
-                    Op::Columns { x, off } => {
-                        if let Some(dx) = gin(x) {
-                            record_columns(nn, &mut bwd, dx, *off, dy, 0, node.cols, true)?;
-                        }
-                    }
-                    Op::Pool { x, mask, max } => {
-                        if let Some(dx) = gin(x) {
-                            let arg = aux[i].as_ref().expect("pool saves argmax");
-                            record_pool_backward(nn, &mut bwd, dx, dy, arg, &vals[mask.0], *max)?;
-                        }
-                    }
-                    Op::Repeat { x, k } => {
-                        if let Some(dx) = gin(x) {
-                            record_repeat_backward(nn, &mut bwd, dx, dy, *k)?;
-                        }
-                    }
-                    Op::Embed { s, emb } => {
-                        if let Some(ds) = gin(s) {
-                            record_embed_backward(nn, &mut bwd, ds, dy, &vals[s.0], *emb)?;
-                        }
-                    }
-                    Op::Param { id, weights: w } => {
-                        if *w == Weights::Live && trainable(*id) {
-                            record_columns(nn, &mut bwd, &store.grads, id.offset, dy, 0, id.len, true)?;
-                        }
-                    }
-                    Op::GaussianLogProb { mu, s, a, bounds } => {
-                        let (v, b) = ((&vals[mu.0], &vals[s.0], &vals[a.0]), *bounds);
-                        record_gaussian_log_prob_backward(nn, &mut bwd, gin(mu), gin(s), dy, v.0, v.1, v.2, b)?;
-                    }
-                }
+            let frozen = OnceCell::new();
+            for i in (0..nodes.len()).rev().filter(|&i| needs[i]) {
+                let cx = GpuBackward {
+                    nn,
+                    node: &nodes[i],
+                    dy: b.grads[i].as_ref().expect("a node that needs a gradient has one"),
+                    nodes,
+                    vals: &b.vals,
+                    grads: &b.grads,
+                    needs: &needs,
+                    saved: b.saved[i].as_ref(),
+                    store,
+                    trainable,
+                    frozen: &frozen,
+                };
+                nodes[i].op.gpu_backward(&cx, &mut backward)?;
             }
         }
+        let Buffers { vals, tans, grads, clears, .. } = b;
         Ok(Self {
             tape: tape.clone(),
             mode,
@@ -442,8 +305,8 @@ impl GpuTape {
             tans,
             grads,
             needs,
-            forward: fwd,
-            backward: bwd,
+            forward,
+            backward,
             clears,
             losses,
             ring,
@@ -451,10 +314,71 @@ impl GpuTape {
         })
     }
 
+    /// Every node's buffers and forward kernels, in order; gradient buffers where `needs`.
+    fn record_forward(
+        nn: &Nn,
+        nodes: &[Node],
+        store: &ParamStore,
+        needs: &[bool],
+        prog: &mut Program,
+    ) -> Result<Buffers, NnError> {
+        let unused = Tensor::zeros(&nn.ctx, "unused output", 1, 4);
+        let n = nodes.len();
+        let mut b = Buffers {
+            vals: Vec::with_capacity(n),
+            tans: Vec::with_capacity(n),
+            grads: Vec::with_capacity(n),
+            saved: Vec::with_capacity(n),
+            clears: vec![store.grads.buf.clone()],
+        };
+        for (i, node) in nodes.iter().enumerate() {
+            let cx = GpuForward { nn, node, nodes, vals: &b.vals, tans: &b.tans, store, unused: &unused };
+            let out = node.op.gpu_forward(&cx, prog)?;
+            let grad = match node.op.gradient_view() {
+                _ if !needs[i] => None,
+                Some(x) => b.grads[x.0].as_ref().map(|g| g.view(node.rows, node.cols)),
+                None => {
+                    let g = cx.fresh("gradient");
+                    b.clears.push(g.buf.clone());
+                    Some(g)
+                }
+            };
+            b.vals.push(out.value);
+            b.tans.push(out.tangent);
+            b.grads.push(grad);
+            b.saved.push(out.saved);
+        }
+        Ok(b)
+    }
+
+    /// Loss kernels: item losses and raw gradients into scratch, the weighted gradient added into
+    /// the differentiated input's gradient, the sum into the loss ring.
+    fn record_losses(
+        nn: &Nn,
+        tape: &Tape,
+        b: &Buffers,
+        needs: &[bool],
+        ring: &Tensor,
+        prog: &mut Program,
+    ) -> Result<Vec<LossSlot>, NnError> {
+        let mut slots = Vec::new();
+        for (li, l) in tape.losses().iter().enumerate() {
+            let v = l.kind.differentiated();
+            let (rows, cols) = tape.shape(v);
+            let dz = Tensor::zeros(&nn.ctx, "loss gradient", rows, cols);
+            let seed = b.grads[v.0].as_ref().filter(|_| needs[v.0]);
+            let cx = GpuLoss { nn, rows, cols, dz: &dz, vals: &b.vals, tans: &b.tans, seed, weight: l.weight };
+            let items = l.kind.gpu(&cx, prog)?;
+            let reduce_dims = record_reduce(nn, prog, ring, &items, false, li)?;
+            slots.push(LossSlot { items, reduce_dims });
+        }
+        Ok(slots)
+    }
+
     /// Queues the host values of input `v`.
     pub fn write(&self, nn: &Nn, v: Var, data: &[f32]) -> Result<(), NnError> {
         let node = self.tape.node(v);
-        if !matches!(node.op, Op::Input { .. }) {
+        if node.input().is_none() {
             return Err(not_input(&node.label));
         }
         self.vals[v.0].write(&nn.ctx, data)
@@ -463,7 +387,7 @@ impl GpuTape {
     /// Queues the host tangent of input `v` (declared with a tangent).
     pub fn write_tangent(&self, nn: &Nn, v: Var, data: &[f32]) -> Result<(), NnError> {
         let node = self.tape.node(v);
-        if !matches!(node.op, Op::Input { .. }) {
+        if node.input().is_none() {
             return Err(not_input(&node.label));
         }
         match &self.tans[v.0] {
