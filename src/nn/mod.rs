@@ -18,7 +18,6 @@ pub mod optim;
 pub mod params;
 pub mod program;
 pub mod ref_cpu;
-pub mod ref_cpu_ops;
 pub mod set_encoder;
 pub mod tape;
 pub mod tensor;

@@ -1,12 +1,12 @@
 //! Classification and ranking losses (shaders/nn/classify.wgsl, shaders/nn/rank.wgsl): per-item
 //! losses and logit gradients; sum the items with ops::loss::record_reduce. CPU reference:
-//! nn::ref_cpu::{cross_entropy, focal_bce, rank_loss}.
+//! [`reference`]. On the tape: the losses [`CrossEntropy`] (rows reweighted by the host),
+//! [`Focal`] and [`Rank`].
 
 use super::Shader;
 use super::linear::LinearConfig;
 use super::rows::record_combine;
 use crate::gpu::{Binding, GpuContext, Kernel};
-use crate::nn::ref_cpu;
 use crate::nn::tape::cpu::CpuLoss;
 use crate::nn::tape::gpu::GpuLoss;
 use crate::nn::tape::{Tape, TapeLoss, Var};
@@ -253,7 +253,7 @@ impl TapeLoss for Focal {
     }
 
     fn cpu(&self, cx: &CpuLoss) -> Result<(f64, Vec<f64>), NnError> {
-        Ok(ref_cpu::focal_bce(cx.value(self.z), cx.value(self.labels), self.alpha as f64, self.gamma as f64))
+        Ok(reference::focal_bce(cx.value(self.z), cx.value(self.labels), self.alpha as f64, self.gamma as f64))
     }
 }
 
@@ -286,13 +286,74 @@ impl TapeLoss for Rank {
 
     fn cpu(&self, cx: &CpuLoss) -> Result<(f64, Vec<f64>), NnError> {
         let (gamma, s, gate) = (cx.value(self.gamma), cx.value(self.s), self.gate.map(|g| cx.value(g)));
-        Ok(ref_cpu::rank_loss(gamma, s, gate, cx.shape(self.gamma).1))
+        Ok(reference::rank_loss(gamma, s, gate, cx.shape(self.gamma).1))
     }
 }
 
-/// The f64 reference of the tape's weighted cross-entropy (the kernel's is
-/// nn::ref_cpu::cross_entropy).
+/// The f64 reference of both kernels, and of the tape's cross-entropy with row weights.
 pub mod reference {
+    /// (mean loss, dz) of cross-entropy over rows of z [B, K] (divided by ln K if asked).
+    pub fn cross_entropy(z: &[f64], labels: &[usize], k: usize, per_ln_k: bool) -> (f64, Vec<f64>) {
+        let b = labels.len();
+        let scale = 1.0 / b as f64 / if per_ln_k { (k as f64).ln() } else { 1.0 };
+        let mut dz = vec![0.0; z.len()];
+        let mut loss = 0.0;
+        for (r, zr) in z.chunks(k).enumerate() {
+            let m = zr.iter().fold(f64::NEG_INFINITY, |a, &v| a.max(v));
+            let lse = m + zr.iter().map(|v| (v - m).exp()).sum::<f64>().ln();
+            loss += scale * (lse - zr[labels[r]]);
+            for j in 0..k {
+                dz[r * k + j] = scale * ((zr[j] - lse).exp() - if j == labels[r] { 1.0 } else { 0.0 });
+            }
+        }
+        (loss, dz)
+    }
+
+    /// (mean loss, dz) of focal binary cross-entropy, labels in {0, 1}.
+    pub fn focal_bce(z: &[f64], y: &[f64], alpha: f64, gamma: f64) -> (f64, Vec<f64>) {
+        let scale = 1.0 / z.len() as f64;
+        let mut loss = 0.0;
+        let mut dz = vec![0.0; z.len()];
+        for i in 0..z.len() {
+            let sg = 2.0 * y[i] - 1.0;
+            let u = sg * z[i];
+            let lpt = u.min(0.0) - (-u.abs()).exp().ln_1p();
+            let pt = lpt.exp();
+            let at = y[i] * alpha + (1.0 - y[i]) * (1.0 - alpha);
+            let m = (1.0 - pt).max(0.0).powf(gamma);
+            loss -= scale * at * m * lpt;
+            dz[i] = -scale * at * sg * m * ((1.0 - pt) - gamma * pt * lpt);
+        }
+        (loss, dz)
+    }
+
+    /// (mean over sets, dgamma) of the weighted pairwise logistic ranking loss.
+    pub fn rank_loss(gamma: &[f64], s: &[f64], gate: Option<&[f64]>, n: usize) -> (f64, Vec<f64>) {
+        let sets = gamma.len() / n;
+        let mut dg = vec![0.0; gamma.len()];
+        let mut total = 0.0;
+        for set in 0..sets {
+            let o = set * n;
+            let w = |i: usize, j: usize| (s[o + i] - s[o + j]).abs() * gate.map_or(1.0, |g| g[o + i].min(g[o + j]));
+            let wsum: f64 = (0..n).flat_map(|i| (i + 1..n).map(move |j| (i, j))).map(|(i, j)| w(i, j)).sum();
+            if wsum <= 0.0 {
+                continue;
+            }
+            let k = 1.0 / sets as f64 / wsum;
+            for i in 0..n {
+                for j in i + 1..n {
+                    let sg = (s[o + i] - s[o + j]).signum() * if s[o + i] == s[o + j] { 0.0 } else { 1.0 };
+                    let u = -sg * (gamma[o + i] - gamma[o + j]);
+                    total += k * w(i, j) * (u.max(0.0) + (-u.abs()).exp().ln_1p());
+                    let sig = 1.0 / (1.0 + (-u).exp());
+                    dg[o + i] -= k * w(i, j) * sg * sig;
+                    dg[o + j] += k * w(i, j) * sg * sig;
+                }
+            }
+        }
+        (total, dg)
+    }
+
     /// (sum_r w_r CE_r / (ln K), dz) of cross-entropy with per-row weights; labels are class
     /// indices.
     pub fn weighted_cross_entropy(

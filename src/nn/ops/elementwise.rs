@@ -1,6 +1,7 @@
 //! Element-wise kernels: row-scaled add (shaders/nn/scaled_add.wgsl), EMA (shaders/nn/ema.wgsl)
 //! and the AdamW update the optimizer records (shaders/nn/adamw.wgsl, nn::optim). CPU reference:
-//! nn::ref_cpu::{scaled_add, ema, adamw}.
+//! [`reference`] (AdamW's: nn::ref_cpu::adamw). Not on the tape: the tape's scaled add is
+//! rows.wgsl's combine.
 
 use super::Shader;
 use super::linear::LinearConfig;
@@ -91,4 +92,18 @@ pub fn record_ema(nn: &Nn, prog: &mut Program, ema: &Tensor, params: &Tensor, de
     let bind = k.bind(&nn.ctx, &[&ema.buf, &params.buf, &u]);
     prog.push(k, bind, groups(params.len()));
     Ok(())
+}
+
+/// The f64 reference of scaled_add.wgsl and ema.wgsl (adamw.wgsl's is nn::ref_cpu::adamw).
+pub mod reference {
+    /// out = a + alpha s[row] b.
+    pub fn scaled_add(a: &[f64], s: &[f64], b: &[f64], cols: usize, alpha: f64) -> Vec<f64> {
+        a.iter().zip(b).enumerate().map(|(i, (a, b))| a + alpha * s[i / cols] * b).collect()
+    }
+
+    pub fn ema(ema: &mut [f64], params: &[f64], decay: f64) {
+        for (e, p) in ema.iter_mut().zip(params) {
+            *e = decay * *e + (1.0 - decay) * p;
+        }
+    }
 }

@@ -1,11 +1,10 @@
 //! Sinusoidal time embedding with tangent (shaders/nn/embed.wgsl) and its backward
 //! (shaders/nn/embed_backward.wgsl). Shapes: s, ts, ds [B, 1]; e, te, de [B, 2 half].
-//! CPU reference: nn::ref_cpu::{embed_forward, embed_backward}.
+//! CPU reference: [`reference`]. On the tape: [`Embed`].
 
 use super::Shader;
 use super::linear::LinearConfig;
 use crate::gpu::{Binding, GpuContext, Kernel};
-use crate::nn::ref_cpu;
 use crate::nn::tape::cpu::{CpuBackward, CpuForward, CpuOut};
 use crate::nn::tape::gpu::{GpuBackward, GpuForward, GpuOut};
 use crate::nn::tape::{Tape, TapeOp, Var, shape_err};
@@ -163,15 +162,56 @@ impl TapeOp for Embed {
     fn cpu_forward(&self, cx: &CpuForward) -> Result<CpuOut, NnError> {
         let Embedding { half, max_period, scale } = self.emb;
         let (s, ts) = (cx.value(self.s), cx.tangent(self.s));
-        let (e, te) = ref_cpu::embed_forward(s, ts, half, max_period as f64, scale as f64);
+        let (e, te) = reference::embed_forward(s, ts, half, max_period as f64, scale as f64);
         Ok(CpuOut::new(e, te))
     }
 
     fn cpu_backward(&self, cx: &mut CpuBackward) {
         if cx.needs(self.s) {
             let Embedding { half, max_period, scale } = self.emb;
-            let ds = ref_cpu::embed_backward(cx.dy, cx.value(self.s), half, max_period as f64, scale as f64);
+            let ds = reference::embed_backward(cx.dy, cx.value(self.s), half, max_period as f64, scale as f64);
             cx.add_grad(self.s, &ds);
         }
+    }
+}
+
+/// The f64 reference of both embedding kernels.
+pub mod reference {
+    fn freq(j: usize, half: usize, max_period: f64, scale: f64) -> f64 {
+        scale * (-(max_period.ln()) * j as f64 / half as f64).exp()
+    }
+
+    /// (e, te) of the sinusoidal embedding; `ts = None` gives an empty `te`.
+    pub fn embed_forward(s: &[f64], ts: Option<&[f64]>, half: usize, max_period: f64, scale: f64) -> (Vec<f64>, Vec<f64>) {
+        let mut e = vec![0.0; s.len() * 2 * half];
+        let mut te = if ts.is_some() { vec![0.0; e.len()] } else { Vec::new() };
+        for (r, &sv) in s.iter().enumerate() {
+            for j in 0..half {
+                let f = freq(j, half, max_period, scale);
+                let a = sv * f;
+                e[r * 2 * half + j] = a.sin();
+                e[r * 2 * half + half + j] = a.cos();
+                if let Some(ts) = ts {
+                    te[r * 2 * half + j] = ts[r] * f * a.cos();
+                    te[r * 2 * half + half + j] = -ts[r] * f * a.sin();
+                }
+            }
+        }
+        (e, te)
+    }
+
+    pub fn embed_backward(de: &[f64], s: &[f64], half: usize, max_period: f64, scale: f64) -> Vec<f64> {
+        s.iter()
+            .enumerate()
+            .map(|(r, &sv)| {
+                (0..half)
+                    .map(|j| {
+                        let f = freq(j, half, max_period, scale);
+                        let a = sv * f;
+                        de[r * 2 * half + j] * f * a.cos() - de[r * 2 * half + half + j] * f * a.sin()
+                    })
+                    .sum()
+            })
+            .collect()
     }
 }

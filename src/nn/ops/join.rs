@@ -4,14 +4,17 @@
 //! All three are linear, so a tangent is the same op applied to the tangents, and the backward
 //! is the transpose: add's is dy copied into both inputs, concat's is split and split's is
 //! concat. Backwards accumulate (`+=`) like every other gradient in the engine, so several
-//! consumers of one tensor may add into its gradient. CPU reference:
-//! nn::ref_cpu::{add, add_backward, concat, split, columns}.
+//! consumers of one tensor may add into its gradient. CPU reference: [`reference`].
+//!
+//! On the tape: [`Add`] (forward by rows.wgsl's combine, backward by column copies), [`Concat`]
+//! and [`Columns`], and `pad_columns` (a concat with zeros).
 
 use super::Shader;
 use super::linear::LinearConfig;
 use super::rows::combine_forward;
+use super::rows::reference::combine;
 use crate::gpu::{Binding, GpuContext, Kernel, grid_2d};
-use crate::nn::ref_cpu::{self, combine};
+
 use crate::nn::tape::cpu::{CpuBackward, CpuForward, CpuOut, add_into};
 use crate::nn::tape::gpu::{GpuBackward, GpuForward, GpuOut};
 use crate::nn::tape::{Tape, TapeOp, Var, shape_err};
@@ -375,7 +378,7 @@ impl TapeOp for Add {
         let (node, (a, b)) = (cx.node, (self.a, self.b));
         let tangent =
             if node.tangent { combine(cx.tangent(a), None, cx.tangent(b), 1.0, node.cols, node.len()) } else { Vec::new() };
-        Ok(CpuOut::new(ref_cpu::add(cx.value(a), cx.value(b)), tangent))
+        Ok(CpuOut::new(reference::add(cx.value(a), cx.value(b)), tangent))
     }
 
     fn cpu_backward(&self, cx: &mut CpuBackward) {
@@ -517,5 +520,66 @@ impl TapeOp for Columns {
                 add_into(&mut dx[r * xc + off..r * xc + off + w], row);
             }
         }
+    }
+}
+
+/// The f64 reference of add, concatenation and column blocks.
+pub mod reference {
+    /// y = a + b (residual add); its tangent is `add(ta, tb)`.
+    pub fn add(a: &[f64], b: &[f64]) -> Vec<f64> {
+        a.iter().zip(b).map(|(x, y)| x + y).collect()
+    }
+
+    /// (da, db) of the residual add: both are dy.
+    pub fn add_backward(dy: &[f64]) -> (Vec<f64>, Vec<f64>) {
+        (dy.to_vec(), dy.to_vec())
+    }
+
+    /// `dst[:, dst_off..dst_off + width]` = (or += with `accumulate`) `src[:, src_off..]`, row by row.
+    #[allow(clippy::too_many_arguments)]
+    pub fn columns(
+        dst: &mut [f64],
+        dst_cols: usize,
+        dst_off: usize,
+        src: &[f64],
+        src_cols: usize,
+        src_off: usize,
+        width: usize,
+        accumulate: bool,
+    ) {
+        let rows = src.len().checked_div(src_cols).unwrap_or(0);
+        for r in 0..rows {
+            for j in 0..width {
+                let v = src[r * src_cols + src_off + j];
+                let o = &mut dst[r * dst_cols + dst_off + j];
+                *o = if accumulate { *o + v } else { v };
+            }
+        }
+    }
+
+    /// y = [a | b] along features: a [B, f1], b [B, f2], y [B, f1 + f2]. Its tangent is
+    /// `concat(ta, tb)` and its backward `split(dy)`.
+    pub fn concat(a: &[f64], b: &[f64], f1: usize, f2: usize) -> Vec<f64> {
+        let rows = a.len().checked_div(f1).or(b.len().checked_div(f2)).unwrap_or(0);
+        let mut y = vec![0.0; rows * (f1 + f2)];
+        for r in 0..rows {
+            y[r * (f1 + f2)..r * (f1 + f2) + f1].copy_from_slice(&a[r * f1..(r + 1) * f1]);
+            y[r * (f1 + f2) + f1..(r + 1) * (f1 + f2)].copy_from_slice(&b[r * f2..(r + 1) * f2]);
+        }
+        y
+    }
+
+    /// (a, b) with [a | b] = x [B, f1 + f2]. Its tangent is `split(tx)` and its backward
+    /// `concat(da, db)`.
+    pub fn split(x: &[f64], f1: usize, f2: usize) -> (Vec<f64>, Vec<f64>) {
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        if f1 + f2 == 0 {
+            return (a, b);
+        }
+        for row in x.chunks(f1 + f2) {
+            a.extend_from_slice(&row[..f1]);
+            b.extend_from_slice(&row[f1..]);
+        }
+        (a, b)
     }
 }

@@ -1,10 +1,10 @@
 //! Regression losses (shaders/nn/loss.wgsl) and the deterministic sum (shaders/nn/reduce.wgsl).
-//! Shapes: y, target, dy [B, D]; row_loss [B]. CPU reference: nn::ref_cpu::regression_loss.
+//! Shapes: y, target, dy [B, D]; row_loss [B]. CPU reference: [`reference`]. On the tape: the
+//! loss [`Regression`]; every loss's items are summed into the loss ring by `record_reduce`.
 
 use super::Shader;
 use super::linear::LinearConfig;
 use crate::gpu::{Binding, GpuContext, Kernel};
-use crate::nn::ref_cpu;
 use crate::nn::tape::cpu::CpuLoss;
 use crate::nn::tape::gpu::GpuLoss;
 use crate::nn::tape::{Tape, TapeLoss, Var};
@@ -196,6 +196,43 @@ impl TapeLoss for Regression {
         let (rows, cols) = cx.shape(self.y);
         let scale = 1.0 / mean_count(rows, cols, self.per_element) as f64;
         let (y, target) = (cx.value(self.y), cx.held(self.target));
-        Ok(ref_cpu::regression_loss(y, target, cols, self.l1, self.p as f64, self.c as f64, scale))
+        Ok(reference::regression_loss(y, target, cols, self.l1, self.p as f64, self.c as f64, scale))
+    }
+}
+
+/// The f64 reference of loss.wgsl.
+pub mod reference {
+    /// (total loss, dy) of nn::ops::loss::RegressionLoss.
+    pub fn regression_loss(
+        y: &[f64],
+        target: &[f64],
+        cols: usize,
+        l1: bool,
+        p: f64,
+        c: f64,
+        scale: f64,
+    ) -> (f64, Vec<f64>) {
+        let mut total = 0.0;
+        let mut dy = vec![0.0; y.len()];
+        for (r, (yr, tr)) in y.chunks(cols).zip(target.chunks(cols)).enumerate() {
+            let e: f64 = yr.iter().zip(tr).map(|(a, b)| if l1 { (a - b).abs() } else { (a - b).powi(2) }).sum();
+            let w = if p != 0.0 { (e + c).powf(-p) } else { 1.0 };
+            total += scale * w * e;
+            for j in 0..cols {
+                let d = yr[j] - tr[j];
+                dy[r * cols + j] = scale * w * if l1 { sign(d) } else { 2.0 * d };
+            }
+        }
+        (total, dy)
+    }
+
+    fn sign(d: f64) -> f64 {
+        if d > 0.0 {
+            1.0
+        } else if d < 0.0 {
+            -1.0
+        } else {
+            0.0
+        }
     }
 }

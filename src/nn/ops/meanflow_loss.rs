@@ -2,13 +2,12 @@
 //! target t = v - h tu (stop-gradient) is never written, and the step saves a dispatch and a
 //! pass over the batch. Shapes: du, u, tu, v [B, D]; h [B, 1]; row_loss [1, B]. The loss
 //! formula and uniform are those of nn::ops::loss (LossDims, RegressionLoss). CPU reference:
-//! nn::ref_cpu::meanflow_loss.
+//! [`reference`]. On the tape: the loss [`MeanFlow`].
 
 use super::Shader;
 use super::linear::LinearConfig;
 use super::loss::{LossDims, RegressionLoss, mean_count};
 use crate::gpu::{Binding, GpuContext, Kernel};
-use crate::nn::ref_cpu;
 use crate::nn::tape::cpu::CpuLoss;
 use crate::nn::tape::gpu::GpuLoss;
 use crate::nn::tape::{Tape, TapeLoss, Var, shape_err};
@@ -117,6 +116,29 @@ impl TapeLoss for MeanFlow {
         let (rows, cols) = cx.shape(self.u);
         let scale = 1.0 / mean_count(rows, cols, self.per_element) as f64;
         let (u, v, h) = (cx.value(self.u), cx.value(self.v), cx.value(self.h));
-        Ok(ref_cpu::meanflow_loss(u, tu, v, h, cols, self.l1, 0.0, 1e-3, scale))
+        Ok(reference::meanflow_loss(u, tu, v, h, cols, self.l1, 0.0, 1e-3, scale))
+    }
+}
+
+/// The f64 reference of meanflow_loss.wgsl.
+pub mod reference {
+    use super::super::elementwise::reference::scaled_add;
+    use super::super::loss::reference::regression_loss;
+
+    /// (total loss, du) of nn::ops::meanflow_loss: the regression loss of `u` against the
+    /// stop-gradient target v - h tu (h one value per row).
+    #[allow(clippy::too_many_arguments)]
+    pub fn meanflow_loss(
+        u: &[f64],
+        tu: &[f64],
+        v: &[f64],
+        h: &[f64],
+        cols: usize,
+        l1: bool,
+        p: f64,
+        c: f64,
+        scale: f64,
+    ) -> (f64, Vec<f64>) {
+        regression_loss(u, &scaled_add(v, h, tu, cols, -1.0), cols, l1, p, c, scale)
     }
 }

@@ -1,12 +1,11 @@
 //! LayerNorm with tangent (shaders/nn/layernorm.wgsl) and its backward
 //! (shaders/nn/layernorm_backward.wgsl). Shapes: x, tx, y, ty, dy, dx [B, C]; stats [B, 2];
-//! gain and bias [C] in the parameter store. CPU reference:
-//! nn::ref_cpu::{layernorm_forward, layernorm_backward}.
+//! gain and bias [C] in the parameter store. CPU reference: [`reference`]. On the tape:
+//! [`Norm`], which keeps the row statistics for its backward.
 
 use super::Shader;
 use super::linear::LinearConfig;
 use crate::gpu::{Binding, GpuContext, Kernel};
-use crate::nn::ref_cpu;
 use crate::nn::tape::cpu::{CpuBackward, CpuForward, CpuOut, slice};
 use crate::nn::tape::gpu::{GpuBackward, GpuForward, GpuOut};
 use crate::nn::tape::{Tape, TapeOp, Var, Weights, shape_err};
@@ -208,17 +207,74 @@ impl TapeOp for Norm {
     fn cpu_forward(&self, cx: &CpuForward) -> Result<CpuOut, NnError> {
         let w = cx.weights(self.weights);
         let (g, b) = (slice(w, self.ln.gain), slice(w, self.ln.bias));
-        let (y, ty, _) = ref_cpu::layernorm_forward(cx.value(self.x), cx.tangent(self.x), g, b, self.ln.eps as f64);
+        let (y, ty, _) = reference::layernorm_forward(cx.value(self.x), cx.tangent(self.x), g, b, self.ln.eps as f64);
         Ok(CpuOut::new(y, ty))
     }
 
     fn cpu_backward(&self, cx: &mut CpuBackward) {
         let gain = slice(cx.weights(self.weights), self.ln.gain);
-        let (dx, dg, db) = ref_cpu::layernorm_backward(cx.dy, cx.value(self.x), gain, self.ln.eps as f64);
+        let (dx, dg, db) = reference::layernorm_backward(cx.dy, cx.value(self.x), gain, self.ln.eps as f64);
         if cx.learns(self.weights, self.ln.gain) {
             cx.add_param_grad(self.ln.gain, &dg);
             cx.add_param_grad(self.ln.bias, &db);
         }
         cx.add_grad(self.x, &dx);
+    }
+}
+
+/// The f64 reference of both LayerNorm kernels.
+pub mod reference {
+    /// (y, ty, stats) of LayerNorm with gain `g` and bias `b`.
+    pub fn layernorm_forward(
+        x: &[f64],
+        tx: Option<&[f64]>,
+        g: &[f64],
+        b: &[f64],
+        eps: f64,
+    ) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+        let c = g.len();
+        let mut y = vec![0.0; x.len()];
+        let mut ty = if tx.is_some() { vec![0.0; x.len()] } else { Vec::new() };
+        let mut stats = Vec::new();
+        for (r, xr) in x.chunks(c).enumerate() {
+            let mean = xr.iter().sum::<f64>() / c as f64;
+            let var = xr.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / c as f64;
+            let rstd = 1.0 / (var + eps).sqrt();
+            stats.extend([mean, rstd]);
+            let xh: Vec<f64> = xr.iter().map(|v| (v - mean) * rstd).collect();
+            for j in 0..c {
+                y[r * c + j] = xh[j] * g[j] + b[j];
+            }
+            if let Some(tx) = tx {
+                let t = &tx[r * c..(r + 1) * c];
+                let tm = t.iter().sum::<f64>() / c as f64;
+                let txh = t.iter().zip(&xh).map(|(a, h)| a * h).sum::<f64>() / c as f64;
+                for j in 0..c {
+                    ty[r * c + j] = g[j] * rstd * (t[j] - tm - xh[j] * txh);
+                }
+            }
+        }
+        (y, ty, stats)
+    }
+
+    /// (dx, dg, db) of LayerNorm.
+    pub fn layernorm_backward(dy: &[f64], x: &[f64], g: &[f64], eps: f64) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+        let c = g.len();
+        let (_, _, stats) = layernorm_forward(x, None, g, &vec![0.0; c], eps);
+        let mut dx = vec![0.0; x.len()];
+        let (mut dg, mut db) = (vec![0.0; c], vec![0.0; c]);
+        for r in 0..x.len() / c {
+            let (mean, rstd) = (stats[2 * r], stats[2 * r + 1]);
+            let xh: Vec<f64> = (0..c).map(|j| (x[r * c + j] - mean) * rstd).collect();
+            let dxh: Vec<f64> = (0..c).map(|j| dy[r * c + j] * g[j]).collect();
+            let m1 = dxh.iter().sum::<f64>() / c as f64;
+            let m2 = dxh.iter().zip(&xh).map(|(a, h)| a * h).sum::<f64>() / c as f64;
+            for j in 0..c {
+                dx[r * c + j] = rstd * (dxh[j] - m1 - xh[j] * m2);
+                dg[j] += dy[r * c + j] * xh[j];
+                db[j] += dy[r * c + j];
+            }
+        }
+        (dx, dg, db)
     }
 }

@@ -1,6 +1,7 @@
 //! The post-training policy terms (shaders/nn/gaussian.wgsl, shaders/nn/ppo.wgsl): the
 //! diagonal-Gaussian log-probability of sampled actions under a bounded learnable scale, and
-//! PPO's clipped objective on those log-probabilities. The f64 reference is [`reference`].
+//! PPO's clipped objective on those log-probabilities. The f64 reference is [`reference`]. On
+//! the tape: the op [`GaussianLogProb`] and the loss [`Ppo`].
 //!
 //! Shapes: N rows (trajectories), C coordinates (the 8 x 2 xy increments of an action: 16).
 //! - log-probability: mu, a [N, C]; scale logits s [1, C] (one scale per coordinate, shared by

@@ -1,11 +1,11 @@
 //! Masked mean / max pooling over sets with tangent (shaders/nn/pool.wgsl) and its backward
 //! (shaders/nn/pool_backward.wgsl). Shapes: x, tx, dx [S N, C]; mask [S, N]; y, ty, dy, arg
-//! [S, C]. CPU reference: nn::ref_cpu::{pool_forward, pool_backward}.
+//! [S, C]. CPU reference: [`reference`]. On the tape: [`Pool`], which keeps arg for its
+//! backward.
 
 use super::Shader;
 use super::linear::LinearConfig;
 use crate::gpu::{Binding, GpuContext, Kernel};
-use crate::nn::ref_cpu;
 use crate::nn::tape::cpu::{CpuBackward, CpuForward, CpuOut, Saved};
 use crate::nn::tape::gpu::{GpuBackward, GpuForward, GpuOut};
 use crate::nn::tape::{Tape, TapeOp, Var, shape_err};
@@ -173,7 +173,7 @@ impl TapeOp for Pool {
     fn cpu_forward(&self, cx: &CpuForward) -> Result<CpuOut, NnError> {
         let n = cx.node_of(self.mask).cols;
         let (x, mask) = (cx.value(self.x), cx.value(self.mask));
-        let (y, ty, arg) = ref_cpu::pool_forward(x, cx.tangent(self.x), mask, n, cx.node.cols, self.max);
+        let (y, ty, arg) = reference::pool_forward(x, cx.tangent(self.x), mask, n, cx.node.cols, self.max);
         Ok(CpuOut::new(y, if cx.node.tangent { ty } else { Vec::new() }).saving(Saved::Indices(arg)))
     }
 
@@ -181,8 +181,68 @@ impl TapeOp for Pool {
         if cx.needs(self.x) {
             let Saved::Indices(arg) = cx.saved() else { unreachable!("pool saves its argmax") };
             let n = cx.node_of(self.mask).cols;
-            let dx = ref_cpu::pool_backward(cx.dy, arg, cx.value(self.mask), n, cx.node.cols, self.max);
+            let dx = reference::pool_backward(cx.dy, arg, cx.value(self.mask), n, cx.node.cols, self.max);
             cx.add_grad(self.x, &dx);
         }
+    }
+}
+
+/// The f64 reference of both pooling kernels.
+pub mod reference {
+    /// (y, ty, arg) of masked pooling: x [S N, C], mask [S, N].
+    pub fn pool_forward(
+        x: &[f64],
+        tx: Option<&[f64]>,
+        mask: &[f64],
+        n: usize,
+        c: usize,
+        max: bool,
+    ) -> (Vec<f64>, Vec<f64>, Vec<usize>) {
+        let sets = mask.len() / n;
+        let (mut y, mut ty, mut arg) = (vec![0.0; sets * c], vec![0.0; sets * c], vec![n; sets * c]);
+        for s in 0..sets {
+            for j in 0..c {
+                let keep: Vec<usize> = (0..n).filter(|&k| mask[s * n + k] != 0.0).collect();
+                let at = |k: usize| (s * n + k) * c + j;
+                if max {
+                    let mut best: Option<usize> = None;
+                    for &k in &keep {
+                        if best.is_none_or(|b| x[at(k)] > x[at(b)]) {
+                            best = Some(k);
+                        }
+                    }
+                    if let Some(b) = best {
+                        y[s * c + j] = x[at(b)];
+                        ty[s * c + j] = tx.map_or(0.0, |t| t[at(b)]);
+                        arg[s * c + j] = b;
+                    }
+                } else {
+                    let cnt = keep.len().max(1) as f64;
+                    y[s * c + j] = keep.iter().map(|&k| x[at(k)]).sum::<f64>() / cnt;
+                    ty[s * c + j] = tx.map_or(0.0, |t| keep.iter().map(|&k| t[at(k)]).sum::<f64>() / cnt);
+                }
+            }
+        }
+        (y, ty, arg)
+    }
+
+    pub fn pool_backward(dy: &[f64], arg: &[usize], mask: &[f64], n: usize, c: usize, max: bool) -> Vec<f64> {
+        let sets = mask.len() / n;
+        let mut dx = vec![0.0; sets * n * c];
+        for s in 0..sets {
+            let cnt = (0..n).filter(|&k| mask[s * n + k] != 0.0).count().max(1) as f64;
+            for k in 0..n {
+                for j in 0..c {
+                    dx[(s * n + k) * c + j] = if max {
+                        if arg[s * c + j] == k { dy[s * c + j] } else { 0.0 }
+                    } else if mask[s * n + k] != 0.0 {
+                        dy[s * c + j] / cnt
+                    } else {
+                        0.0
+                    };
+                }
+            }
+        }
+        dx
     }
 }

@@ -1,13 +1,13 @@
 //! Row broadcasting and the general element-wise combination (shaders/nn/rows.wgsl): `repeat`
 //! (each row k times) with its accumulating backward, and `combine`
 //! y (+)= a + alpha s[row] b with any of a, s, b absent, which is the scaled add, its tangent and
-//! both its backwards. CPU reference: nn::ref_cpu_ops::{repeat_rows, repeat_rows_backward, combine}.
+//! both its backwards. CPU reference: [`reference`]. On the tape: [`Repeat`] and [`ScaledAdd`].
 
 use super::Shader;
 use super::linear::LinearConfig;
 use crate::gpu::{Binding, GpuContext, Kernel};
 use crate::nn::ops::elementwise::groups;
-use crate::nn::ref_cpu::{combine, repeat_rows, repeat_rows_backward};
+use reference::{combine, repeat_rows, repeat_rows_backward};
 use crate::nn::tape::cpu::{CpuBackward, CpuForward, CpuOut};
 use crate::nn::tape::gpu::{GpuBackward, GpuForward, GpuOut};
 use crate::nn::tape::{Tape, TapeOp, Var};
@@ -269,5 +269,43 @@ impl TapeOp for ScaledAdd {
             let d = combine(None, Some(cx.value(self.s)), Some(dy), self.alpha as f64, node.cols, node.len());
             cx.add_grad(self.b, &d);
         }
+    }
+}
+
+/// The f64 reference of rows.wgsl.
+pub mod reference {
+    /// y [S k, C]: every row of x [S, C] k times.
+    pub fn repeat_rows(x: &[f64], cols: usize, k: usize) -> Vec<f64> {
+        x.chunks(cols.max(1)).flat_map(|r| std::iter::repeat_n(r, k).flatten().copied()).collect()
+    }
+
+    /// dx [S, C]: rows of dy [S k, C] summed in groups of k.
+    pub fn repeat_rows_backward(dy: &[f64], cols: usize, k: usize) -> Vec<f64> {
+        let sets = dy.len() / (cols * k).max(1);
+        let mut dx = vec![0.0; sets * cols];
+        for (r, row) in dy.chunks(cols.max(1)).enumerate() {
+            for (c, v) in row.iter().enumerate() {
+                dx[(r / k) * cols + c] += v;
+            }
+        }
+        dx
+    }
+
+    /// a + alpha s[row] b with absent terms dropped (s absent = 1), over `len` elements of width `cols`.
+    pub fn combine(
+        a: Option<&[f64]>,
+        s: Option<&[f64]>,
+        b: Option<&[f64]>,
+        alpha: f64,
+        cols: usize,
+        len: usize,
+    ) -> Vec<f64> {
+        (0..len)
+            .map(|i| {
+                let av = a.map_or(0.0, |a| a[i]);
+                let f = alpha * s.map_or(1.0, |s| s[i / cols]);
+                av + b.map_or(0.0, |b| f * b[i])
+            })
+            .collect()
     }
 }
