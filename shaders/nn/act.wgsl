@@ -1,5 +1,5 @@
 // Activations shared by the linear kernels (prepended to linear.wgsl, linear_backward.wgsl and
-// linear4.wgsl by src/gpu/shaders.rs). Codes match nn::Activation: 0 identity, 1 ReLU, 2 SiLU,
+// linear4.wgsl by nn::ops::linear). Codes match nn::Activation: 0 identity, 1 ReLU, 2 SiLU,
 // 3 GELU (tanh form), 4 tanh. CPU reference: nn::Activation::{eval, deriv} in src/nn/act.rs.
 
 // tanh through exp overflows to inf/inf on some drivers; |x| > 15 is already ±1 in f32.

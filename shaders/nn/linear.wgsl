@@ -5,7 +5,7 @@
 // rows, so each weight element is read once and feeds both the value and the tangent product.
 // CPU reference: nn::ref_cpu::linear_forward.
 
-// The uniform struct LinearDims is linear_dims.wgsl, prepended (src/gpu/shaders.rs).
+// The uniform struct LinearDims is linear_dims.wgsl, prepended (nn::ops::linear).
 @group(0) @binding(0) var<storage, read_write> y: array<f32>;
 @group(0) @binding(1) var<storage, read_write> z: array<f32>;
 @group(0) @binding(2) var<storage, read_write> ty: array<f32>;

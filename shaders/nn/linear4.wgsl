@@ -6,7 +6,7 @@
 // the value and the tangent (register blocking; software adapters pay per load, not per FMA).
 // CPU reference: nn::ref_cpu::linear_forward.
 
-// Bindings, mac, act4 and dact4 are linear4_io.wgsl, prepended (src/gpu/shaders.rs).
+// Bindings, mac, act4 and dact4 are linear4_io.wgsl, prepended (nn::ops::linear).
 
 const WG_X: u32 = 16u;
 const WG_Y: u32 = 4u;

@@ -5,7 +5,7 @@
 // Shapes: dy, y, tgt (the target) [rows, cols]; row_loss [rows]. Entry point: per_row. Summing row_loss
 // (reduce.wgsl) gives the loss. CPU reference: nn::ref_cpu::regression_loss.
 
-// The uniform struct LossDims is loss_dims.wgsl, prepended (src/gpu/shaders.rs).
+// The uniform struct LossDims is loss_dims.wgsl, prepended (nn::ops::loss).
 @group(0) @binding(0) var<storage, read_write> dy: array<f32>;
 @group(0) @binding(1) var<storage, read_write> row_loss: array<f32>;
 @group(0) @binding(2) var<storage, read> y: array<f32>;

@@ -2,9 +2,10 @@
 //   A(m, k) = a[a_off + m a_sm + k a_sk], B(k, n) = b[b_off + k b_sk + n b_sn],
 //   C [m, n] row-major at c[c_off], D [m, n] row-major. Entry point: main.
 // Used for dW += x^T dz and dx = dz W^T (+ dy for a residual layer). Each invocation owns one
-// column n for ROWS rows, summing k in order (deterministic). CPU reference: nn::ref_cpu::matmul.
+// column n for ROWS rows, summing k in order (deterministic). CPU reference: the products
+// of nn::ref_cpu::linear_backward.
 
-// The uniform struct MatmulDims is matmul_dims.wgsl, prepended (src/gpu/shaders.rs).
+// The uniform struct MatmulDims is matmul_dims.wgsl, prepended (nn::ops::linear).
 @group(0) @binding(0) var<storage, read_write> c: array<f32>;
 @group(0) @binding(1) var<storage, read> a: array<f32>;
 @group(0) @binding(2) var<storage, read> b: array<f32>;

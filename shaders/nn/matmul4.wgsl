@@ -5,7 +5,7 @@
 // points: dw, dx. Each invocation owns a 4 x 4 block; k is summed in order (deterministic).
 // CPU reference: nn::ref_cpu::linear_backward.
 
-// The uniform struct MatmulDims is matmul_dims.wgsl, prepended (src/gpu/shaders.rs).
+// The uniform struct MatmulDims is matmul_dims.wgsl, prepended (nn::ops::linear).
 @group(0) @binding(0) var<storage, read_write> c: array<vec4<f32>>;
 @group(0) @binding(1) var<storage, read> a: array<vec4<f32>>;
 @group(0) @binding(2) var<storage, read> b: array<vec4<f32>>;

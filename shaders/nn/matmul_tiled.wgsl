@@ -5,9 +5,9 @@
 // Used for dW += x^T dz and dx += dz W^T (+ dy). Tiling as linear_tiled.wgsl: 64 x 64 outputs
 // per workgroup of 16 x 16, 16-wide steps of k staged in workgroup memory; the A tile is read
 // along whichever of m and k is contiguous, so both products read memory in order.
-// CPU reference: nn::ref_cpu::matmul.
+// CPU reference: the products of nn::ref_cpu::linear_backward.
 
-// The uniform struct MatmulDims is matmul_dims.wgsl, prepended (src/gpu/shaders.rs).
+// The uniform struct MatmulDims is matmul_dims.wgsl, prepended (nn::ops::linear).
 @group(0) @binding(0) var<storage, read_write> c: array<f32>;
 @group(0) @binding(1) var<storage, read> a: array<f32>;
 @group(0) @binding(2) var<storage, read> b: array<f32>;

@@ -6,7 +6,7 @@
 // row; with p != 0 the first pass leaves g'(d) in du and the second scales it). CPU reference:
 // nn::ref_cpu::meanflow_loss.
 
-// The uniform struct LossDims is loss_dims.wgsl, prepended (src/gpu/shaders.rs).
+// The uniform struct LossDims is loss_dims.wgsl, prepended (nn::ops::meanflow_loss).
 @group(0) @binding(0) var<storage, read_write> du: array<f32>;
 @group(0) @binding(1) var<storage, read_write> row_loss: array<f32>;
 @group(0) @binding(2) var<storage, read> u: array<f32>;

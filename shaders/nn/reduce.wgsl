@@ -1,7 +1,7 @@
 // Deterministic sum of a vector (or of its squares) by one workgroup, into out[index].
 // Shapes: inp [n]; out [>= index + 1]. Entry point: main (dispatch exactly one workgroup).
-// Used for the loss total and the squared global gradient norm. CPU reference: a plain sum in
-// nn::ref_cpu::sum (the order differs, so tests compare with a tolerance).
+// Used for the loss total and the squared global gradient norm. CPU reference: a plain sum
+// (the order differs, so tests compare with a tolerance).
 
 struct ReduceDims {
     n: u32,

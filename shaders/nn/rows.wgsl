@@ -6,7 +6,7 @@
 // Shapes: x, dx [S, C]; y, dy [S k, C] for repeat; a, b, y [R, C], s [R, 1] for combine.
 // `combine` is the scaled add (a + alpha s b), its tangent, and both of its backwards
 // (da += dy with has_a only; db += alpha s dy with has_b and has_s), in accumulate mode.
-// Entry points: repeat, repeat_backward, combine. CPU reference: nn::ref_cpu_ops::{repeat_rows,
+// Entry points: repeat, repeat_backward, combine. CPU reference: nn::ref_cpu::{repeat_rows,
 // repeat_rows_backward, combine}.
 
 struct RowDims {
