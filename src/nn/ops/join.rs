@@ -14,7 +14,6 @@ use super::linear::LinearConfig;
 use super::rows::combine_forward;
 use super::rows::reference::combine;
 use crate::gpu::{Binding, GpuContext, Kernel, grid_2d};
-
 use crate::nn::tape::cpu::{CpuBackward, CpuForward, CpuOut, add_into};
 use crate::nn::tape::gpu::{GpuBackward, GpuForward, GpuOut};
 use crate::nn::tape::{Tape, TapeOp, Var, shape_err};
