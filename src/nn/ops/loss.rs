@@ -1,10 +1,41 @@
 //! Regression losses (shaders/nn/loss.wgsl) and the deterministic sum (shaders/nn/reduce.wgsl).
-//! Shapes: y, target, dy [B, D]; row_loss [B]. CPU reference: nn::ref_cpu::regression_loss.
+//! Shapes: y, target, dy [B, D]; row_loss [B]. CPU reference: [`reference`]. On the tape: the
+//! loss [`Regression`]; every loss's items are summed into the loss ring by `record_reduce`.
 
+use super::Shader;
+use super::linear::LinearConfig;
+use crate::gpu::{Binding, GpuContext, Kernel};
+use crate::nn::tape::cpu::CpuLoss;
+use crate::nn::tape::gpu::GpuLoss;
+use crate::nn::tape::{Tape, TapeLoss, Var};
 use crate::nn::{Nn, NnError, Program, Tensor, expect_shape};
 
 /// Rows per workgroup of loss.wgsl.
 pub const WG: usize = 64;
+
+pub const NN_LOSS: &str =
+    concat!(include_str!("../../../shaders/nn/loss_dims.wgsl"), include_str!("../../../shaders/nn/loss.wgsl"));
+pub const NN_REDUCE: &str = include_str!("../../../shaders/nn/reduce.wgsl");
+
+pub const SHADERS: &[Shader] = &[
+    Shader::new("nn/loss.wgsl", NN_LOSS, "LossDims", size_of::<LossDims>()),
+    Shader::new("nn/reduce.wgsl", NN_REDUCE, "ReduceDims", size_of::<ReduceDims>()),
+];
+
+pub struct Kernels {
+    pub loss: Kernel,
+    pub reduce: Kernel,
+}
+
+impl Kernels {
+    pub fn new(ctx: &GpuContext, _: &LinearConfig) -> Self {
+        use Binding::{Read, ReadWrite, Uniform};
+        Self {
+            loss: Kernel::new(ctx, "nn.loss", NN_LOSS, "per_row", &[ReadWrite, ReadWrite, Read, Read, Uniform]),
+            reduce: Kernel::new(ctx, "nn.reduce", NN_REDUCE, "main", &[ReadWrite, Read, Uniform]),
+        }
+    }
+}
 
 #[repr(C)]
 #[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
@@ -67,8 +98,9 @@ pub fn record_regression_loss(
     expect_shape("loss gradient", (b, d), dy.shape())?;
     expect_shape("row losses", (1, b), row_loss.shape())?;
     let u = nn.uniform("loss dims", &loss.dims(b, d));
-    let bind = nn.loss.bind(&nn.ctx, &[&dy.buf, &row_loss.buf, &y.buf, &target.buf, &u]);
-    prog.push(&nn.loss, bind, (b.div_ceil(WG) as u32, 1, 1));
+    let k = &nn.kernels::<Kernels>().loss;
+    let bind = k.bind(&nn.ctx, &[&dy.buf, &row_loss.buf, &y.buf, &target.buf, &u]);
+    prog.push(k, bind, (b.div_ceil(WG) as u32, 1, 1));
     Ok(())
 }
 
@@ -93,7 +125,114 @@ pub fn record_reduce(
         "reduce dims",
         &ReduceDims { n: inp.len() as u32, square: square as u32, index: index as u32, pad0: 0 },
     );
-    let bind = nn.reduce.bind(&nn.ctx, &[&out.buf, &inp.buf, &u]);
-    prog.push(&nn.reduce, bind, (1, 1, 1));
+    let k = &nn.kernels::<Kernels>().reduce;
+    let bind = k.bind(&nn.ctx, &[&out.buf, &inp.buf, &u]);
+    prog.push(k, bind, (1, 1, 1));
     Ok(u)
+}
+
+// ---- on the tape ----
+
+/// Mean over rows of sum_j g(y - target), g = |.| (L1) or (.)^2, with the adaptive row weight
+/// 1 / (e + c)^p held constant (p = 0: none); divided by the width too when `per_element`. The
+/// target is a constant of the loss.
+#[derive(Clone, Debug)]
+pub struct Regression {
+    pub y: Var,
+    pub target: Var,
+    pub l1: bool,
+    pub p: f32,
+    pub c: f32,
+    pub per_element: bool,
+}
+
+impl Tape {
+    /// Mean over rows of the L1 (or squared) error against a constant target.
+    pub fn regression_loss(&mut self, name: &str, y: Var, target: Var, l1: bool, weight: f32) {
+        self.add_loss(name, Regression { y, target, l1, p: 0.0, c: 1e-3, per_element: false }, weight);
+    }
+
+    /// Mean over every element of the L1 (or squared) error against a constant target.
+    pub fn regression_loss_mean(&mut self, name: &str, y: Var, target: Var, l1: bool, weight: f32) {
+        self.add_loss(name, Regression { y, target, l1, p: 0.0, c: 1e-3, per_element: true }, weight);
+    }
+
+    /// Regression with MeanFlow's adaptive row weight 1 / (e + c)^p.
+    #[allow(clippy::too_many_arguments)]
+    pub fn adaptive_regression_loss(&mut self, name: &str, y: Var, target: Var, l1: bool, p: f32, c: f32, weight: f32) {
+        self.add_loss(name, Regression { y, target, l1, p, c, per_element: false }, weight);
+    }
+}
+
+/// The n of a regression's mean over `rows` x `cols` outputs (its scale is 1 / n): rows, or
+/// every element when `per_element`; at least 1.
+pub fn mean_count(rows: usize, cols: usize, per_element: bool) -> usize {
+    if per_element { rows * cols } else { rows }.max(1)
+}
+
+impl TapeLoss for Regression {
+    fn differentiated(&self) -> Var {
+        self.y
+    }
+
+    fn inputs(&self) -> Vec<Var> {
+        vec![self.y, self.target]
+    }
+
+    fn check(&self, tape: &Tape) -> Result<(), NnError> {
+        tape.need_shape("regression target", self.target, tape.shape(self.y))
+    }
+
+    fn gpu(&self, cx: &GpuLoss, prog: &mut Program) -> Result<Tensor, NnError> {
+        let items = cx.scratch("row losses", 1, cx.rows);
+        let scale = 1.0 / mean_count(cx.rows, cx.cols, self.per_element) as f32;
+        let spec = RegressionLoss { l1: self.l1, p: self.p, c: self.c, scale };
+        record_regression_loss(cx.nn, prog, cx.dz, &items, cx.value(self.y), cx.value(self.target), spec)?;
+        cx.seed(prog, None, 1.0)?;
+        Ok(items)
+    }
+
+    fn cpu(&self, cx: &CpuLoss) -> Result<(f64, Vec<f64>), NnError> {
+        let (rows, cols) = cx.shape(self.y);
+        let scale = 1.0 / mean_count(rows, cols, self.per_element) as f64;
+        let (y, target) = (cx.value(self.y), cx.held(self.target));
+        Ok(reference::regression_loss(y, target, cols, self.l1, self.p as f64, self.c as f64, scale))
+    }
+}
+
+/// The f64 reference of loss.wgsl.
+pub mod reference {
+    /// (total loss, dy) of nn::ops::loss::RegressionLoss.
+    pub fn regression_loss(
+        y: &[f64],
+        target: &[f64],
+        cols: usize,
+        l1: bool,
+        p: f64,
+        c: f64,
+        scale: f64,
+    ) -> (f64, Vec<f64>) {
+        let mut total = 0.0;
+        let mut dy = vec![0.0; y.len()];
+        for (r, (yr, tr)) in y.chunks(cols).zip(target.chunks(cols)).enumerate() {
+            let e: f64 = yr.iter().zip(tr).map(|(a, b)| if l1 { (a - b).abs() } else { (a - b).powi(2) }).sum();
+            let w = if p != 0.0 { (e + c).powf(-p) } else { 1.0 };
+            total += scale * w * e;
+            for j in 0..cols {
+                let d = yr[j] - tr[j];
+                dy[r * cols + j] = scale * w * if l1 { sign(d) } else { 2.0 * d };
+            }
+        }
+        (total, dy)
+    }
+
+    fn sign(d: f64) -> f64 {
+        if d > 0.0 {
+            1.0
+        } else if d < 0.0 {
+            -1.0
+        } else {
+            0.0
+        }
+    }
 }

@@ -1,10 +1,41 @@
 //! Masked mean / max pooling over sets with tangent (shaders/nn/pool.wgsl) and its backward
 //! (shaders/nn/pool_backward.wgsl). Shapes: x, tx, dx [S N, C]; mask [S, N]; y, ty, dy, arg
-//! [S, C]. CPU reference: nn::ref_cpu::{pool_forward, pool_backward}.
+//! [S, C]. CPU reference: [`reference`]. On the tape: [`Pool`], which keeps arg for its
+//! backward.
 
+use super::Shader;
+use super::linear::LinearConfig;
+use crate::gpu::{Binding, GpuContext, Kernel};
+use crate::nn::tape::cpu::{CpuBackward, CpuForward, CpuOut, Saved};
+use crate::nn::tape::gpu::{GpuBackward, GpuForward, GpuOut};
+use crate::nn::tape::{Tape, TapeOp, Var, shape_err};
 use crate::nn::{Nn, NnError, Program, Tensor, expect_shape};
 
 pub const WG: usize = 64;
+
+pub const NN_POOL: &str = include_str!("../../../shaders/nn/pool.wgsl");
+pub const NN_POOL_BACKWARD: &str = include_str!("../../../shaders/nn/pool_backward.wgsl");
+
+pub const SHADERS: &[Shader] = &[
+    Shader::new("nn/pool.wgsl", NN_POOL, "PoolDims", size_of::<PoolDims>()),
+    Shader::new("nn/pool_backward.wgsl", NN_POOL_BACKWARD, "PoolDims", size_of::<PoolDims>()),
+];
+
+pub struct Kernels {
+    pub forward: Kernel,
+    pub backward: Kernel,
+}
+
+impl Kernels {
+    pub fn new(ctx: &GpuContext, _: &LinearConfig) -> Self {
+        use Binding::{Read, ReadWrite, Uniform};
+        let fwd = [ReadWrite, ReadWrite, ReadWrite, Read, Read, Read, Uniform];
+        Self {
+            forward: Kernel::new(ctx, "nn.pool", NN_POOL, "forward", &fwd),
+            backward: Kernel::new(ctx, "nn.pool.backward", NN_POOL_BACKWARD, "backward", &[ReadWrite, Read, Read, Read, Uniform]),
+        }
+    }
+}
 
 #[repr(C)]
 #[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
@@ -54,9 +85,9 @@ pub fn record_pool_forward(
         expect_shape("pool output tangent", (s, c), ty.shape())?;
     }
     let u = nn.uniform("pool dims", &dims(mask, c, max, tx.is_some()));
-    let bind =
-        nn.pool.bind(&nn.ctx, &[&y.buf, &ty.buf, &arg.buf, &x.buf, tx.map_or(&nn.dummy, |t| &t.buf), &mask.buf, &u]);
-    prog.push(&nn.pool, bind, ((s * c).div_ceil(WG) as u32, 1, 1));
+    let k = &nn.kernels::<Kernels>().forward;
+    let bind = k.bind(&nn.ctx, &[&y.buf, &ty.buf, &arg.buf, &x.buf, tx.map_or(&nn.dummy, |t| &t.buf), &mask.buf, &u]);
+    prog.push(k, bind, ((s * c).div_ceil(WG) as u32, 1, 1));
     Ok(())
 }
 
@@ -75,7 +106,143 @@ pub fn record_pool_backward(
     expect_shape("pool output gradient", (s, c), dy.shape())?;
     expect_shape("pool argmax", (s, c), arg.shape())?;
     let u = nn.uniform("pool dims", &dims(mask, c, max, false));
-    let bind = nn.pool_backward.bind(&nn.ctx, &[&dx.buf, &dy.buf, &arg.buf, &mask.buf, &u]);
-    prog.push(&nn.pool_backward, bind, ((s * c).div_ceil(WG) as u32, 1, 1));
+    let k = &nn.kernels::<Kernels>().backward;
+    let bind = k.bind(&nn.ctx, &[&dx.buf, &dy.buf, &arg.buf, &mask.buf, &u]);
+    prog.push(k, bind, ((s * c).div_ceil(WG) as u32, 1, 1));
     Ok(())
+}
+
+// ---- on the tape ----
+
+/// Masked mean or max over the N elements of each of S sets: x [S N, C], mask [S, N].
+#[derive(Clone, Debug)]
+pub struct Pool {
+    pub x: Var,
+    pub mask: Var,
+    pub max: bool,
+}
+
+impl Tape {
+    /// Masked pooling of x [S N, C] over its sets; mask [S, N] (1 keeps an element).
+    pub fn pool(&mut self, x: Var, mask: Var, max: bool) -> Var {
+        self.record(Pool { x, mask, max }, if max { "max_pool" } else { "mean_pool" })
+    }
+}
+
+impl TapeOp for Pool {
+    fn name(&self) -> &'static str {
+        "pool"
+    }
+
+    fn inputs(&self) -> Vec<Var> {
+        vec![self.x, self.mask]
+    }
+
+    fn grad_inputs(&self) -> Vec<Var> {
+        vec![self.x]
+    }
+
+    fn constants(&self) -> Vec<Var> {
+        vec![self.mask]
+    }
+
+    fn infer(&self, tape: &Tape) -> Result<(usize, usize, bool), NnError> {
+        let ((s, k), x) = (tape.shape(self.mask), tape.node(self.x));
+        if x.rows != s * k {
+            let what = "pool input rows (sets x elements)".to_owned();
+            return Err(shape_err(what, (s * k).to_string(), x.rows.to_string()));
+        }
+        Ok((s, x.cols, x.tangent))
+    }
+
+    fn gpu_forward(&self, cx: &GpuForward, prog: &mut Program) -> Result<GpuOut, NnError> {
+        let (y, ty) = (cx.fresh("value"), cx.own_tangent());
+        let arg = cx.scratch("pool argmax", cx.node.rows, cx.node.cols);
+        let (x, tx, tyr) = (cx.value(self.x), cx.tangent_in(self.x), ty.as_ref().unwrap_or(cx.unused()));
+        record_pool_forward(cx.nn, prog, &y, tyr, &arg, x, tx, cx.value(self.mask), self.max)?;
+        Ok(GpuOut::new(y, ty).saving(arg))
+    }
+
+    fn gpu_backward(&self, cx: &GpuBackward, prog: &mut Program) -> Result<(), NnError> {
+        match cx.grad(self.x) {
+            Some(dx) => record_pool_backward(cx.nn, prog, dx, cx.dy, cx.saved(), cx.value(self.mask), self.max),
+            None => Ok(()),
+        }
+    }
+
+    fn cpu_forward(&self, cx: &CpuForward) -> Result<CpuOut, NnError> {
+        let n = cx.node_of(self.mask).cols;
+        let (x, mask) = (cx.value(self.x), cx.value(self.mask));
+        let (y, ty, arg) = reference::pool_forward(x, cx.tangent(self.x), mask, n, cx.node.cols, self.max);
+        Ok(CpuOut::new(y, if cx.node.tangent { ty } else { Vec::new() }).saving(Saved::Indices(arg)))
+    }
+
+    fn cpu_backward(&self, cx: &mut CpuBackward) {
+        if cx.needs(self.x) {
+            let Saved::Indices(arg) = cx.saved() else { unreachable!("pool saves its argmax") };
+            let n = cx.node_of(self.mask).cols;
+            let dx = reference::pool_backward(cx.dy, arg, cx.value(self.mask), n, cx.node.cols, self.max);
+            cx.add_grad(self.x, &dx);
+        }
+    }
+}
+
+/// The f64 reference of both pooling kernels.
+pub mod reference {
+    /// (y, ty, arg) of masked pooling: x [S N, C], mask [S, N].
+    pub fn pool_forward(
+        x: &[f64],
+        tx: Option<&[f64]>,
+        mask: &[f64],
+        n: usize,
+        c: usize,
+        max: bool,
+    ) -> (Vec<f64>, Vec<f64>, Vec<usize>) {
+        let sets = mask.len() / n;
+        let (mut y, mut ty, mut arg) = (vec![0.0; sets * c], vec![0.0; sets * c], vec![n; sets * c]);
+        for s in 0..sets {
+            for j in 0..c {
+                let keep: Vec<usize> = (0..n).filter(|&k| mask[s * n + k] != 0.0).collect();
+                let at = |k: usize| (s * n + k) * c + j;
+                if max {
+                    let mut best: Option<usize> = None;
+                    for &k in &keep {
+                        if best.is_none_or(|b| x[at(k)] > x[at(b)]) {
+                            best = Some(k);
+                        }
+                    }
+                    if let Some(b) = best {
+                        y[s * c + j] = x[at(b)];
+                        ty[s * c + j] = tx.map_or(0.0, |t| t[at(b)]);
+                        arg[s * c + j] = b;
+                    }
+                } else {
+                    let cnt = keep.len().max(1) as f64;
+                    y[s * c + j] = keep.iter().map(|&k| x[at(k)]).sum::<f64>() / cnt;
+                    ty[s * c + j] = tx.map_or(0.0, |t| keep.iter().map(|&k| t[at(k)]).sum::<f64>() / cnt);
+                }
+            }
+        }
+        (y, ty, arg)
+    }
+
+    pub fn pool_backward(dy: &[f64], arg: &[usize], mask: &[f64], n: usize, c: usize, max: bool) -> Vec<f64> {
+        let sets = mask.len() / n;
+        let mut dx = vec![0.0; sets * n * c];
+        for s in 0..sets {
+            let cnt = (0..n).filter(|&k| mask[s * n + k] != 0.0).count().max(1) as f64;
+            for k in 0..n {
+                for j in 0..c {
+                    dx[(s * n + k) * c + j] = if max {
+                        if arg[s * c + j] == k { dy[s * c + j] } else { 0.0 }
+                    } else if mask[s * n + k] != 0.0 {
+                        dy[s * c + j] / cnt
+                    } else {
+                        0.0
+                    };
+                }
+            }
+        }
+        dx
+    }
 }
