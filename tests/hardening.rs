@@ -2,122 +2,14 @@
 //! bad-input sweep. Every failure is one `error:` line, exit status 1, and leaves the disk as it
 //! was: no output, no `.tmp`, no input overwritten.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::Path;
+use std::process::Command;
 
 use feasibleflow::scene::SceneWriter;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_feasibleflow"))
-}
-
-fn workdir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("ff-hard-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-/// A command-line argument from a string or a path.
-trait Arg {
-    fn arg(&self) -> String;
-}
-
-impl Arg for str {
-    fn arg(&self) -> String {
-        self.to_owned()
-    }
-}
-
-impl<T: Arg + ?Sized> Arg for &T {
-    fn arg(&self) -> String {
-        (**self).arg()
-    }
-}
-
-impl Arg for String {
-    fn arg(&self) -> String {
-        self.clone()
-    }
-}
-
-impl Arg for Path {
-    fn arg(&self) -> String {
-        self.to_str().unwrap().to_owned()
-    }
-}
-
-impl Arg for PathBuf {
-    fn arg(&self) -> String {
-        self.as_path().arg()
-    }
-}
-
-/// Arguments of mixed kinds as strings.
-macro_rules! args {
-    ($($x:expr),* $(,)?) => { vec![$(Arg::arg(&$x)),*] };
-}
-
-fn run(args: &[String]) -> Output {
-    bin().args(args).output().unwrap()
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-/// The command failed as the crate's commands must: exit 1, one `error:` line, no panic.
-#[track_caller]
-fn assert_refused(o: &Output, expect: &str) {
-    let err = stderr(o);
-    let errors: Vec<&str> = err.lines().filter(|l| l.starts_with("error:")).collect();
-    assert_eq!(o.status.code(), Some(1), "exit status: {err}");
-    assert!(!err.contains("panicked"), "{err}");
-    assert_eq!(errors.len(), 1, "one error line: {err}");
-    assert!(errors[0].contains(expect), "expected '{expect}' in: {err}");
-}
-
-/// Names in `dir` (recursively), sorted: what a run left behind.
-fn listing(dir: &Path) -> Vec<String> {
-    let mut out = Vec::new();
-    let mut stack = vec![dir.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap() {
-            let p = e.unwrap().path();
-            out.push(p.strip_prefix(dir).unwrap().display().to_string());
-            if p.is_dir() && !p.is_symlink() {
-                stack.push(p);
-            }
-        }
-    }
-    out.sort();
-    out
-}
-
-fn gen_set(path: &Path, scenes: usize) {
-    let o = run(&args!["gen", "--scenes", &scenes.to_string(), "--seed", "4", "--out", path]);
-    assert!(o.status.success(), "{}", stderr(&o));
-}
-
-/// A fresh work directory holding `set.mcap`, a generated set of `scenes` scenes.
-fn with_set(name: &str, scenes: usize) -> (PathBuf, PathBuf) {
-    let d = workdir(name);
-    let set = d.join("set.mcap");
-    gen_set(&set, scenes);
-    (d, set)
-}
-
-fn queries(path: &Path, rows: &[(u32, u8, f64, f64, f64)]) {
-    let mut t = String::from("scene,step,x,y,heading\n");
-    for (scene, step, x, y, h) in rows {
-        t += &format!("{scene},{step},{x},{y},{h}\n");
-    }
-    std::fs::write(path, t).unwrap();
-}
-
-fn pngs(dir: &Path) -> Vec<String> {
-    listing(dir).into_iter().filter(|n| n.ends_with(".png")).collect()
-}
+#[macro_use]
+mod cli_common;
+use cli_common::*;
 
 // 1. Headless noise.
 #[test]
@@ -182,17 +74,18 @@ fn d2_gen_killed_by_sigterm_or_sigint_leaves_no_temporary() {
     let d = workdir("signal");
     for (name, number) in [("TERM", 15), ("INT", 2)] {
         let out = d.join(format!("big-{name}.mcap"));
-        let tmp = d.join(format!("big-{name}.mcap.tmp"));
         let mut child = bin()
             .args(args!["gen", "--scenes", "10000000", "--threads", "1", "--out", out])
             .stderr(std::process::Stdio::piped())
             .spawn()
             .unwrap();
-        // The temporary appears before the first scene is generated; the kill comes after it.
+        // The temporary (big-TERM.mcap.XXXXXXXX.tmp) appears before the first scene is
+        // generated; the kill comes after it.
+        let prefix = format!("big-{name}.mcap.");
         let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
-        while !tmp.exists() {
+        while !listing(&d).iter().any(|n| n.starts_with(&prefix) && n.ends_with(".tmp")) {
             assert!(child.try_wait().unwrap().is_none(), "gen ended before writing");
-            assert!(std::time::Instant::now() < deadline, "no {} after 120 s", tmp.display());
+            assert!(std::time::Instant::now() < deadline, "no {prefix}*.tmp after 120 s");
             std::thread::sleep(std::time::Duration::from_millis(5));
         }
         let k = Command::new("kill").arg(format!("-{name}")).arg(child.id().to_string()).status().unwrap();
@@ -200,7 +93,7 @@ fn d2_gen_killed_by_sigterm_or_sigint_leaves_no_temporary() {
         let o = child.wait_with_output().unwrap();
         assert_eq!(o.status.signal(), Some(number), "ended by SIG{name}: {}", stderr(&o));
         assert!(stderr(&o).contains(&format!("interrupted by SIG{name}")), "{}", stderr(&o));
-        assert!(!tmp.exists() && !out.exists(), "SIG{name} left {:?}", listing(&d));
+        assert!(listing(&d).is_empty(), "SIG{name} left {:?}", listing(&d));
     }
     std::fs::remove_dir_all(&d).unwrap();
 }
@@ -362,13 +255,21 @@ fn d7_messages_name_the_real_problem_and_its_path() {
     let o = run(&args!["label", "--scenes", set, "--queries", bom, "--out", out]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stderr(&o).contains("labelled 2 queries over 2 scenes"), "{}", stderr(&o));
-    // A full disk says so (and leaves no temporary).
+    // A write that fails says why, from the source the library keeps it in (here a file size
+    // limit, as a full disk would: the OS's own words), and leaves no temporary.
     #[cfg(target_os = "linux")]
     {
+        let before = listing(&d);
         let full = d.join("full.mcap");
-        std::os::unix::fs::symlink("/dev/full", d.join("full.mcap.tmp")).unwrap();
-        assert_refused(&run(&args!["gen", "--scenes", "50", "--out", full]), "No space left on device");
-        assert!(!d.join("full.mcap.tmp").exists() && !full.exists());
+        let o = Command::new("sh")
+            .arg("-c")
+            .arg("trap '' XFSZ; ulimit -f 8; exec \"$0\" \"$@\"")
+            .arg(env!("CARGO_BIN_EXE_feasibleflow"))
+            .args(args!["gen", "--scenes", "50", "--out", full])
+            .output()
+            .unwrap();
+        assert_refused(&o, "File too large");
+        assert_eq!(listing(&d), before);
     }
     std::fs::remove_dir_all(&d).unwrap();
 }

@@ -1,11 +1,12 @@
-//! Output files that appear whole or not at all: written to `NAME.tmp`, renamed on commit.
-//! The temporary is removed on every failure and, through `util::output`, on a signal.
+//! Output files that appear whole or not at all: written to a temporary of this process's own
+//! beside `NAME` (`NAME.XXXXXXXX.tmp`, created new), renamed over `NAME` on commit. The
+//! temporary is removed on every failure and, through `util::output`, on a signal.
 
 use std::fs::File;
 use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
 
-use super::output::{track, untrack, with_suffix};
+use super::output::{check_regular, create_temporary, untrack};
 
 /// A buffered file under a temporary name; dropped without `commit`, it is removed.
 pub struct AtomicFile {
@@ -15,7 +16,8 @@ pub struct AtomicFile {
 }
 
 impl AtomicFile {
-    /// Creates `dest.tmp` (overwriting a stale one); `dest` must not be a directory.
+    /// Creates a fresh temporary beside `dest`; `dest` must not be a directory or any other
+    /// existing thing that is not a regular file.
     pub fn create(dest: impl AsRef<Path>) -> io::Result<Self> {
         let dest = dest.as_ref().to_path_buf();
         if std::fs::metadata(&dest).is_ok_and(|m| m.is_dir()) {
@@ -24,9 +26,8 @@ impl AtomicFile {
                 format!("{}: is a directory; the output is a file", dest.display()),
             ));
         }
-        let tmp = with_suffix(&dest, ".tmp");
-        let f = track(&tmp, || File::create(&tmp))
-            .map_err(|e| io::Error::new(e.kind(), format!("cannot create {}: {e}", tmp.display())))?;
+        check_regular(&dest)?;
+        let (tmp, f) = create_temporary(&dest, |p| File::options().write(true).create_new(true).open(p))?;
         Ok(Self { tmp, dest, out: Some(BufWriter::new(f)) })
     }
 
@@ -80,28 +81,48 @@ impl Drop for AtomicFile {
 mod tests {
     use super::*;
 
+    fn names(dir: &Path) -> Vec<String> {
+        let mut n: Vec<String> =
+            std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+        n.sort();
+        n
+    }
+
     #[test]
     fn uncommitted_file_leaves_nothing_and_committed_file_appears() {
         let dir = std::env::temp_dir().join(format!("ff-atomic-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
         let dest = dir.join("a.txt");
+        // Someone's file under the name older versions used as their temporary: never touched.
+        std::fs::write(dir.join("a.txt.tmp"), b"theirs").unwrap();
         {
             let mut f = AtomicFile::create(&dest).unwrap();
             f.write_all(b"half").unwrap();
+            assert_eq!(names(&dir).len(), 2, "one temporary of its own: {:?}", names(&dir));
         }
-        assert!(!dest.exists());
-        assert!(!dir.join("a.txt.tmp").exists());
+        assert_eq!(names(&dir), ["a.txt.tmp"]);
         let mut f = AtomicFile::create(&dest).unwrap();
         f.write_all(b"whole").unwrap();
         f.commit().unwrap();
         assert_eq!(std::fs::read(&dest).unwrap(), b"whole");
+        assert_eq!(std::fs::read(dir.join("a.txt.tmp")).unwrap(), b"theirs");
+        assert_eq!(names(&dir), ["a.txt", "a.txt.tmp"]);
         // A commit that cannot rename (the destination became a directory) leaves no temporary.
         let blocked = dir.join("b.txt");
         let mut f = AtomicFile::create(&blocked).unwrap();
         std::fs::create_dir_all(blocked.join("inner")).unwrap();
         f.write_all(b"x").unwrap();
         assert!(f.commit().is_err());
-        assert!(!dir.join("b.txt.tmp").exists());
+        assert_eq!(names(&dir), ["a.txt", "a.txt.tmp", "b.txt"]);
+        // A link is not replaced by a file.
+        #[cfg(unix)]
+        {
+            std::os::unix::fs::symlink(&dest, dir.join("link.txt")).unwrap();
+            let e = AtomicFile::create(dir.join("link.txt")).err().unwrap().to_string();
+            assert!(e.contains("is a symbolic link"), "{e}");
+            assert!(std::fs::symlink_metadata(dir.join("link.txt")).unwrap().file_type().is_symlink());
+        }
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

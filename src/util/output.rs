@@ -5,13 +5,19 @@
 //!
 //! 1. **Check before the work.** [`check_file`] (an output file) or [`OutputDir::create`] (a
 //!    directory of outputs) run before any input is processed. They refuse an output that is a
-//!    directory where a file is wanted (or the reverse), whose parent folder is missing, or that
-//!    is one of the inputs: the same file, also through symbolic or hard links, and for a
-//!    directory, one that holds an input.
-//! 2. **Write under a temporary name.** [`AtomicFile`](super::AtomicFile) writes `NAME.tmp` and
-//!    renames it over `NAME` on `commit`; [`OutputDir`] fills `NAME.tmp/` and swaps it in for
-//!    `NAME` on `commit`. Dropped uncommitted (every error path), both remove their temporary.
-//!    A `NAME.tmp` left by a run that was killed outright (SIGKILL) is overwritten.
+//!    directory where a file is wanted (or the reverse), whose parent folder is missing, that is
+//!    one of the inputs (the same file, also through symbolic or hard links; for a directory,
+//!    one that holds an input), or that exists and is not a regular file (a symbolic link, a
+//!    device, a FIFO, a socket), which the final rename would replace.
+//! 2. **Write under a temporary name of this process's own.** [`AtomicFile`](super::AtomicFile)
+//!    writes `NAME.XXXXXXXX.tmp` (eight random hex digits, created with create-new semantics
+//!    beside `NAME`, so no other file is ever opened or truncated) and renames it over `NAME`
+//!    on `commit`; [`OutputDir`] fills `NAME.XXXXXXXX.tmp/` and swaps it in for `NAME` on
+//!    `commit`. Dropped uncommitted (every error path), both remove their temporary and only
+//!    it. Two processes writing the same output at once each publish their own whole result
+//!    by a rename: the last one wins, whole, and neither reports success over the other's half.
+//!    A run killed outright (SIGKILL) may leave its `NAME.XXXXXXXX.tmp`, which no later run
+//!    touches.
 //! 3. **Clean up on signals.** Temporaries are registered process-wide while they exist.
 //!    [`remove_temporaries_on_signal`], called once at the start of `main` (before any thread
 //!    is spawned), removes them on SIGINT, SIGTERM or SIGHUP and then lets the signal end the
@@ -20,13 +26,13 @@
 //! ```text
 //! output::check_file(&args.out, &[&args.scenes, &args.queries])?; // refuses --out = an input
 //! let reader = SceneReader::open(&args.scenes)?;                   // inputs' headers next
-//! let mut f = AtomicFile::create(&args.out)?;   // labels.csv.tmp: removed on error or signal
+//! let mut f = AtomicFile::create(&args.out)?;   // labels.csv.XXXXXXXX.tmp: removed on error or signal
 //! ... the work, writing into f ...
 //! f.commit()?;                                  // renamed to labels.csv
 //!
 //! let dir = OutputDir::create(&args.out, &[&args.scenes], args.force, is_output_name)?;
-//! ... write into dir.path() (DIR.tmp/) ...
-//! dir.commit()?;                                // DIR.tmp/ replaces DIR
+//! ... write into dir.path() (DIR.XXXXXXXX.tmp/) ...
+//! dir.commit()?;                                // DIR.XXXXXXXX.tmp/ replaces DIR
 //! ```
 
 use std::fs;
@@ -41,22 +47,29 @@ fn temporaries() -> MutexGuard<'static, Vec<PathBuf>> {
     TEMPORARIES.lock().unwrap_or_else(|e| e.into_inner())
 }
 
+/// Runs `f` on the registry of temporaries under its lock (a signal handled meanwhile waits).
+fn locked<T>(f: impl FnOnce(&mut Vec<PathBuf>) -> T) -> T {
+    f(&mut temporaries())
+}
+
 /// Runs `create` (which makes the temporary `path`) and registers `path`, under the registry's
 /// lock: a signal handled meanwhile waits, so it cannot miss the new temporary.
 pub(crate) fn track<T>(path: &Path, create: impl FnOnce() -> io::Result<T>) -> io::Result<T> {
-    let mut t = temporaries();
-    let made = create()?;
-    t.push(path.to_path_buf());
-    Ok(made)
+    locked(|t| {
+        let made = create()?;
+        t.push(path.to_path_buf());
+        Ok(made)
+    })
 }
 
 /// Runs `finish` (the rename into place, or the removal) and unregisters `path`, under the lock:
 /// a signal never sees a half-done rename.
 pub(crate) fn untrack<T>(path: &Path, finish: impl FnOnce() -> T) -> T {
-    let mut t = temporaries();
-    let r = finish();
-    t.retain(|p| p != path);
-    r
+    locked(|t| {
+        let r = finish();
+        t.retain(|p| p != path);
+        r
+    })
 }
 
 fn remove_path(p: &Path) -> io::Result<()> {
@@ -125,11 +138,77 @@ pub fn same_file(a: &Path, b: &Path) -> bool {
     }
 }
 
-/// `name.tmp`-style sibling of `path`.
-pub(crate) fn with_suffix(path: &Path, suffix: &str) -> PathBuf {
+/// What `path` itself is (not following a link) when it exists and is neither a regular file
+/// nor a directory: the outputs' renames would replace it, so it is refused.
+fn special_kind(path: &Path) -> Option<&'static str> {
+    let t = fs::symlink_metadata(path).ok()?.file_type();
+    if t.is_file() || t.is_dir() {
+        return None;
+    }
+    if t.is_symlink() {
+        return Some("a symbolic link");
+    }
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::FileTypeExt;
+        if t.is_char_device() {
+            return Some("a character device");
+        }
+        if t.is_block_device() {
+            return Some("a block device");
+        }
+        if t.is_fifo() {
+            return Some("a FIFO");
+        }
+        if t.is_socket() {
+            return Some("a socket");
+        }
+    }
+    Some("not a regular file")
+}
+
+/// Refuses an existing `out` that is not a regular file (see `special_kind`).
+pub(crate) fn check_regular(out: &Path) -> io::Result<()> {
+    match special_kind(out) {
+        Some(kind) => Err(refuse(format!(
+            "{}: is {kind}; outputs are written as regular files and it would be replaced (give a new name)",
+            out.display()
+        ))),
+        None => Ok(()),
+    }
+}
+
+/// A name beside `path` that no file has yet: `NAME.XXXXXXXX.tmp`, eight hex digits drawn from
+/// the process's random hasher keys, its id and a counter.
+fn temporary_name(path: &Path, attempt: u32) -> PathBuf {
+    use std::hash::{BuildHasher, Hasher};
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    let mut h = std::collections::hash_map::RandomState::new().build_hasher();
+    h.write_u32(std::process::id());
+    h.write_u64(COUNTER.fetch_add(1, Ordering::Relaxed));
+    h.write_u32(attempt);
+    if let Ok(t) = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH) {
+        h.write_u128(t.as_nanos());
+    }
     let mut name = path.file_name().map(|n| n.to_os_string()).unwrap_or_default();
-    name.push(suffix);
+    name.push(format!(".{:08x}.tmp", h.finish() as u32));
     path.with_file_name(name)
+}
+
+/// Creates (with `make`, which must fail with `AlreadyExists` on a taken name and never open an
+/// existing file) and registers a fresh temporary beside `path`; returns its name.
+pub(crate) fn create_temporary<T>(path: &Path, make: impl Fn(&Path) -> io::Result<T>) -> io::Result<(PathBuf, T)> {
+    const ATTEMPTS: u32 = 64;
+    for attempt in 0..ATTEMPTS {
+        let tmp = temporary_name(path, attempt);
+        match track(&tmp, || make(&tmp)) {
+            Ok(made) => return Ok((tmp, made)),
+            Err(e) if e.kind() == io::ErrorKind::AlreadyExists => continue,
+            Err(e) => return Err(io::Error::new(e.kind(), format!("cannot create {}: {e}", tmp.display()))),
+        }
+    }
+    Err(io::Error::new(io::ErrorKind::AlreadyExists, format!("no free temporary name beside {}", path.display())))
 }
 
 fn check_parent(out: &Path) -> io::Result<()> {
@@ -156,15 +235,20 @@ pub fn check_file(out: &Path, inputs: &[&Path]) -> io::Result<()> {
             )));
         }
     }
-    Ok(())
+    check_regular(out)
 }
 
-/// A directory of outputs, filled under `NAME.tmp/` and swapped in for `NAME` on `commit`.
-/// Dropped uncommitted, the temporary directory is removed and `NAME` is untouched.
+/// A directory of outputs, filled under `NAME.XXXXXXXX.tmp/` and swapped in for `NAME` on
+/// `commit`. Dropped uncommitted, the temporary directory is removed and `NAME` is untouched.
 pub struct OutputDir {
     dest: PathBuf,
     tmp: PathBuf,
     committed: bool,
+}
+
+/// Whether a rename into `dest` failed because another process put a directory there meanwhile.
+fn taken(e: &io::Error) -> bool {
+    matches!(e.kind(), io::ErrorKind::DirectoryNotEmpty | io::ErrorKind::AlreadyExists)
 }
 
 impl OutputDir {
@@ -174,6 +258,12 @@ impl OutputDir {
     /// or `force` is set; otherwise it is refused. `dest` may not hold an input or the current
     /// directory.
     pub fn create(dest: &Path, inputs: &[&Path], force: bool, owned: impl Fn(&str) -> bool) -> io::Result<Self> {
+        if let Some(kind) = special_kind(dest) {
+            return Err(refuse(format!(
+                "{}: is {kind}; the output directory would replace it (give a new name)",
+                dest.display()
+            )));
+        }
         match fs::metadata(dest) {
             Ok(m) if !m.is_dir() => {
                 return Err(refuse(format!("{}: exists and is not a directory", dest.display())));
@@ -219,12 +309,7 @@ impl OutputDir {
             }
         }
         check_parent(dest)?;
-        let tmp = with_suffix(dest, ".tmp");
-        track(&tmp, || {
-            remove_path(&tmp)?;
-            fs::create_dir(&tmp)
-        })
-        .map_err(|e| refuse(format!("cannot create {}: {e}", tmp.display())))?;
+        let (tmp, ()) = create_temporary(dest, |p| fs::create_dir(p)).map_err(|e| refuse(e.to_string()))?;
         Ok(Self { dest: dest.to_path_buf(), tmp, committed: false })
     }
 
@@ -238,26 +323,77 @@ impl OutputDir {
         &self.dest
     }
 
-    /// Replaces `dest` by the staged directory.
+    /// Replaces `dest` by the staged directory: the directory there now (checked at `create`, or
+    /// put there meanwhile by another writer of the same output) is moved aside under a fresh
+    /// name and removed once the staged one is in place, so `dest` always holds one whole run.
     pub fn commit(mut self) -> io::Result<()> {
+        const ATTEMPTS: usize = 16;
         self.committed = true;
-        let (tmp, dest) = (&self.tmp, &self.dest);
-        let old = with_suffix(dest, ".replaced.tmp");
-        untrack(tmp, || -> io::Result<()> {
-            let swap = || -> io::Result<()> {
-                if fs::symlink_metadata(dest).is_ok() {
-                    remove_path(&old)?;
-                    fs::rename(dest, &old)?;
-                    fs::rename(tmp, dest)?;
-                    remove_path(&old)
-                } else {
-                    fs::rename(tmp, dest)
-                }
+        let (tmp, dest) = (self.tmp.clone(), self.dest.clone());
+        let mut aside: Vec<PathBuf> = Vec::new();
+        let mut outcome = Err(io::Error::new(io::ErrorKind::ResourceBusy, "other processes keep replacing it"));
+        for _ in 0..ATTEMPTS {
+            // A fresh empty directory is what a directory may be renamed over.
+            let old = match fs::symlink_metadata(&dest) {
+                Ok(_) => match create_temporary(&dest, |p| fs::create_dir(p)) {
+                    Ok((old, ())) => Some(old),
+                    Err(e) => {
+                        outcome = Err(e);
+                        break;
+                    }
+                },
+                Err(_) => None,
             };
-            swap().map_err(|e| {
-                let _ = remove_path(tmp);
-                io::Error::new(e.kind(), format!("cannot move {} into place as {}: {e}", tmp.display(), dest.display()))
-            })
+            // Both renames under the registry's lock: a signal sees the old run or the new one.
+            let step = locked(|registry| -> io::Result<bool> {
+                if let Some(old) = old {
+                    match fs::rename(&dest, &old) {
+                        Ok(()) => aside.push(old),
+                        Err(e) => {
+                            let _ = fs::remove_dir(&old);
+                            registry.retain(|p| *p != old);
+                            if e.kind() != io::ErrorKind::NotFound {
+                                return Err(e);
+                            }
+                        }
+                    }
+                }
+                match fs::rename(&tmp, &dest) {
+                    Ok(()) => {
+                        registry.retain(|p| *p != tmp);
+                        Ok(true)
+                    }
+                    Err(e) if taken(&e) => Ok(false),
+                    Err(e) => Err(e),
+                }
+            });
+            match step {
+                Ok(true) => {
+                    outcome = Ok(());
+                    break;
+                }
+                Ok(false) => continue,
+                Err(e) => {
+                    outcome = Err(e);
+                    break;
+                }
+            }
+        }
+        if outcome.is_err() {
+            let _ = untrack(&tmp, || remove_path(&tmp));
+            // Put back what was there before, if nothing took its place.
+            if let Some(first) = aside.first()
+                && fs::symlink_metadata(&dest).is_err()
+                && untrack(first, || fs::rename(first, &dest)).is_ok()
+            {
+                aside.remove(0);
+            }
+        }
+        for old in &aside {
+            let _ = untrack(old, || remove_path(old));
+        }
+        outcome.map_err(|e| {
+            io::Error::new(e.kind(), format!("cannot move {} into place as {}: {e}", tmp.display(), dest.display()))
         })
     }
 }
@@ -299,6 +435,16 @@ mod tests {
         assert!(err(&d.join("missing/out.csv")).contains("missing"));
         assert!(err(&input.join("out.csv")).contains("not a directory"));
         check_file(&d.join("new.csv"), &[&input]).unwrap();
+        // Things the final rename would replace are refused, and left as they are.
+        #[cfg(unix)]
+        {
+            let fifo = d.join("fifo");
+            assert!(std::process::Command::new("mkfifo").arg(&fifo).status().unwrap().success());
+            assert!(err(&fifo).contains("is a FIFO"), "{}", err(&fifo));
+            std::os::unix::fs::symlink(d.join("elsewhere"), d.join("dangling")).unwrap();
+            assert!(err(&d.join("dangling")).contains("is a symbolic link"));
+            assert!(err(Path::new("/dev/null")).contains("is a character device"));
+        }
         fs::remove_dir_all(&d).unwrap();
     }
 
@@ -315,7 +461,7 @@ mod tests {
         let o = OutputDir::create(&out, &[], false, owned).unwrap();
         fs::write(o.path().join("a.png"), b"2").unwrap();
         drop(o);
-        assert!(!with_suffix(&out, ".tmp").exists());
+        assert_eq!(fs::read_dir(&d).unwrap().count(), 1, "only img/ is left");
         assert_eq!(fs::read(out.join("b.png")).unwrap(), b"1");
         // A second run with fewer images replaces the whole directory.
         let o = OutputDir::create(&out, &[], false, owned).unwrap();
@@ -335,6 +481,25 @@ mod tests {
         assert!(e.contains("holds the input"), "{e}");
         let e = OutputDir::create(&out.join("set.mcap"), &[], true, owned).err().unwrap().to_string();
         assert!(e.contains("not a directory"), "{e}");
+        // A folder named like older versions' temporary, holding the input: never touched.
+        let theirs = out.with_file_name("img.tmp");
+        fs::create_dir(&theirs).unwrap();
+        fs::write(theirs.join("notes"), b"x").unwrap();
+        let o = OutputDir::create(&out, &[&theirs.join("notes")], true, owned).unwrap();
+        fs::write(o.path().join("c.png"), b"4").unwrap();
+        o.commit().unwrap();
+        assert_eq!(fs::read(theirs.join("notes")).unwrap(), b"x");
+        assert_eq!(fs::read(out.join("c.png")).unwrap(), b"4");
+        #[cfg(unix)]
+        {
+            std::os::unix::fs::symlink(&out, d.join("link")).unwrap();
+            let e = OutputDir::create(&d.join("link"), &[], true, owned).err().unwrap().to_string();
+            assert!(e.contains("is a symbolic link"), "{e}");
+        }
+        let mut left: Vec<String> =
+            fs::read_dir(&d).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+        left.sort();
+        assert_eq!(left, ["img", "img.tmp", "link"][..if cfg!(unix) { 3 } else { 2 }]);
         fs::remove_dir_all(&d).unwrap();
     }
 }

@@ -1,0 +1,147 @@
+//! Nothing lost, nothing silently wrong (issue 17): one test per defect, numbered as there (6 and
+//! 9, the training run's, live with the training tests). Each failed on the code before its fix;
+//! every refusal is one `error:` line, exit 1, and leaves the disk as it was.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+#[macro_use]
+mod cli_common;
+use cli_common::*;
+
+fn fixture(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/commonroad").join(name)
+}
+
+fn gen_seed(path: &Path, scenes: usize, seed: u64) {
+    let o = run(&args!["gen", "--scenes", scenes.to_string(), "--seed", seed.to_string(), "--out", path]);
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
+/// Every entry below `dir` by relative name, with a regular file's bytes (nothing is opened
+/// that is not one: a FIFO would block): a whole output to compare.
+fn tree(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let bytes = |p: PathBuf| match std::fs::symlink_metadata(&p) {
+        Ok(m) if m.is_file() => std::fs::read(p).unwrap(),
+        _ => vec![],
+    };
+    listing(dir).into_iter().map(|n| (n.clone(), bytes(dir.join(&n)))).collect()
+}
+
+// 1. `<out>.tmp` is someone's file.
+#[test]
+fn d1_a_file_named_like_a_temporary_is_never_opened_or_removed() {
+    let d = workdir("tmpnames");
+    let set = d.join("s.mcap.tmp");
+    gen_set(&set, 10);
+    let q = d.join("q.csv.tmp");
+    queries(&q, &[(0, 1, 1.0, 0.0, 0.0), (3, 2, 4.0, 1.0, 0.1)]);
+    let fields_tmp = d.join("fields.tmp");
+    std::fs::create_dir(&fields_tmp).unwrap();
+    std::fs::write(fields_tmp.join("notes"), "x\n").unwrap();
+    std::fs::copy(&set, fields_tmp.join("set.mcap")).unwrap();
+    let before: Vec<(PathBuf, Vec<u8>)> =
+        [&set, &q, &fields_tmp.join("notes"), &fields_tmp.join("set.mcap")].map(|p| (p.clone(), std::fs::read(p).unwrap())).into();
+    for a in [
+        args!["score", "--scenes", set, "--planner", "log", "--out", d.join("s.mcap")],
+        args!["label", "--scenes", set, "--queries", q, "--out", d.join("q.csv")],
+        args!["render", "--scenes", set, "--out", d.join("fields"), "--resolution", "16", "--limit", "2"],
+        args!["render", "--scenes", fields_tmp.join("set.mcap"), "--out", d.join("fields"), "--resolution", "16", "--limit", "2"],
+    ] {
+        let o = run(&a);
+        assert!(o.status.success(), "{a:?}: {}", stderr(&o));
+    }
+    for (p, bytes) in &before {
+        assert_eq!(&std::fs::read(p).unwrap(), bytes, "{} changed", p.display());
+    }
+    let left: Vec<String> = listing(&d).into_iter().filter(|n| !n.starts_with("fields/")).collect();
+    assert_eq!(
+        left,
+        ["fields", "fields.tmp", "fields.tmp/notes", "fields.tmp/set.mcap", "q.csv", "q.csv.tmp", "s.mcap", "s.mcap.tmp"]
+    );
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+// 2. A symlink or device `--out` is replaced by a regular file.
+#[cfg(unix)]
+#[test]
+fn d2_a_link_or_a_fifo_as_the_output_is_refused_and_left_as_it_is() {
+    let (d, set) = with_set("special", 2);
+    let target = d.join("target.csv");
+    std::fs::write(&target, "mine\n").unwrap();
+    let link = d.join("link.csv");
+    std::os::unix::fs::symlink(&target, &link).unwrap();
+    let fifo = d.join("fifo");
+    assert!(Command::new("mkfifo").arg(&fifo).status().unwrap().success());
+    let img = d.join("img");
+    assert!(run(&args!["render", "--scenes", set, "--out", img, "--resolution", "16"]).status.success());
+    let img_link = d.join("img-link");
+    std::os::unix::fs::symlink(&img, &img_link).unwrap();
+    let q = d.join("q.csv");
+    queries(&q, &[(0, 1, 1.0, 0.0, 0.0)]);
+    let before = tree(&d);
+    for (a, expect) in [
+        (args!["score", "--scenes", set, "--planner", "log", "--out", link], "link.csv: is a symbolic link"),
+        (args!["label", "--scenes", set, "--queries", q, "--out", link], "link.csv: is a symbolic link"),
+        (args!["gen", "--scenes", "2", "--out", link], "link.csv: is a symbolic link"),
+        (args!["gen", "--scenes", "2", "--out", fifo], "fifo: is a FIFO"),
+        (args!["import", "commonroad", fixture("minimal_2020a.xml"), "--out", fifo], "fifo: is a FIFO"),
+        (args!["merge", "--out", fifo, q], "fifo: is a FIFO"),
+        (args!["render", "--scenes", set, "--out", img_link, "--resolution", "16"], "img-link: is a symbolic link"),
+    ] {
+        assert_refused(&run(&a), expect);
+        assert_eq!(tree(&d), before, "{a:?} changed something");
+    }
+    assert!(std::fs::symlink_metadata(&link).unwrap().file_type().is_symlink());
+    use std::os::unix::fs::FileTypeExt;
+    assert!(std::fs::symlink_metadata(&fifo).unwrap().file_type().is_fifo());
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+/// Runs two commands at once (started together), returning both outputs.
+fn at_once(a: &[String], b: &[String]) -> (Output, Output) {
+    let start = |args: &[String]| {
+        bin().args(args).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::piped()).spawn().unwrap()
+    };
+    let (x, y) = (start(a), start(b));
+    (x.wait_with_output().unwrap(), y.wait_with_output().unwrap())
+}
+
+// 3. Two writers, one output.
+#[test]
+fn d3_two_writers_of_one_output_each_publish_a_whole_output_or_fail() {
+    let d = workdir("writers");
+    let (ra, rb, same) = (d.join("a.mcap"), d.join("b.mcap"), d.join("same.mcap"));
+    gen_seed(&ra, 400, 1);
+    gen_seed(&rb, 400, 2);
+    let (a, b) = (std::fs::read(&ra).unwrap(), std::fs::read(&rb).unwrap());
+    let generate = |seed: &str| args!["gen", "--scenes", "400", "--seed", seed, "--threads", "1", "--out", same];
+    for _ in 0..3 {
+        let (x, y) = at_once(&generate("1"), &generate("2"));
+        assert!(x.status.success() || y.status.success(), "{} / {}", stderr(&x), stderr(&y));
+        let got = std::fs::read(&same).unwrap();
+        // Whole: one writer's file, byte for byte, and readable.
+        assert!(got == a || got == b, "the survivor is neither writer's whole output");
+        assert_eq!(feasibleflow::scene::io::read_all(&same).unwrap().len(), 400);
+        assert_eq!(listing(&d), ["a.mcap", "b.mcap", "same.mcap"]);
+    }
+    // Two renders of different sets into one directory: the survivor is one run's, whole.
+    let (sa, sb) = (d.join("sa.mcap"), d.join("sb.mcap"));
+    gen_seed(&sa, 6, 3);
+    gen_seed(&sb, 6, 4);
+    let render = |set: &Path, out: &Path| args!["render", "--scenes", set, "--out", out, "--resolution", "32"];
+    for (set, out) in [(&sa, "ra"), (&sb, "rb")] {
+        assert!(run(&render(set, &d.join(out))).status.success());
+    }
+    let (ta, tb) = (tree(&d.join("ra")), tree(&d.join("rb")));
+    let rc = d.join("rc");
+    for _ in 0..3 {
+        let (x, y) = at_once(&render(&sa, &rc), &render(&sb, &rc));
+        assert!(x.status.success() || y.status.success(), "{} / {}", stderr(&x), stderr(&y));
+        let got = tree(&rc);
+        assert!(got == ta || got == tb, "the directory mixes the two runs or lacks files: {:?}", listing(&rc));
+    }
+    let top: Vec<String> = listing(&d).into_iter().filter(|n| !n.contains('/')).collect();
+    assert_eq!(top, ["a.mcap", "b.mcap", "ra", "rb", "rc", "sa.mcap", "same.mcap", "sb.mcap"]);
+    std::fs::remove_dir_all(&d).unwrap();
+}
