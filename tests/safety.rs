@@ -145,3 +145,58 @@ fn d3_two_writers_of_one_output_each_publish_a_whole_output_or_fail() {
     assert_eq!(top, ["a.mcap", "b.mcap", "ra", "rb", "rc", "sa.mcap", "same.mcap", "sb.mcap"]);
     std::fs::remove_dir_all(&d).unwrap();
 }
+
+/// `command` with `--shard I/N --out OUT-I.EXT` for I = 0..N, returning the N outputs.
+fn shards(d: &Path, command: &[String], name: &str, n: usize) -> Vec<PathBuf> {
+    (0..n)
+        .map(|i| {
+            let out = d.join(format!("{name}{i}"));
+            let mut a = command.to_vec();
+            a.extend(args!["--shard", format!("{i}/{n}"), "--out", out]);
+            let o = run(&a);
+            assert!(o.status.success(), "{a:?}: {}", stderr(&o));
+            out
+        })
+        .collect()
+}
+
+// 5. `merge` checks only sharded scene sets.
+#[test]
+fn d5_merge_refuses_what_is_not_the_shards_of_one_job_in_order() {
+    let (d, set) = with_set("merge", 6);
+    let other = d.join("other.mcap");
+    gen_seed(&other, 6, 9);
+    let q = d.join("q.csv");
+    queries(&q, &[(0, 1, 1.0, 0.0, 0.0), (2, 2, 3.0, 0.5, 0.1), (4, 3, 6.0, -0.5, 0.0), (5, 8, 12.0, 0.0, 0.0)]);
+    let q2 = d.join("q2.csv");
+    queries(&q2, &[(1, 1, 1.0, 0.0, 0.0), (3, 2, 3.0, 0.5, 0.1), (4, 4, 6.0, -0.5, 0.0), (5, 8, 2.0, 0.0, 0.0)]);
+    let s = shards(&d, &args!["score", "--scenes", set, "--planner", "log"], "s", 2);
+    let l = shards(&d, &args!["label", "--scenes", set, "--queries", q, "--cpu"], "l", 2);
+    let l2 = shards(&d, &args!["label", "--scenes", set, "--queries", q2, "--cpu"], "k", 2);
+    let r = shards(&d, &args!["render", "--scenes", set, "--resolution", "16", "--steps", "4"], "r", 2);
+    let r24 = shards(&d, &args!["render", "--scenes", set, "--resolution", "24", "--steps", "4"], "w", 2);
+    let ro = shards(&d, &args!["render", "--scenes", other, "--resolution", "16", "--steps", "4"], "o", 2);
+    let whole = d.join("whole.csv");
+    assert!(run(&args!["score", "--scenes", set, "--planner", "log", "--out", whole]).status.success());
+    let out = d.join("m");
+    let before = listing(&d);
+    for (inputs, expect) in [
+        (vec![&s[1], &s[0]], "shard 1/2, given as input 0 of 2"),
+        (vec![&s[0], &s[0]], "shard 0/2, given as input 1 of 2"),
+        (vec![&l[0], &l2[1]], "a shard of job"),
+        (vec![&r[0], &r24[1]], "a shard of job"),
+        (vec![&r[0], &ro[1]], "a shard of job"),
+        (vec![&whole, &whole], "not the output of a --shard I/N run"),
+        (vec![&set, &set], "not the output of a --shard I/N run"),
+    ] {
+        let mut a = args!["merge", "--out", out];
+        a.extend(inputs.iter().map(|p| p.arg()));
+        assert_refused(&run(&a), expect);
+        assert_eq!(listing(&d), before, "{a:?} left something");
+    }
+    // The shards of one job still merge into the single run's output.
+    let o = run(&args!["merge", "--out", out, s[0], s[1]]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(std::fs::read(&out).unwrap(), std::fs::read(&whole).unwrap());
+    std::fs::remove_dir_all(&d).unwrap();
+}

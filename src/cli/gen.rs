@@ -9,9 +9,10 @@ use std::time::Instant;
 use super::CliResult;
 use crate::fail;
 use crate::scene::SceneWriter;
-use crate::scene::io::SHARD_KEY;
+use crate::scene::io::{JOB_KEY, SHARD_KEY};
 use crate::scene::synth::{self, Generated, Kind};
 use crate::util::output;
+use crate::util::shard::JobId;
 
 /// Generate a synthetic scene set as an MCAP file.
 ///
@@ -59,7 +60,9 @@ pub fn run(args: &Args) -> CliResult {
         ("scenes".to_owned(), args.scenes.to_string()),
     ]);
     if !shard.is_whole() {
+        let job = meta.iter().fold(JobId::new("gen"), |id, (k, v)| id.option(k, v));
         meta.insert(SHARD_KEY.to_owned(), shard.to_string());
+        meta.insert(JOB_KEY.to_owned(), job.hex());
     }
     output::check_file(&args.out, &[])?;
     let mut writer = SceneWriter::create(&args.out, &meta)?;

@@ -8,8 +8,9 @@ use super::CliResult;
 use crate::fail;
 use crate::scene::SceneWriter;
 use crate::scene::commonroad::{self, Options, quality};
-use crate::scene::io::SHARD_KEY;
+use crate::scene::io::{JOB_KEY, SHARD_KEY};
 use crate::util::output;
+use crate::util::shard::JobId;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -94,7 +95,12 @@ pub fn run(args: &Args) -> CliResult {
         ("files".to_owned(), all.len().to_string()),
     ]);
     if !shard.is_whole() {
+        let mut job = meta.iter().fold(JobId::new("import commonroad"), |id, (k, v)| id.option(k, v));
+        for f in &all {
+            job = job.input(f)?;
+        }
         meta.insert(SHARD_KEY.to_owned(), shard.to_string());
+        meta.insert(JOB_KEY.to_owned(), job.hex());
     }
     let files = &all[shard.range(all.len())];
     let started = Instant::now();

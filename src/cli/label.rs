@@ -8,6 +8,7 @@ use crate::feasibility::labeler::{Backend, Labeler};
 use crate::feasibility::{Query, class_of};
 use crate::scene::SceneReader;
 use crate::util::csv::read_pose_rows;
+use crate::util::shard::{JobId, table_line};
 use crate::util::{AtomicFile, output};
 
 /// Label query poses against a scene set.
@@ -46,6 +47,10 @@ pub fn run(args: &Args) -> CliResult {
     let range = shard.range(rows.len());
     rows.truncate(range.end);
     rows.drain(..range.start);
+    let job = match shard.is_whole() {
+        true => None,
+        false => Some(JobId::new("label").option("cpu", args.cpu).input(&args.scenes)?.input(&args.queries)?.hex()),
+    };
     let ctx = if args.cpu { None } else { Some(args.gpu.context()?) };
     let mut f = AtomicFile::create(&args.out)?;
     // Queries grouped by scene, in scene order, so the set streams once.
@@ -80,6 +85,9 @@ pub fn run(args: &Args) -> CliResult {
     labeler.flush(&mut out)?;
     bar.finish_and_clear();
     let write = |f: &mut AtomicFile| -> std::io::Result<()> {
+        if let Some(job) = &job {
+            writeln!(f, "{}", table_line(shard, job))?;
+        }
         writeln!(f, "scene,step,x,y,heading,clearance,class")?;
         for (r, d) in rows.iter().zip(&out) {
             writeln!(f, "{},{},{},{},{},{:.6},{}", r.scene, r.step, r.x, r.y, r.heading, d, class_of(*d))?;

@@ -1,5 +1,6 @@
 //! `feasibleflow merge --out OUT INPUT...`: joins the outputs of a sharded job (`--shard I/N`),
-//! given in shard order, into exactly what the single run writes.
+//! given in shard order, into exactly what the single run writes. Each shard's output carries its
+//! job's identity (`util::shard`); outputs of other jobs, repeated or out of order are refused.
 
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -8,20 +9,21 @@ use std::path::{Path, PathBuf};
 use super::{CliResult, Fail};
 use crate::fail;
 use crate::render::bulk::{INDEX_FILE, is_output_name};
-use crate::scene::io::SHARD_KEY;
+use crate::scene::io::{JOB_KEY, SHARD_KEY};
 use crate::scene::{SceneReader, SceneWriter};
-use crate::util::AtomicFile;
+use crate::util::{AtomicFile, count};
 use crate::util::csv::read_table;
 use crate::util::output::{self, OutputDir};
-use crate::util::shard::Shard;
+use crate::util::shard::{Shard, parse_table_line};
 
 /// Join the outputs of the N shards of a job, in order, into the single run's output.
 ///
 /// The inputs are all of one kind, and so is OUT: scene sets from `gen` or `import` (samples
-/// concatenated; each set's metadata must say it is shard I/N of the same job, I its position
-/// here), tables from `label` or `score` (one header, rows concatenated), or directories from
-/// `render` (images copied, index.csv concatenated). Sets without shard metadata are simply
-/// concatenated, keeping the metadata they agree on.
+/// concatenated), tables from `label` or `score` (one header, rows concatenated), or directories
+/// from `render` (images copied, index.csv concatenated). Each input must be shard I/N of the
+/// same job (the command, its options and its inputs' bytes, which every shard's output
+/// records), I its position here; merge is not a general concatenation. A single output of a
+/// whole run is copied as it is.
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// The shards' outputs in shard order, 0/N first (`out-{0..9}.mcap` in bash; a glob would
@@ -88,38 +90,61 @@ pub fn run(args: &Args) -> CliResult {
     }
 }
 
-/// The merged set's metadata: the shards' common metadata without the shard key, after checking
-/// that input k is shard k/N of one job.
-fn merged_metadata(readers: &[SceneReader]) -> Result<BTreeMap<String, String>, Fail> {
-    let n = readers.len();
-    let first = &readers[0];
-    if !first.metadata().contains_key(SHARD_KEY) {
-        if let Some(r) = readers.iter().find(|r| r.metadata().contains_key(SHARD_KEY)) {
+/// Checks that input k is shard k/N of one job, given each input's (path, shard, job); a single
+/// input of a whole run (no shard) passes.
+fn check_shards(ids: &[(&Path, Option<Shard>, Option<&str>)]) -> CliResult {
+    let n = ids.len();
+    if let [(_, None, _)] = ids {
+        return Ok(());
+    }
+    let first_job = ids[0].2;
+    for (k, (path, shard, job)) in ids.iter().enumerate() {
+        let Some(shard) = shard else {
             return Err(fail!(
-                "{} is a shard but {} is not; merge the shards of one job",
-                r.path().display(),
-                first.path().display()
+                "{}: not the output of a --shard I/N run; merge joins the N shards of one job, in order",
+                path.display()
+            ));
+        };
+        if *shard != (Shard { index: k, count: n }) {
+            return Err(fail!(
+                "{}: shard {shard}, given as input {k} of {n}; give all N shards of one job in order, 0/N first",
+                path.display()
             ));
         }
-        let mut common = first.metadata().clone();
-        common.retain(|k, v| readers.iter().all(|r| r.metadata().get(k) == Some(v)));
-        return Ok(common);
+        if *job != first_job {
+            return Err(fail!(
+                "{}: a shard of job {}, not of {}'s job {}: other options or inputs; merge the shards of one job",
+                path.display(),
+                job.unwrap_or("(none)"),
+                ids[0].0.display(),
+                first_job.unwrap_or("(none)")
+            ));
+        }
     }
+    Ok(())
+}
+
+/// The merged set's metadata: the shards' common metadata without the shard identity, after
+/// checking that input k is shard k/N of one job.
+fn merged_metadata(readers: &[SceneReader]) -> Result<BTreeMap<String, String>, Fail> {
+    let first = &readers[0];
     let strip = |r: &SceneReader| {
         let mut m = r.metadata().clone();
         m.remove(SHARD_KEY);
+        m.remove(JOB_KEY);
         m
     };
+    let mut ids = Vec::new();
+    for r in readers {
+        let shard = match r.metadata().get(SHARD_KEY) {
+            None => None,
+            Some(spec) => Some(spec.parse::<Shard>().map_err(|e| fail!("{}: metadata 'shard': {e}", r.path().display()))?),
+        };
+        ids.push((r.path(), shard, None));
+    }
+    check_shards(&ids)?;
     let job = strip(first);
-    for (k, r) in readers.iter().enumerate() {
-        let spec = r.metadata().get(SHARD_KEY).map(String::as_str).unwrap_or("none");
-        let shard: Option<Shard> = spec.parse().ok();
-        if shard != Some(Shard { index: k, count: n }) {
-            return Err(fail!(
-                "{}: shard {spec}, given as input {k} of {n}; give all N shards of one job in order, 0/N first",
-                r.path().display()
-            ));
-        }
+    for r in &readers[1..] {
         let m = strip(r);
         if let Some(key) = job.keys().chain(m.keys()).find(|key| job.get(*key) != m.get(*key)) {
             return Err(fail!(
@@ -129,6 +154,9 @@ fn merged_metadata(readers: &[SceneReader]) -> Result<BTreeMap<String, String>, 
             ));
         }
     }
+    let jobs: Vec<_> = readers.iter().map(|r| (r.path(), r.metadata().get(JOB_KEY).map(String::as_str))).collect();
+    let ids: Vec<_> = ids.iter().zip(&jobs).map(|((p, s, _), (_, j))| (*p, *s, *j)).collect();
+    check_shards(&ids)?;
     Ok(job)
 }
 
@@ -147,29 +175,47 @@ fn merge_sets(inputs: &[&Path], out: &Path) -> CliResult {
     }
     bar.finish_and_clear();
     let n = writer.finish()?;
-    eprintln!("merged {n} samples from {} sets -> {}", inputs.len(), out.display());
+    eprintln!("merged {} from {} -> {}", count(n, "sample", "samples"), count(inputs.len(), "set", "sets"), out.display());
     Ok(())
 }
 
-/// A table's header line and the rows after it (as written, each ending in a newline).
-fn header_and_rows(path: &Path) -> Result<(String, String), Fail> {
+/// A shard's identity, from the first line of its table.
+type TableShard = Option<(Shard, String)>;
+
+/// A table's shard identity (its first line, if it has one), its header line and the rows after
+/// it (as written, each ending in a newline).
+fn header_and_rows(path: &Path) -> Result<(TableShard, String, String), Fail> {
     let text = read_table(path)?;
-    let text = text.strip_prefix('\u{feff}').unwrap_or(&text);
+    let mut text = text.strip_prefix('\u{feff}').unwrap_or(&text);
+    let mut id = None;
+    if let Some((first, rest)) = text.split_once('\n')
+        && let Some(parsed) = parse_table_line(first)
+    {
+        id = Some(parsed);
+        text = rest;
+    }
     let (header, rows) = text.split_once('\n').unwrap_or((text, ""));
     let mut rows = rows.to_owned();
     if !rows.is_empty() && !rows.ends_with('\n') {
         rows.push('\n');
     }
-    Ok((header.trim_end_matches('\r').to_owned(), rows))
+    Ok((id, header.trim_end_matches('\r').to_owned(), rows))
 }
 
-/// Headers must agree; the merged text is one header and every input's rows in order.
+/// The inputs must be the shards of one job in order and their headers agree; the merged text
+/// is one header and every input's rows in order.
 fn concat_tables(inputs: &[&Path]) -> Result<(String, usize), Fail> {
+    let tables: Vec<_> = inputs.iter().map(|p| header_and_rows(p)).collect::<Result<_, _>>()?;
+    let ids: Vec<_> = inputs
+        .iter()
+        .zip(&tables)
+        .map(|(p, (id, _, _))| (*p, id.as_ref().map(|i| i.0), id.as_ref().map(|i| i.1.as_str())))
+        .collect();
+    check_shards(&ids)?;
     let mut merged = String::new();
     let mut rows = 0;
     let mut first_header = None;
-    for p in inputs {
-        let (header, body) = header_and_rows(p)?;
+    for (p, (_, header, body)) in inputs.iter().zip(tables) {
         match &first_header {
             None => {
                 merged = format!("{header}\n");
@@ -197,7 +243,7 @@ fn merge_tables(inputs: &[&Path], out: &Path) -> CliResult {
     output::check_file(out, inputs)?;
     let (merged, rows) = concat_tables(inputs)?;
     write_whole(out, &merged)?;
-    eprintln!("merged {rows} rows from {} tables -> {}", inputs.len(), out.display());
+    eprintln!("merged {} from {} -> {}", count(rows, "row", "rows"), count(inputs.len(), "table", "tables"), out.display());
     Ok(())
 }
 
@@ -226,7 +272,7 @@ fn merge_renders(inputs: &[&Path], out: &Path, force: bool) -> CliResult {
             return Err(fail!("{}: no {INDEX_FILE}: not a render output", dir.display()));
         }
         // Set indices must grow from one input to the next, as the shards' slices do.
-        let (_, body) = header_and_rows(&index)?;
+        let (_, _, body) = header_and_rows(&index)?;
         for (k, row) in body.lines().enumerate() {
             let i: u64 = row
                 .split(',')
@@ -256,6 +302,12 @@ fn merge_renders(inputs: &[&Path], out: &Path, force: bool) -> CliResult {
     }
     write_whole(&staged.path().join(INDEX_FILE), &merged)?;
     staged.commit()?;
-    eprintln!("merged {} images of {rows} scenes from {} directories -> {}", images.len(), inputs.len(), out.display());
+    eprintln!(
+        "merged {} of {} from {} -> {}",
+        count(images.len(), "image", "images"),
+        count(rows, "scene", "scenes"),
+        count(inputs.len(), "directory", "directories"),
+        out.display()
+    );
     Ok(())
 }

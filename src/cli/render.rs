@@ -1,15 +1,18 @@
 //! `feasibleflow render`: PNG images of the exact feasibility field of every scene of a set
 //! (and, with `--model`, a planner's predicted field beside it: `render_model`).
 
+use std::io::Write;
 use std::path::PathBuf;
 use std::time::Instant;
 
 use super::{CliResult, GpuArgs, progress};
 use crate::feasibility::gpu::ClearanceKernel;
 use crate::render::View;
-use crate::render::bulk::{RenderOptions, is_output_name, render_set};
+use crate::render::bulk::{INDEX_FILE, RenderOptions, is_output_name, render_set};
 use crate::scene::SceneReader;
+use crate::util::AtomicFile;
 use crate::util::output::OutputDir;
+use crate::util::shard::{JobId, table_line};
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum HeadingMode {
@@ -111,6 +114,37 @@ pub fn steps_from(s: &str) -> Result<Vec<u8>, String> {
     Ok(out)
 }
 
+/// A shard's render directory records its job (`util::shard`) in the first line of its index,
+/// for `merge`; the whole run's index is left as it is.
+pub fn stamp_shard(a: &Args, dir: &std::path::Path) -> CliResult {
+    let shard = a.shard.get()?;
+    if shard.is_whole() {
+        return Ok(());
+    }
+    let mut id = JobId::new("render")
+        .option("steps", &a.steps)
+        .option("extent", a.extent)
+        .option("resolution", a.resolution)
+        .option("heading", format!("{:?}", a.heading))
+        .option("strip", a.strip)
+        .option("skip", a.skip)
+        .option("limit", format!("{:?}", a.limit))
+        .option("seed", a.seed)
+        .option("source_mean", a.source_mean)
+        .input(&a.scenes)?;
+    if let Some(m) = &a.model {
+        id = id.input(&super::plan::checkpoint_of(m))?;
+    }
+    let index = dir.join(INDEX_FILE);
+    let body = std::fs::read(&index).map_err(|e| crate::fail!("{}: {e}", index.display()))?;
+    let mut f = AtomicFile::create(&index)?;
+    writeln!(f, "{}", table_line(shard, &id.hex()))
+        .and_then(|()| f.write_all(&body))
+        .map_err(|e| crate::fail!("{}: {}", index.display(), crate::util::error_chain(&e)))?;
+    f.commit()?;
+    Ok(())
+}
+
 pub fn run(args: &Args) -> CliResult {
     if !(args.extent.is_finite() && args.extent > 0.0) {
         return Err(crate::fail!("--extent must be a positive number of metres, got {}", args.extent));
@@ -157,6 +191,7 @@ pub fn run(args: &Args) -> CliResult {
     let stats =
         render_set(&ctx, &kernel, reader.take(range.len()), &opts, |n| bar.inc(n as u64)).map_err(super::Fail)?;
     bar.finish_and_clear();
+    stamp_shard(args, dir.path())?;
     dir.commit()?;
     let secs = t.elapsed().as_secs_f64();
     eprintln!(

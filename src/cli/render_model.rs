@@ -376,6 +376,7 @@ pub fn run(a: &Args, model: &Path, steps: Vec<u8>, range: Range<usize>, mut read
     if let Some(o) = overlay {
         o.finish()?;
     }
+    super::render::stamp_shard(a, dir.path())?;
     dir.commit()?;
     let secs = t.elapsed().as_secs_f64();
     eprintln!(

@@ -3,6 +3,7 @@
 //! gets one row per scene.
 
 use std::collections::BTreeMap;
+use std::io::Write;
 use std::path::PathBuf;
 
 use super::CliResult;
@@ -19,6 +20,7 @@ use crate::eval::tracker::SimState;
 use crate::fail;
 use crate::scene::io::SceneReader;
 use crate::scene::model::LogTime;
+use crate::util::shard::{JobId, table_line};
 use crate::util::{AtomicFile, output};
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -153,6 +155,20 @@ pub fn run(args: &Args) -> CliResult {
     if count == 0 {
         return Err(fail!("{}: no scenes to score", args.scenes.display()));
     }
+    let job = match (&args.out, shard.is_whole()) {
+        (Some(_), false) => {
+            let mut id = JobId::new("score")
+                .option("planner", format!("{:?}", args.planner))
+                .option("metric", format!("{:?}", args.metric))
+                .option("speed_fit", format!("{:?}", args.speed_fit))
+                .input(&args.scenes)?;
+            if let Some(t) = &args.trajectories {
+                id = id.input(t)?;
+            }
+            Some(id.hex())
+        }
+        _ => None,
+    };
     let mut file = args.out.as_ref().map(AtomicFile::create).transpose()?;
     reader.skip_samples(range.start)?;
     let mut reader = reader.take(range.len()).peekable();
@@ -219,6 +235,9 @@ pub fn run(args: &Args) -> CliResult {
     }
     if let (Some(out), Some(mut f)) = (&args.out, file.take()) {
         let names = tokens.iter().enumerate().map(|(i, t)| (range.start + i, t.as_str()));
+        if let Some(job) = &job {
+            writeln!(f, "{}", table_line(shard, job)).map_err(|e| fail!("{}: {e}", out.display()))?;
+        }
         let written = match metric {
             Metric::Pdms => write_scores(&mut f, names.zip(&scores).map(|((i, t), s)| (i, t, s))),
             Metric::Epdms => write_epdms_scores(&mut f, names.zip(&extended).map(|((i, t), s)| (i, t, s))),

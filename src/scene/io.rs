@@ -19,6 +19,9 @@ pub const TF_TOPIC: &str = "/tf";
 /// The metadata key a shard's set carries (`I/N`, as `--shard` gave it); `merge` checks and
 /// removes it.
 pub const SHARD_KEY: &str = "shard";
+/// The metadata key of a shard's job identity (`util::shard::JobId`), which `merge` checks and
+/// removes.
+pub const JOB_KEY: &str = "job";
 /// Samples are laid out one second apart on the log timeline.
 pub const SAMPLE_SPACING_NS: u64 = 1_000_000_000;
 

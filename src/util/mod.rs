@@ -11,6 +11,11 @@ pub mod shard;
 pub use atomic::AtomicFile;
 pub use rng::Rng;
 
+/// `n` and the noun in its number: `1 scene`, `2 scenes` (`many` for irregular plurals).
+pub fn count(n: usize, one: &str, many: &str) -> String {
+    format!("{n} {}", if n == 1 { one } else { many })
+}
+
 /// `e` and its sources as one line, `outer: inner: ...`; a source whose text its parent already
 /// shows is not repeated. Libraries often keep the useful part (`No space left on device`) in a
 /// source and print only `I/O error from writing...` themselves.

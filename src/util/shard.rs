@@ -4,9 +4,17 @@
 //! range `I·n/N .. (I+1)·n/N` (integer division), so the shards in order are exactly the whole,
 //! and each command's output for a shard is the matching slice of its single-run output: `merge`
 //! concatenates them back, byte for byte.
+//!
+//! Each shard's output also carries its job's identity ([`JobId`]: the command, its options and
+//! its inputs' bytes, with I/N): a scene set in its metadata (`shard`, `job`), a table, and a
+//! render directory's `index.csv`, in a first line `# shard I/N of job HEX` ([`table_line`]).
+//! `merge` joins only the N shards of one job, in order, and drops the identity, so the merged
+//! output is the single run's.
 
 use std::fmt;
+use std::io::{self, Read};
 use std::ops::Range;
+use std::path::Path;
 use std::str::FromStr;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -51,6 +59,97 @@ impl FromStr for Shard {
     }
 }
 
+/// A job's identity: a 64-bit digest of the command, its options and the bytes of its inputs,
+/// written as 16 hex digits. It tells the shards of one job from another's; it is not a
+/// cryptographic hash and resists no forgery.
+#[derive(Clone, Debug)]
+pub struct JobId(u64);
+
+/// FNV-1a's 64-bit offset basis and prime, applied to 64-bit words.
+const BASIS: u64 = 0xcbf2_9ce4_8422_2325;
+const PRIME: u64 = 0x0000_0100_0000_01b3;
+
+impl JobId {
+    pub fn new(command: &str) -> Self {
+        let mut id = Self(BASIS);
+        id.bytes(command.as_bytes());
+        id
+    }
+
+    fn word(&mut self, w: u64) {
+        self.0 = (self.0 ^ w).wrapping_mul(PRIME);
+    }
+
+    /// Words of `b` (the last one zero-padded), then its length, so fields cannot run together.
+    fn bytes(&mut self, b: &[u8]) {
+        let mut chunks = b.chunks_exact(8);
+        for c in chunks.by_ref() {
+            self.word(u64::from_le_bytes(c.try_into().expect("8 bytes")));
+        }
+        let mut tail = [0u8; 8];
+        tail[..chunks.remainder().len()].copy_from_slice(chunks.remainder());
+        self.word(u64::from_le_bytes(tail));
+        self.word(b.len() as u64);
+    }
+
+    /// An option that changes the output, by name and value.
+    pub fn option(mut self, name: &str, value: impl fmt::Display) -> Self {
+        self.bytes(name.as_bytes());
+        self.bytes(value.to_string().as_bytes());
+        self
+    }
+
+    /// An input file, by its whole content (its name does not matter).
+    pub fn input(mut self, path: &Path) -> io::Result<Self> {
+        let mut f = std::fs::File::open(path)
+            .map_err(|e| io::Error::new(e.kind(), format!("{}: cannot read: {e}", path.display())))?;
+        let mut buf = vec![0u8; 1 << 20];
+        let mut len = 0u64;
+        loop {
+            // Whole buffers but the last, so the words do not depend on how reads split the file.
+            let mut n = 0;
+            while n < buf.len() {
+                match f.read(&mut buf[n..])? {
+                    0 => break,
+                    k => n += k,
+                }
+            }
+            let full = n - n % 8;
+            for c in buf[..full].chunks_exact(8) {
+                self.word(u64::from_le_bytes(c.try_into().expect("8 bytes")));
+            }
+            len += n as u64;
+            if n < buf.len() {
+                let mut tail = [0u8; 8];
+                tail[..n - full].copy_from_slice(&buf[full..n]);
+                self.word(u64::from_le_bytes(tail));
+                self.word(len);
+                return Ok(self);
+            }
+        }
+    }
+
+    /// 16 hex digits, after a final mix so that close inputs give unrelated digits.
+    pub fn hex(&self) -> String {
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        format!("{:016x}", z ^ (z >> 31))
+    }
+}
+
+/// The first line of a shard's table: `# shard I/N of job HEX`.
+pub fn table_line(shard: Shard, job: &str) -> String {
+    format!("# shard {shard} of job {job}")
+}
+
+/// The shard and job a table's first line names, if it is such a line.
+pub fn parse_table_line(line: &str) -> Option<(Shard, String)> {
+    let rest = line.trim_end().strip_prefix("# shard ")?;
+    let (spec, job) = rest.split_once(" of job ")?;
+    Some((spec.parse().ok()?, job.to_owned()))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -74,5 +173,31 @@ mod tests {
         for bad in ["3/3", "0/0", "1", "a/2", "-1/2", "1/2/3", ""] {
             assert!(bad.parse::<Shard>().unwrap_err().contains("expected I/N"), "{bad}");
         }
+    }
+
+    #[test]
+    fn job_ids_tell_options_and_input_bytes_apart_and_table_lines_read_back() {
+        let d = std::env::temp_dir().join(format!("ff-job-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        let (a, b) = (d.join("a"), d.join("b"));
+        // Longer than the read buffer, so the digest spans several reads.
+        let mut bytes: Vec<u8> = (0..(1usize << 20) + 13).map(|i| (i * 7 % 251) as u8).collect();
+        std::fs::write(&a, &bytes).unwrap();
+        *bytes.last_mut().unwrap() ^= 1;
+        std::fs::write(&b, &bytes).unwrap();
+        let id = |cmd: &str, seed: u64, f: &Path| JobId::new(cmd).option("seed", seed).input(f).unwrap().hex();
+        let base = id("label", 1, &a);
+        assert_eq!(base.len(), 16);
+        assert_eq!(base, id("label", 1, &a), "deterministic");
+        for other in [id("score", 1, &a), id("label", 2, &a), id("label", 1, &b)] {
+            assert_ne!(base, other);
+        }
+        // Fields do not run together: "ab" + "c" is not "a" + "bc".
+        assert_ne!(JobId::new("x").option("ab", "c").hex(), JobId::new("x").option("a", "bc").hex());
+        let line = table_line(Shard { index: 1, count: 3 }, &base);
+        assert_eq!(line, format!("# shard 1/3 of job {base}"));
+        assert_eq!(parse_table_line(&line), Some((Shard { index: 1, count: 3 }, base)));
+        assert_eq!(parse_table_line("scene,step,x,y,heading"), None);
+        std::fs::remove_dir_all(&d).unwrap();
     }
 }
