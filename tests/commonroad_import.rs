@@ -196,7 +196,7 @@ fn history_and_stride_options_change_the_start_times() {
     let map = LaneMap::new(&doc);
     let tokens = |history, stride| {
         let mut t = Vec::new();
-        let opts = Options { history, stride };
+        let opts = Options { history, stride, ..Options::default() };
         commonroad::extract::extract(&doc, &map, &opts, |s| Ok::<_, ()>(t.push(s.token))).unwrap();
         t
     };
@@ -263,13 +263,23 @@ fn import_command_writes_a_set_and_leaves_nothing_on_bad_input() {
     std::fs::create_dir_all(&dir).unwrap();
     let out = dir.join("set.mcap");
     let bin = env!("CARGO_BIN_EXE_feasibleflow");
-    let folder = fixture("");
+    // A folder is searched recursively (the fixtures' own folder also holds bad/).
+    let folder = dir.join("in");
+    std::fs::create_dir_all(folder.join("sub")).unwrap();
+    for (f, to) in [("minimal_2018a.xml", "a.xml"), ("minimal_2018b.xml", "sub/b.xml"), ("minimal_2020a.xml", "sub/c.xml")] {
+        std::fs::copy(fixture(f), folder.join(to)).unwrap();
+    }
     let run = |args: &[&str]| std::process::Command::new(bin).args(args).output().unwrap();
     let o = run(&["import", "commonroad", folder.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let stdout = String::from_utf8_lossy(&o.stdout);
-    assert!(stdout.contains("minimal_2018a: 4 samples from 2 vehicles"), "{stdout}");
-    assert!(stdout.contains("minimal_2020a: 4 samples from 2 vehicles"), "{stdout}");
+    // The summary is progress, on stderr like every command's; stdout stays empty.
+    let summary = String::from_utf8_lossy(&o.stderr);
+    assert!(o.stdout.is_empty(), "{}", String::from_utf8_lossy(&o.stdout));
+    assert!(summary.contains("a: 4 samples from 2 vehicles"), "{summary}");
+    assert!(summary.contains("c: 4 samples from 2 vehicles"), "{summary}");
+    let checks = "checks: speed ok (ratio 1.000, spread 0.000), heading ok (0.0% beyond 45°, median 0.0°), drivable ok (0.00% off)";
+    assert!(summary.lines().find(|l| l.starts_with("c: ")).unwrap().contains(checks), "{summary}");
+    assert!(summary.contains("wrote 12 samples from 3 files"), "{summary}");
     let set = feasibleflow::scene::io::read_all(&out).unwrap();
     assert_eq!(set.len(), 12);
 
@@ -285,5 +295,62 @@ fn import_command_writes_a_set_and_leaves_nothing_on_bad_input() {
     assert!(!o.status.success());
     assert!(stderr.contains("bad.xml") && stderr.contains("no lanelet 42") && stderr.lines().count() == 1, "{stderr}");
     assert!(!out2.exists() && !dir.join("bad.mcap.tmp").exists());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// `import commonroad FILE --out OUT` with `extra` options.
+fn import_cli(file: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_feasibleflow"))
+        .args(["import", "commonroad", file.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .args(extra)
+        .output()
+        .unwrap()
+}
+
+/// The one `error:` line of a refused import (exit 1, nothing written; the summary lines of
+/// files already read may come before it).
+fn refusal(o: &std::process::Output, out: &Path) -> String {
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    let errors: Vec<&str> = err.lines().filter(|l| l.starts_with("error: ")).collect();
+    assert!(errors.len() == 1 && err.lines().last() == Some(errors[0]), "{err}");
+    assert!(!out.exists());
+    errors[0].to_owned()
+}
+
+#[test]
+fn a_file_that_contradicts_itself_is_refused_saying_what_would_make_it_agree() {
+    let dir = std::env::temp_dir().join(format!("ff-cr-checks-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("set.mcap");
+    // timeStepSize 0.05 where the positions advance at 0.1 s: speeds twice the recorded ones.
+    let half = fixture("bad/half_time_step.xml");
+    let e = refusal(&import_cli(&half, &out, &[]), &out);
+    assert!(
+        e.contains("half_time_step.xml: speed check: positions advance 2.00× as far per time step as the recorded velocities say (median of 139 moving pairs, spread 0.00); a time step of 0.1 s would make them agree (--time-step 0.1); --lenient imports it anyway"),
+        "{e}"
+    );
+    // With the time step that makes them agree: accepted, and exactly the consistent file's samples.
+    let o = import_cli(&half, &out, &["--time-step", "0.1"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (expect, _) = import("minimal_2020a.xml");
+    assert_eq!(feasibleflow::scene::io::read_all(&out).unwrap(), expect);
+    std::fs::remove_file(&out).unwrap();
+    let e = refusal(&import_cli(&fixture("bad/heading_from_north.xml"), &out, &[]), &out);
+    assert!(e.contains("heading check: the orientation differs from the direction of motion by more than 45° in 100% of 139 moving pairs (median 90°)"), "{e}");
+    let off = fixture("bad/off_map.xml");
+    let e = refusal(&import_cli(&off, &out, &[]), &out);
+    assert!(e.contains("drivable check: 100.0% of the expert poses (32 of 32) have their centre off every lanelet"), "{e}");
+    // --lenient imports it, the summary says which check failed, and every sample is marked.
+    let o = import_cli(&off, &out, &["--lenient"]);
+    let summary = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success() && summary.contains("heading ok (0.0% beyond 45°, median 0.0°), drivable FAILED (100.00% off)"), "{summary}");
+    let set = feasibleflow::scene::io::read_all(&out).unwrap();
+    assert!(set.len() == 4 && set.iter().all(|s| s.source.as_ref().unwrap().failed_checks == ["drivable"]));
+    let e = refusal(&import_cli(&fixture("bad/no_vehicle.xml"), &dir.join("none.mcap"), &[]), &dir.join("none.mcap"));
+    assert!(e.contains("no samples: no vehicle of the 1 file is recorded"), "{e}");
+    let e = refusal(&import_cli(&half, &dir.join("t.mcap"), &["--time-step", "2"]), &dir.join("t.mcap"));
+    assert!(e.contains("--time-step must be a positive number of at most 1 s"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use feasibleflow::geometry::Region;
 use feasibleflow::geometry::region::signed_area;
-use feasibleflow::scene::commonroad::{Options, drivable, extract, lanes::LaneMap, parse};
+use feasibleflow::scene::commonroad::{self, Options, drivable, extract, lanes::LaneMap, parse};
 
 mod skip;
 
@@ -73,6 +73,23 @@ fn every_shared_file_parses_welds_and_gives_valid_samples() {
         total += n;
     }
     assert!(total > 1000, "only {total} samples");
+}
+
+/// Every shared file passes the import's consistency checks by default (docs/COMMONROAD.md
+/// gives the values measured on them, against each check's tolerance), so all 42 still import.
+#[test]
+fn every_shared_file_passes_the_consistency_checks() {
+    let Some(files) = files("every_shared_file_passes_the_consistency_checks") else { return };
+    for path in &files {
+        let r = commonroad::import_file(path, &Options::default(), |_| Ok::<_, String>(()))
+            .unwrap_or_else(|e| panic!("refused by default: {e}"));
+        assert_eq!(r.checks.len(), 3);
+        for c in &r.checks {
+            assert!(!matches!(c.result, Some(Err(_))), "{}: {:?}", path.display(), c);
+        }
+        // Speed and heading are measured on every file (each has moving vehicles).
+        assert!(r.checks[..2].iter().all(|c| c.result.is_some()), "{}: {:?}", path.display(), r.checks);
+    }
 }
 
 /// The weld only adds: what the plain lanelet union has and the welded region lacks is at most

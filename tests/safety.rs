@@ -146,6 +146,27 @@ fn d3_two_writers_of_one_output_each_publish_a_whole_output_or_fail() {
     std::fs::remove_dir_all(&d).unwrap();
 }
 
+// 4. A bad coordinate kills import.
+#[cfg(unix)]
+#[test]
+fn d4_a_coordinate_far_out_is_refused_with_its_line_in_bounded_memory() {
+    let d = workdir("far");
+    for v in ["1e308", "1e12", "1e9"] {
+        let file = fixture(&format!("bad/far_{v}.xml"));
+        // 1 GiB of address space: the refusal must come before any geometry is built.
+        let o = Command::new("sh")
+            .arg("-c")
+            .arg("ulimit -v 1048576; exec \"$0\" \"$@\"")
+            .arg(env!("CARGO_BIN_EXE_feasibleflow"))
+            .args(args!["import", "commonroad", file, "--out", d.join("o.mcap")])
+            .output()
+            .unwrap();
+        assert_refused(&o, &format!("far_{v}.xml:15: <x>: '{v}' is outside ±100000 m, the bound on coordinates"));
+        assert!(listing(&d).is_empty(), "{:?}", listing(&d));
+    }
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
 /// `command` with `--shard I/N --out OUT-I.EXT` for I = 0..N, returning the N outputs.
 fn shards(d: &Path, command: &[String], name: &str, n: usize) -> Vec<PathBuf> {
     (0..n)

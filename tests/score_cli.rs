@@ -107,7 +107,7 @@ fn epdms_scores_every_scene_and_extended_comfort_pairs_consecutive_frames() {
     for (i, (log, time)) in [("drive", 1.0), ("drive", 1.5), ("other", 1.5)].into_iter().enumerate() {
         let mut s = straight_road(10.0, 12.0);
         s.token = format!("scene-{i}");
-        s.source = Some(LogTime { log: log.into(), time });
+        s.source = Some(LogTime { log: log.into(), time, failed_checks: vec![] });
         w.write(&s).unwrap();
     }
     w.finish().unwrap();

@@ -90,7 +90,12 @@ fn three_shards_merged_are_the_single_run_byte_for_byte() {
     assert_eq!(std::fs::read_dir(&a).unwrap().count(), 10 * 3 + 1);
 
     let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/commonroad");
-    let (a, b) = single_and_merged(&d, &["import", "commonroad", fixtures.to_str().unwrap()], "cr", ".mcap");
+    let files: Vec<String> = ["minimal_2018a.xml", "minimal_2018b.xml", "minimal_2020a.xml"]
+        .map(|f| fixtures.join(f).to_str().unwrap().to_owned())
+        .into();
+    let mut import = vec!["import", "commonroad"];
+    import.extend(files.iter().map(String::as_str));
+    let (a, b) = single_and_merged(&d, &import, "cr", ".mcap");
     same_bytes(&a, &b);
     std::fs::remove_dir_all(&d).unwrap();
 }

@@ -7,9 +7,9 @@ use std::time::Instant;
 use super::CliResult;
 use crate::fail;
 use crate::scene::SceneWriter;
-use crate::scene::commonroad::{self, Options, quality};
+use crate::scene::commonroad::{self, Options, consistency, quality};
 use crate::scene::io::{JOB_KEY, SHARD_KEY};
-use crate::util::output;
+use crate::util::{count, output};
 use crate::util::shard::JobId;
 
 #[derive(clap::Args, Debug)]
@@ -38,6 +38,14 @@ pub struct CommonRoadArgs {
     /// Seconds between the start times of one vehicle's samples.
     #[arg(long, default_value_t = 1.0)]
     pub stride: f64,
+    /// The time step of the files' times, s, in place of their `timeStepSize` (for a file whose
+    /// positions and velocities agree only at another step; the speed check says which).
+    #[arg(long, value_name = "S")]
+    pub time_step: Option<f64>,
+    /// Import files that fail a consistency check (speed, heading, drivable; docs/COMMONROAD.md)
+    /// anyway, their samples marked with the failed checks (`source.failed_checks`).
+    #[arg(long)]
+    pub lenient: bool,
     /// With --shard I/N, import the I-th of N equal slices of the files (in the order listed,
     /// folders sorted).
     #[command(flatten)]
@@ -77,6 +85,11 @@ pub fn run(args: &Args) -> CliResult {
     if !(a.stride >= 0.1 && a.stride.is_finite()) {
         return Err(fail!("--stride must be at least 0.1 s, got {}", a.stride));
     }
+    if let Some(t) = a.time_step
+        && !(t > 0.0 && t <= commonroad::parse::MAX_TIME_STEP)
+    {
+        return Err(fail!("--time-step must be a positive number of at most {} s, got {t}", commonroad::parse::MAX_TIME_STEP));
+    }
     let shard = a.shard.get()?;
     let mut all = Vec::new();
     for p in &a.paths {
@@ -87,13 +100,19 @@ pub fn run(args: &Args) -> CliResult {
     }
     let inputs: Vec<&Path> = all.iter().map(PathBuf::as_path).collect();
     output::check_file(&a.out, &inputs)?;
-    let opts = Options { history: a.history, stride: a.stride };
+    let opts = Options { history: a.history, stride: a.stride, time_step: a.time_step, lenient: a.lenient };
     let mut meta = BTreeMap::from([
         ("generator".to_owned(), "commonroad-import".to_owned()),
         ("history_s".to_owned(), a.history.to_string()),
         ("stride_s".to_owned(), a.stride.to_string()),
         ("files".to_owned(), all.len().to_string()),
     ]);
+    if let Some(t) = a.time_step {
+        meta.insert("time_step_s".to_owned(), t.to_string());
+    }
+    if a.lenient {
+        meta.insert("lenient".to_owned(), "true".to_owned());
+    }
     if !shard.is_whole() {
         let mut job = meta.iter().fold(JobId::new("import commonroad"), |id, (k, v)| id.option(k, v));
         for f in &all {
@@ -116,24 +135,33 @@ pub fn run(args: &Args) -> CliResult {
         let s = &r.summary;
         let skipped: Vec<String> = s.skipped.iter().map(|(why, n)| format!("{n} {why}")).collect();
         let name = path.file_stem().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-        pb.suspend(|| println!(
-            "{name}: {} samples from {} vehicles; skipped: {}; no route: {}; expert poses off drivable {}, overlapping an agent {}{}",
-            s.samples,
-            s.egos,
+        pb.suspend(|| eprintln!(
+            "{name}: {} from {}; skipped: {}; no route: {}; expert poses off drivable {}, overlapping an agent {}; checks: {}{}",
+            count(s.samples, "sample", "samples"),
+            count(s.egos, "vehicle", "vehicles"),
             if skipped.is_empty() { "none".to_owned() } else { skipped.join(", ") },
             s.no_route,
             pct(q.off_drivable, q.poses),
             pct(q.overlaps_agent, q.poses),
+            consistency::summary(&r.checks),
             if r.warnings.is_empty() { String::new() } else { format!("; {} warnings, first: {}", r.warnings.len(), r.warnings[0]) },
         ));
         total.add(&q);
         pb.inc(1);
     }
     pb.finish_and_clear();
+    if writer.is_empty() && shard.is_whole() {
+        return Err(fail!(
+            "no samples: no vehicle of the {} is recorded for --history {} s + 4 s without a gap (a set without samples is refused by every other command)",
+            count(files.len(), "file", "files"),
+            a.history
+        ));
+    }
     let n = writer.finish()?;
-    println!(
-        "wrote {n} samples from {} files to {} in {:.1} s; expert poses: {} off drivable, {} overlapping an agent; samples with either: {}",
-        files.len(),
+    eprintln!(
+        "wrote {} from {} to {} in {:.1} s; expert poses: {} off drivable, {} overlapping an agent; samples with either: {}",
+        count(n, "sample", "samples"),
+        count(files.len(), "file", "files"),
         a.out.display(),
         started.elapsed().as_secs_f64(),
         pct(total.off_drivable, total.poses),

@@ -267,6 +267,10 @@ pub struct LogTime {
     pub log: String,
     /// t = 0 in the recording's time, s.
     pub time: f64,
+    /// The import checks the recording failed (`import commonroad --lenient`, see
+    /// `scene::commonroad::consistency`); empty when it passed them.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub failed_checks: Vec<String>,
 }
 
 /// One training/evaluation sample.

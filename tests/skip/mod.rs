@@ -37,6 +37,7 @@ pub fn skippable() -> Vec<(&'static str, Result<(), String>)> {
     vec![
         ("commonroad_shared::every_shared_file_parses_welds_and_gives_valid_samples", shared_commonroad().map(|_| ())),
         ("commonroad_shared::welded_region_contains_the_plain_lanelet_union", shared_commonroad().map(|_| ())),
+        ("commonroad_shared::every_shared_file_passes_the_consistency_checks", shared_commonroad().map(|_| ())),
         ("gen::python_mcap_decodes_every_message_against_its_schema", python_mcap()),
         (
             "render_model::render_model_draws_both_fields_and_writes_a_foxglove_mcap_that_reads_back (python part)",

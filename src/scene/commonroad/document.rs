@@ -149,8 +149,10 @@ pub struct Obstacle {
 pub struct Document {
     pub benchmark_id: String,
     pub version: Version,
-    /// `timeStepSize`, s.
+    /// `timeStepSize`, s (or the importer's `--time-step` in its place).
     pub time_step: f64,
+    /// The file's times are time steps (converted to seconds with `time_step`), not seconds.
+    pub times_in_steps: bool,
     pub lanelets: Vec<Lanelet>,
     pub obstacles: Vec<Obstacle>,
     pub traffic_lights: Vec<TrafficLight>,

@@ -48,11 +48,15 @@ pub struct Options {
     pub history: f64,
     /// Seconds between start times.
     pub stride: f64,
+    /// The time step, s, in place of the file's `timeStepSize`.
+    pub time_step: Option<f64>,
+    /// Import a file that fails a consistency check anyway, its samples marked.
+    pub lenient: bool,
 }
 
 impl Default for Options {
     fn default() -> Self {
-        Self { history: 1.0, stride: 1.0 }
+        Self { history: 1.0, stride: 1.0, time_step: None, lenient: false }
     }
 }
 
@@ -204,50 +208,85 @@ fn ego_states(track: &Track, f: &Frame, k0: i64) -> Vec<EgoState> {
         .collect()
 }
 
+/// Where one document's samples come from: its tracks and every (start frame, ego) in sample
+/// order, before any sample is built.
+pub struct Cut {
+    tracks: Vec<Track>,
+    starts: Vec<(i64, usize)>,
+    pub summary: Summary,
+}
+
+impl Cut {
+    pub fn new(doc: &Document, opts: &Options) -> Self {
+        let tracks: Vec<Track> = doc.obstacles.iter().map(|o| Track::new(o, doc.time_step)).collect();
+        let hist = ((opts.history.clamp(0.0, HISTORY_FRAMES as f64 / HZ)) * HZ).round() as i64;
+        let stride = ((opts.stride * HZ).round() as i64).max(1);
+        let fut = FUTURE_FRAMES as i64;
+        let mut summary = Summary::default();
+        let mut starts: Vec<(i64, usize)> = Vec::new();
+        for (i, (ob, t)) in doc.obstacles.iter().zip(&tracks).enumerate() {
+            let reason = if ob.class != AgentClass::Vehicle {
+                "not a vehicle"
+            } else if t.last() - t.first < hist + fut {
+                "recorded for less than history + 4 s"
+            } else {
+                let ks = t.windows(hist, fut, stride);
+                if ks.is_empty() {
+                    "no gap-free window on the stride grid"
+                } else {
+                    starts.extend(ks.into_iter().map(|k| (k, i)));
+                    summary.egos += 1;
+                    continue;
+                }
+            };
+            *summary.skipped.entry(reason).or_default() += 1;
+        }
+        starts.sort();
+        Self { tracks, starts, summary }
+    }
+
+    /// The samples' expert poses (plan steps 1..=8) whose recorded centre is off the drivable
+    /// region, and how many there are.
+    pub fn expert_centers_off(&self, map: &LaneMap) -> (usize, usize) {
+        let region = crate::geometry::Region::new(&map.drivable);
+        let mut off = 0;
+        for &(k0, i) in &self.starts {
+            for step in 1..=crate::scene::model::PLAN_STEPS {
+                let k = k0 + (crate::scene::model::frame_of_step(step) - T0) as i64;
+                let s = self.tracks[i].get(k).expect("covered");
+                off += usize::from(!region.contains([s.x, s.y]));
+            }
+        }
+        (off, self.starts.len() * crate::scene::model::PLAN_STEPS)
+    }
+
+    /// Builds the samples, handing each to `emit` in (start time, vehicle) order.
+    pub fn emit<E>(
+        mut self,
+        doc: &Document,
+        map: &LaneMap,
+        mut emit: impl FnMut(Sample) -> Result<(), E>,
+    ) -> Result<Summary, E> {
+        for &(k0, i) in &self.starts {
+            let sample = build(doc, map, &self.tracks, i, k0);
+            if sample.map.route.is_empty() {
+                self.summary.no_route += 1;
+            }
+            self.summary.samples += 1;
+            emit(sample)?;
+        }
+        Ok(self.summary)
+    }
+}
+
 /// Cuts the samples of one document, handing each to `emit` in (start time, vehicle) order.
 pub fn extract<E>(
     doc: &Document,
     map: &LaneMap,
     opts: &Options,
-    mut emit: impl FnMut(Sample) -> Result<(), E>,
+    emit: impl FnMut(Sample) -> Result<(), E>,
 ) -> Result<Summary, E> {
-    let tracks: Vec<Track> = doc.obstacles.iter().map(|o| Track::new(o, doc.time_step)).collect();
-    let hist = ((opts.history.clamp(0.0, HISTORY_FRAMES as f64 / HZ)) * HZ).round() as i64;
-    let stride = ((opts.stride * HZ).round() as i64).max(1);
-    let fut = FUTURE_FRAMES as i64;
-    let mut summary = Summary::default();
-    let mut starts: Vec<(i64, usize)> = Vec::new();
-    for (i, (ob, t)) in doc.obstacles.iter().zip(&tracks).enumerate() {
-        let reason = if ob.class != AgentClass::Vehicle {
-            "not a vehicle"
-        } else if t.last() - t.first < hist + fut {
-            "recorded for less than history + 4 s"
-        } else {
-            let from = (t.first + hist).div_euclid(stride) * stride;
-            let ks: Vec<i64> = (from..=t.last() - fut)
-                .step_by(stride as usize)
-                .filter(|&k| k >= t.first + hist && t.covers(k - hist, k + fut))
-                .collect();
-            if ks.is_empty() {
-                "no gap-free window on the stride grid"
-            } else {
-                starts.extend(ks.into_iter().map(|k| (k, i)));
-                summary.egos += 1;
-                continue;
-            }
-        };
-        *summary.skipped.entry(reason).or_default() += 1;
-    }
-    starts.sort();
-    for (k0, i) in starts {
-        let sample = build(doc, map, &tracks, i, k0);
-        if sample.map.route.is_empty() {
-            summary.no_route += 1;
-        }
-        summary.samples += 1;
-        emit(sample)?;
-    }
-    Ok(summary)
+    Cut::new(doc, opts).emit(doc, map, emit)
 }
 
 fn build(doc: &Document, map: &LaneMap, tracks: &[Track], i: usize, k0: i64) -> Sample {
@@ -341,6 +380,6 @@ fn build(doc: &Document, map: &LaneMap, tracks: &[Track], i: usize, k0: i64) -> 
         ego,
         command,
         signals,
-        source: Some(LogTime { log, time: k0 as f64 / HZ }),
+        source: Some(LogTime { log, time: k0 as f64 / HZ, failed_checks: vec![] }),
     }
 }

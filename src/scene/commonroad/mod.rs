@@ -3,6 +3,7 @@
 //! resample its obstacles to 10 Hz, and cut one sample per recorded vehicle and start time.
 //! Conventions and decisions: `docs/COMMONROAD.md`.
 
+pub mod consistency;
 pub mod document;
 pub mod drivable;
 pub mod extract;
@@ -15,15 +16,16 @@ use std::path::Path;
 
 pub use document::Document;
 pub use extract::{Options, Summary};
-pub use parse::{ParseError, parse};
+pub use parse::{ParseError, parse, parse_with};
 
 use crate::scene::model::Sample;
 
-/// What importing one file gave: its summary and the parser's warnings.
+/// What importing one file gave: its summary, the parser's warnings and the consistency checks.
 #[derive(Clone, Debug, Default)]
 pub struct FileImport {
     pub summary: Summary,
     pub warnings: Vec<String>,
+    pub checks: Vec<consistency::Outcome>,
 }
 
 /// One line naming the file and what is wrong with it.
@@ -31,17 +33,49 @@ pub struct FileImport {
 #[error("{0}")]
 pub struct ImportError(pub String);
 
-/// Reads, parses and cuts one file, handing every sample to `emit`. Errors are one line that
-/// starts with the file's path.
+/// Reads, parses, checks (`consistency`) and cuts one file, handing every sample to `emit`.
+/// A file that fails a check is refused unless `opts.lenient`, which marks its samples with the
+/// checks that failed. Errors are one line that starts with the file's path, and its line where
+/// the error has one (`FILE:LINE: <tag>: ...`).
 pub fn import_file<E: std::fmt::Display>(
     path: &Path,
     opts: &Options,
-    emit: impl FnMut(Sample) -> Result<(), E>,
+    mut emit: impl FnMut(Sample) -> Result<(), E>,
 ) -> Result<FileImport, ImportError> {
     let at = |e: &dyn std::fmt::Display| ImportError(format!("{}: {e}", path.display()));
     let text = std::fs::read_to_string(path).map_err(|e| at(&e))?;
-    let doc = parse(&text).map_err(|e| at(&e))?;
+    let doc = parse_with(&text, opts.time_step).map_err(|e| match e.line {
+        0 => at(&e.msg),
+        line => ImportError(format!("{}:{line}: {}", path.display(), e.msg)),
+    })?;
+    let measured = consistency::measure(&doc);
     let map = lanes::LaneMap::new(&doc);
-    let summary = extract::extract(&doc, &map, opts, emit).map_err(|e| at(&e))?;
-    Ok(FileImport { summary, warnings: doc.warnings })
+    let cut = extract::Cut::new(&doc, opts);
+    let (off, poses) = cut.expert_centers_off(&map);
+    let checks = vec![
+        consistency::speed(&measured, doc.time_step, doc.times_in_steps),
+        consistency::heading(&measured),
+        consistency::drivable(off, poses),
+    ];
+    let failed: Vec<(&'static str, &String)> = checks
+        .iter()
+        .filter_map(|o| match &o.result {
+            Some(Err(why)) => Some((o.check.name(), why)),
+            _ => None,
+        })
+        .collect();
+    if !failed.is_empty() && !opts.lenient {
+        let why: Vec<String> = failed.iter().map(|(name, why)| format!("{name} check: {why}")).collect();
+        return Err(at(&format!("{}; --lenient imports it anyway, its samples marked", why.join("; "))));
+    }
+    let marks: Vec<String> = failed.iter().map(|(name, _)| name.to_string()).collect();
+    let summary = cut
+        .emit(&doc, &map, |mut s| {
+            if let Some(src) = s.source.as_mut() {
+                src.failed_checks.clone_from(&marks);
+            }
+            emit(s)
+        })
+        .map_err(|e| at(&e))?;
+    Ok(FileImport { summary, warnings: doc.warnings, checks })
 }

@@ -4,6 +4,10 @@
 //! are seconds in some files and integer time steps in others: when every time in the file is
 //! an integer they are steps (the 2018b and 2020a schemas say so), otherwise seconds. Errors
 //! name the element and its line.
+//!
+//! Every number is bounded as it is read (`Bound`): far beyond any recording, and tight enough
+//! that no value can make the importer's memory or time grow past what the file's size gives,
+//! so a corrupt value is refused here, before any geometry is built.
 
 use std::collections::{BTreeMap, HashSet};
 
@@ -15,9 +19,44 @@ use super::document::{
 };
 use crate::scene::model::{LaneLink, Point};
 
+/// What is wrong and where: `line` is the element's line in the file (0: the file as a whole).
 #[derive(Debug, thiserror::Error, PartialEq)]
-#[error("{0}")]
-pub struct ParseError(pub String);
+#[error("{}{msg}", if *line > 0 { format!("line {line}: ") } else { String::new() })]
+pub struct ParseError {
+    pub line: u32,
+    pub msg: String,
+}
+
+impl ParseError {
+    fn whole(msg: impl Into<String>) -> Self {
+        Self { line: 0, msg: msg.into() }
+    }
+}
+
+/// The range a kind of value must lie in, `±max` (its unit, and what it is, for the message).
+#[derive(Clone, Copy, Debug)]
+pub struct Bound {
+    pub max: f64,
+    pub unit: &'static str,
+    pub what: &'static str,
+}
+
+/// Point coordinates, m: scenarios are local maps, a few hundred metres across.
+pub const COORDINATE: Bound = Bound { max: 1e5, unit: "m", what: "coordinates" };
+/// Lengths, widths and radii of shapes, m.
+pub const SIZE: Bound = Bound { max: 1e3, unit: "m", what: "shape sizes" };
+/// Times, s or time steps (about 11 days at 0.1 s).
+pub const TIME: Bound = Bound { max: 1e7, unit: "s or steps", what: "times" };
+/// Velocities (m/s), accelerations (m/s²) and speed limits (m/s).
+pub const RATE: Bound = Bound { max: 1e3, unit: "m/s or m/s²", what: "velocities and accelerations" };
+/// Orientations, rad.
+pub const ORIENTATION: Bound = Bound { max: 1e3, unit: "rad", what: "orientations" };
+/// `timeStepSize`, s: resampling interpolates up to 1.5 steps, so this bounds the frames per state.
+pub const MAX_TIME_STEP: f64 = 1.0;
+/// The length of one lanelet bound, m: lanes are resampled at 1 m.
+pub const MAX_BOUND_LENGTH: f64 = 1e4;
+/// All lanelet bounds of a file together, m.
+pub const MAX_TOTAL_BOUND_LENGTH: f64 = 1e6;
 
 /// Traffic sign ids that carry a speed limit in their `additionalValue` (m/s): German 274,
 /// US R2-1, and the 2020 generic name.
@@ -25,15 +64,23 @@ const SPEED_LIMIT_SIGNS: [&str; 3] = ["274", "R2-1", "MAX_SPEED"];
 /// Times within this of an integer count as integers when telling steps from seconds.
 const INTEGER_TIME_TOLERANCE: f64 = 1e-9;
 
-/// `line N: <tag id="..">`, the way every error names an element.
-fn name(n: Node) -> String {
-    let pos = n.document().text_pos_at(n.range().start);
+/// `<tag id="..">`, the way every error names an element.
+fn tag(n: Node) -> String {
     let attrs: String = ["id", "ref"].iter().filter_map(|a| n.attribute(*a).map(|v| format!(" {a}=\"{v}\""))).collect();
-    format!("line {}: <{}{}>", pos.row, n.tag_name().name(), attrs)
+    format!("<{}{}>", n.tag_name().name(), attrs)
+}
+
+fn line_of(n: Node) -> u32 {
+    n.document().text_pos_at(n.range().start).row
+}
+
+/// `line N: <tag id="..">`, an element named inside a message.
+fn name(n: Node) -> String {
+    format!("line {}: {}", line_of(n), tag(n))
 }
 
 fn fail<T>(n: Node, msg: impl std::fmt::Display) -> Result<T, ParseError> {
-    Err(ParseError(format!("{}: {msg}", name(n))))
+    Err(ParseError { line: line_of(n), msg: format!("{}: {msg}", tag(n)) })
 }
 
 fn children<'a, 'i>(n: Node<'a, 'i>, tag: &'a str) -> impl Iterator<Item = Node<'a, 'i>> + 'a {
@@ -48,10 +95,13 @@ fn req<'a, 'i>(n: Node<'a, 'i>, tag: &'a str) -> Result<Node<'a, 'i>, ParseError
     child(n, tag).map_or_else(|| fail(n, format!("missing <{tag}>")), Ok)
 }
 
-fn number(n: Node) -> Result<f64, ParseError> {
+fn number(n: Node, b: Bound) -> Result<f64, ParseError> {
     let t = n.text().unwrap_or("").trim();
     match t.parse::<f64>() {
-        Ok(v) if v.is_finite() => Ok(v),
+        Ok(v) if v.abs() <= b.max => Ok(v),
+        Ok(v) if v.is_finite() => {
+            fail(n, format!("'{t}' is outside ±{} {}, the bound on {} (docs/COMMONROAD.md)", b.max, b.unit, b.what))
+        }
         _ => fail(n, format!("'{t}' is not a finite number")),
     }
 }
@@ -62,22 +112,22 @@ fn u64_attr(n: Node, attr: &str) -> Result<u64, ParseError> {
 }
 
 /// An exact value or the midpoint of an interval.
-fn value(n: Node) -> Result<f64, ParseError> {
+fn value(n: Node, bound: Bound) -> Result<f64, ParseError> {
     if let Some(e) = child(n, "exact") {
-        return number(e);
+        return number(e, bound);
     }
     match (child(n, "intervalStart"), child(n, "intervalEnd")) {
-        (Some(a), Some(b)) => Ok(0.5 * (number(a)? + number(b)?)),
+        (Some(a), Some(b)) => Ok(0.5 * (number(a, bound)? + number(b, bound)?)),
         _ => fail(n, "needs <exact> or <intervalStart> and <intervalEnd>"),
     }
 }
 
-fn opt_value(n: Node, tag: &str) -> Result<Option<f64>, ParseError> {
-    child(n, tag).map(value).transpose()
+fn opt_value(n: Node, tag: &str, bound: Bound) -> Result<Option<f64>, ParseError> {
+    child(n, tag).map(|c| value(c, bound)).transpose()
 }
 
 fn point(n: Node) -> Result<Point, ParseError> {
-    Ok([number(req(n, "x")?)?, number(req(n, "y")?)?])
+    Ok([number(req(n, "x")?, COORDINATE)?, number(req(n, "y")?, COORDINATE)?])
 }
 
 fn points(n: Node, min: usize) -> Result<Vec<Point>, ParseError> {
@@ -103,8 +153,8 @@ fn footprint(shape: Node, warnings: &mut Vec<String>) -> Result<Footprint, Parse
         && r.tag_name().name() == "rectangle"
     {
         let center = child(r, "center").map(point).transpose()?.unwrap_or([0.0, 0.0]);
-        let orientation = child(r, "orientation").map(number).transpose()?.unwrap_or(0.0);
-        let (length, width) = (number(req(r, "length")?)?, number(req(r, "width")?)?);
+        let orientation = child(r, "orientation").map(|o| number(o, ORIENTATION)).transpose()?.unwrap_or(0.0);
+        let (length, width) = (number(req(r, "length")?, SIZE)?, number(req(r, "width")?, SIZE)?);
         if !(length > 0.0 && width > 0.0) {
             return fail(r, "length and width must be positive");
         }
@@ -115,16 +165,16 @@ fn footprint(shape: Node, warnings: &mut Vec<String>) -> Result<Footprint, Parse
     for p in &parts {
         match p.tag_name().name() {
             "rectangle" => {
-                let (l, w) = (number(req(*p, "length")?)? / 2.0, number(req(*p, "width")?)? / 2.0);
+                let (l, w) = (number(req(*p, "length")?, SIZE)? / 2.0, number(req(*p, "width")?, SIZE)? / 2.0);
                 let c = child(*p, "center").map(point).transpose()?.unwrap_or([0.0, 0.0]);
-                let o = child(*p, "orientation").map(number).transpose()?.unwrap_or(0.0);
+                let o = child(*p, "orientation").map(|o| number(o, ORIENTATION)).transpose()?.unwrap_or(0.0);
                 let (s, co) = o.sin_cos();
                 for (a, b) in [(l, w), (l, -w), (-l, w), (-l, -w)] {
                     pts.push([c[0] + co * a - s * b, c[1] + s * a + co * b]);
                 }
             }
             "circle" => {
-                let r = number(req(*p, "radius")?)?;
+                let r = number(req(*p, "radius")?, SIZE)?;
                 let c = child(*p, "center").map(point).transpose()?.unwrap_or([0.0, 0.0]);
                 pts.extend([[c[0] - r, c[1] - r], [c[0] + r, c[1] + r]]);
             }
@@ -142,6 +192,9 @@ fn footprint(shape: Node, warnings: &mut Vec<String>) -> Result<Footprint, Parse
     let (length, width) = (hi[0] - lo[0], hi[1] - lo[1]);
     if !(length > 0.0 && width > 0.0) {
         return fail(shape, "has a zero-area bounding rectangle");
+    }
+    if length.max(width) > SIZE.max {
+        return fail(shape, format!("its bounding rectangle is {length:.0} × {width:.0} m, beyond the bound of {} m on shape sizes", SIZE.max));
     }
     Ok(Footprint { length, width, center: [0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1])], orientation: 0.0 })
 }
@@ -167,16 +220,16 @@ fn position(n: Node) -> Result<Point, ParseError> {
 /// A state with its raw time (seconds or steps, decided once the whole file is read).
 fn state(n: Node, fp: &Footprint) -> Result<State, ParseError> {
     let p = position(req(n, "position")?)?;
-    let heading = value(req(n, "orientation")?)?;
+    let heading = value(req(n, "orientation")?, ORIENTATION)?;
     let (s, c) = heading.sin_cos();
     let (cx, cy) = (fp.center[0], fp.center[1]);
     Ok(State {
-        time: value(req(n, "time")?)?,
+        time: value(req(n, "time")?, TIME)?,
         x: p[0] + c * cx - s * cy,
         y: p[1] + s * cx + c * cy,
         heading: heading + fp.orientation,
-        velocity: opt_value(n, "velocity")?,
-        acceleration: opt_value(n, "acceleration")?,
+        velocity: opt_value(n, "velocity", RATE)?,
+        acceleration: opt_value(n, "acceleration", RATE)?,
     })
 }
 
@@ -219,13 +272,27 @@ fn link(n: Node) -> Result<LaneLink, ParseError> {
     Ok(LaneLink { id: u64_attr(n, "ref")?, same_direction })
 }
 
+fn polyline_length(p: &[Point]) -> f64 {
+    p.windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).sum()
+}
+
+/// A lanelet bound's points, at most `MAX_BOUND_LENGTH` long.
+fn bound(n: Node) -> Result<Vec<Point>, ParseError> {
+    let pts = points(n, 2)?;
+    let len = polyline_length(&pts);
+    if len > MAX_BOUND_LENGTH {
+        return fail(n, format!("is {len:.0} m long, beyond the bound of {MAX_BOUND_LENGTH} m on one lanelet bound"));
+    }
+    Ok(pts)
+}
+
 fn lanelet(n: Node, signs: &BTreeMap<u64, f64>) -> Result<Lanelet, ParseError> {
-    let left = points(req(n, "leftBound")?, 2)?;
-    let right = points(req(n, "rightBound")?, 2)?;
+    let left = bound(req(n, "leftBound")?)?;
+    let right = bound(req(n, "rightBound")?)?;
     let refs = |tag| children(n, tag).map(|c| u64_attr(c, "ref")).collect::<Result<Vec<_>, _>>();
     let speed_limit = match child(n, "speedLimit") {
-        Some(s) if child(s, "exact").is_some() || child(s, "intervalStart").is_some() => Some(value(s)?),
-        Some(s) => Some(number(s)?),
+        Some(s) if child(s, "exact").is_some() || child(s, "intervalStart").is_some() => Some(value(s, RATE)?),
+        Some(s) => Some(number(s, RATE)?),
         None => children(n, "trafficSignRef")
             .find_map(|r| r.attribute("ref")?.parse().ok().and_then(|i| signs.get(&i)))
             .copied(),
@@ -257,7 +324,11 @@ fn color(n: Node) -> Result<Color, ParseError> {
 
 fn integer(n: Node) -> Result<u64, ParseError> {
     let t = n.text().unwrap_or("").trim();
-    t.parse().or_else(|_| fail(n, format!("'{t}' is not a non-negative integer")))
+    match t.parse::<u64>() {
+        Ok(v) if v as f64 <= TIME.max => Ok(v),
+        Ok(_) => fail(n, format!("'{t}' is beyond {} time steps, the bound on {}", TIME.max, TIME.what)),
+        Err(_) => fail(n, format!("'{t}' is not a non-negative integer")),
+    }
 }
 
 fn traffic_light(n: Node) -> Result<TrafficLight, ParseError> {
@@ -323,7 +394,12 @@ fn check_refs(root: Node, ids: &HashSet<u64>) -> Result<(), ParseError> {
 }
 
 pub fn parse(text: &str) -> Result<Document, ParseError> {
-    let xml = roxmltree::Document::parse(text).map_err(|e| ParseError(format!("malformed XML: {e}")))?;
+    parse_with(text, None)
+}
+
+/// `parse`, with `time_step` (s) in place of the file's `timeStepSize` where given.
+pub fn parse_with(text: &str, step_override: Option<f64>) -> Result<Document, ParseError> {
+    let xml = roxmltree::Document::parse(text).map_err(|e| ParseError::whole(format!("malformed XML: {e}")))?;
     let root = xml.root_element();
     if root.tag_name().name() != "commonRoad" {
         return fail(root, "the root element must be <commonRoad>");
@@ -333,10 +409,11 @@ pub fn parse(text: &str) -> Result<Document, ParseError> {
         return fail(root, format!("commonRoadVersion=\"{v}\" is not one of 2018a, 2018b, 2020a"));
     };
     let time_step = match root.attribute("timeStepSize").map(|t| t.trim().parse::<f64>()) {
-        Some(Ok(t)) if t > 0.0 && t.is_finite() => t,
-        Some(_) => return fail(root, "timeStepSize must be a positive number"),
+        Some(Ok(t)) if t > 0.0 && t <= MAX_TIME_STEP => t,
+        Some(_) => return fail(root, format!("timeStepSize must be a positive number of at most {MAX_TIME_STEP} s")),
         None => return fail(root, "missing attribute timeStepSize"),
     };
+    let time_step = step_override.unwrap_or(time_step);
     let mut warnings = Vec::new();
 
     let mut signs = BTreeMap::new();
@@ -346,11 +423,20 @@ pub fn parse(text: &str) -> Result<Document, ParseError> {
             if SPEED_LIMIT_SIGNS.contains(&id)
                 && let Some(v) = child(e, "additionalValue")
             {
-                signs.insert(u64_attr(s, "id")?, number(v)?);
+                signs.insert(u64_attr(s, "id")?, number(v, RATE)?);
             }
         }
     }
-    let mut lanelets = children(root, "lanelet").map(|n| lanelet(n, &signs)).collect::<Result<Vec<_>, _>>()?;
+    let mut lanelets = Vec::new();
+    let mut total = 0.0;
+    for n in children(root, "lanelet") {
+        let l = lanelet(n, &signs)?;
+        total += polyline_length(&l.left) + polyline_length(&l.right);
+        if total > MAX_TOTAL_BOUND_LENGTH {
+            return fail(n, format!("the lanelet bounds so far are {total:.0} m long, beyond the bound of {MAX_TOTAL_BOUND_LENGTH} m on a file's"));
+        }
+        lanelets.push(l);
+    }
     if lanelets.is_empty() {
         return fail(root, "has no <lanelet>");
     }
@@ -396,5 +482,15 @@ pub fn parse(text: &str) -> Result<Document, ParseError> {
         }
     }
     let benchmark_id = root.attribute("benchmarkID").unwrap_or("").to_owned();
-    Ok(Document { benchmark_id, version, time_step, lanelets, obstacles, traffic_lights, intersections, warnings })
+    Ok(Document {
+        benchmark_id,
+        version,
+        time_step,
+        times_in_steps: steps,
+        lanelets,
+        obstacles,
+        traffic_lights,
+        intersections,
+        warnings,
+    })
 }

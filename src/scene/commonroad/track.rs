@@ -24,10 +24,14 @@ pub struct TrackState {
 
 #[derive(Clone, Debug, PartialEq)]
 pub struct Track {
-    /// Frame of `states[0]`.
+    /// Frame of the first state slot.
     pub first: i64,
-    pub states: Vec<Option<TrackState>>,
-    /// A static obstacle: `states[0]` holds at every frame.
+    /// Frame of the last state slot.
+    last: i64,
+    /// Runs of consecutive frames that have a state, `(first frame, states)`, in order and
+    /// separated by gaps: memory grows with the recorded states, never with a gap's length.
+    runs: Vec<(i64, Vec<TrackState>)>,
+    /// A static obstacle: its one state holds at every frame.
     pub stationary: bool,
 }
 
@@ -87,15 +91,16 @@ impl Track {
         let ks = kinematics(&ob.states);
         if ob.role == Role::Static {
             let s = TrackState { speed: 0.0, acceleration: 0.0, ..ks[0] };
-            return Self { first: 0, states: vec![Some(s)], stationary: true };
+            return Self { first: 0, last: 0, runs: vec![(0, vec![s])], stationary: true };
         }
         let times: Vec<f64> = ob.states.iter().map(|s| s.time).collect();
         let first = (times[0] * HZ - TIME_EPS).ceil() as i64;
         let last = (times[times.len() - 1] * HZ + TIME_EPS).floor() as i64;
         let max_gap = MAX_GAP_STEPS * time_step;
-        let mut states = Vec::with_capacity((last - first + 1).max(0) as usize);
+        let mut runs: Vec<(i64, Vec<TrackState>)> = Vec::new();
         let mut i = 0;
-        for k in first..=last {
+        let mut k = first;
+        while k <= last {
             let t = k as f64 / HZ;
             while i + 1 < times.len() && times[i + 1] <= t + TIME_EPS {
                 i += 1;
@@ -107,27 +112,61 @@ impl Track {
             } else {
                 None
             };
-            states.push(s);
+            match (s, runs.last_mut()) {
+                (Some(s), Some((start, run))) if *start + run.len() as i64 == k => run.push(s),
+                (Some(s), _) => runs.push((k, vec![s])),
+                // In a gap: go on a frame before the next state's, where a state may come again.
+                (None, _) if i + 1 < times.len() => {
+                    k = (k + 1).max(((times[i + 1] - TIME_EPS) * HZ).floor() as i64 - 1);
+                    continue;
+                }
+                (None, _) => {}
+            }
+            k += 1;
         }
-        Self { first, states, stationary: false }
+        Self { first, last, runs, stationary: false }
     }
 
     pub fn get(&self, frame: i64) -> Option<&TrackState> {
         if self.stationary {
-            return self.states[0].as_ref();
+            return self.runs[0].1.first();
         }
-        let i = frame - self.first;
-        if i < 0 { None } else { self.states.get(i as usize)?.as_ref() }
+        let r = self.runs.partition_point(|(start, _)| *start <= frame).checked_sub(1)?;
+        let (start, run) = &self.runs[r];
+        run.get((frame - start) as usize)
     }
 
     /// Last frame with a state slot.
     pub fn last(&self) -> i64 {
-        self.first + self.states.len() as i64 - 1
+        self.last
     }
 
     /// True when every frame of `from..=to` has a state.
     pub fn covers(&self, from: i64, to: i64) -> bool {
-        (from..=to).all(|k| self.get(k).is_some())
+        if self.stationary {
+            return true;
+        }
+        let Some(r) = self.runs.partition_point(|(start, _)| *start <= from).checked_sub(1) else { return false };
+        let (start, run) = &self.runs[r];
+        to < start + run.len() as i64
+    }
+
+    /// The frames k, multiples of `stride`, whose window `k - before ..= k + after` has a state
+    /// at every frame, in order.
+    pub fn windows(&self, before: i64, after: i64, stride: i64) -> Vec<i64> {
+        let mut out = Vec::new();
+        for (start, run) in &self.runs {
+            let (from, to) = (start + before, start + run.len() as i64 - 1 - after);
+            let mut k = from.div_euclid(stride) * stride;
+            if k < from {
+                k += stride;
+            }
+            while k <= to {
+                out.push(k);
+                k += stride;
+            }
+        }
+        out
     }
 }
 
@@ -154,6 +193,23 @@ mod tests {
         assert_eq!(present, [true, true, false, false, false, true]);
         assert!((t.get(0).unwrap().speed - 10.0).abs() < 1e-9);
         assert!(!t.covers(0, 5) && t.covers(0, 1));
+        assert_eq!(t.windows(1, 0, 1), [1]);
+        assert_eq!(t.windows(0, 0, 1), [0, 1, 5]);
+        assert_eq!(t.windows(0, 1, 2), [0]);
+    }
+
+    #[test]
+    fn a_long_gap_costs_no_memory_and_windows_skip_it() {
+        // Two recordings of one vehicle 1e5 s apart: the frames between are absent, and kept
+        // nowhere (the resampled states are the 12 recorded frames).
+        let mut states: Vec<State> = (0..6).map(|k| at(k as f64 * 0.1, k as f64, 0.0)).collect();
+        states.extend((0..6).map(|k| at(1e5 + k as f64 * 0.1, k as f64, 0.0)));
+        let t = Track::new(&ob(states), 0.1);
+        assert_eq!(t.runs.iter().map(|(_, r)| r.len()).sum::<usize>(), 12);
+        assert_eq!((t.first, t.last()), (0, 1_000_005));
+        assert!(t.get(3).is_some() && t.get(500_000).is_none() && t.get(1_000_002).is_some());
+        assert!(t.covers(1_000_000, 1_000_005) && !t.covers(5, 1_000_000));
+        assert_eq!(t.windows(2, 2, 1), [2, 3, 1_000_002, 1_000_003]);
     }
 
     #[test]
