@@ -69,7 +69,7 @@ fn main() {
         Command::Bench(a) => cli::bench::run(a),
     };
     if let Err(e) = result {
-        eprintln!("error: {e}");
+        eprintln!("error: {}", feasibleflow::util::one_line(&e.0));
         std::process::exit(1);
     }
 }

@@ -279,7 +279,7 @@ const CLEARANCE_TOL: f64 = 1e-3;
 
 // 8. Numbers.
 #[test]
-fn d8_far_coordinates_are_refused_and_huge_headings_label_alike_on_gpu_and_cpu() {
+fn d8_far_coordinates_are_refused_and_headings_of_many_turns_label_alike_on_gpu_and_cpu() {
     let (d, set) = with_set("numbers", 2);
     let q = d.join("far.csv");
     queries(&q, &[(0, 1, 1.0, 0.0, 0.0), (1, 1, 1e300, 0.0, 0.0)]);
@@ -288,7 +288,7 @@ fn d8_far_coordinates_are_refused_and_huge_headings_label_alike_on_gpu_and_cpu()
     let mut rng = feasibleflow::util::Rng::new(8);
     let rows: Vec<(u32, u8, f64, f64, f64)> = (0..240)
         .map(|i| {
-            let turns = [1e8, -3e9, 7e11, 2.5e13][i % 4];
+            let turns = [1e3, -3e4, 7e5, -9.9e5][i % 4];
             (i as u32 % 2, (i % 9) as u8, rng.range(-5.0, 25.0), rng.range(-4.0, 4.0), turns + rng.range(0.0, 7.0))
         })
         .collect();
@@ -301,11 +301,11 @@ fn d8_far_coordinates_are_refused_and_huge_headings_label_alike_on_gpu_and_cpu()
         assert!(o.status.success(), "{}", stderr(&o));
     }
     let (gpu, cpu) = (std::fs::read_to_string(gpu).unwrap(), std::fs::read_to_string(cpu).unwrap());
+    let given = std::fs::read_to_string(&q).unwrap();
     let mut classes = std::collections::BTreeSet::new();
-    for (g, c) in gpu.lines().zip(cpu.lines()).skip(1) {
+    for ((g, c), q) in gpu.lines().zip(cpu.lines()).zip(given.lines()).skip(1) {
         let (g, c): (Vec<&str>, Vec<&str>) = (g.split(',').collect(), c.split(',').collect());
-        let heading: f64 = g[4].parse().unwrap();
-        assert!(heading.abs() <= std::f64::consts::PI, "heading written reduced: {g:?}");
+        assert_eq!(g[..5].join(","), q, "the query is written back as given");
         let (dg, dc): (f64, f64) = (g[5].parse().unwrap(), c[5].parse().unwrap());
         assert!((dg - dc).abs() <= CLEARANCE_TOL, "GPU {g:?} vs CPU {c:?}");
         // Classes agree wherever the clearance is not within the tolerance of a threshold.

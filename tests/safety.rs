@@ -221,3 +221,94 @@ fn d5_merge_refuses_what_is_not_the_shards_of_one_job_in_order() {
     assert_eq!(std::fs::read(&out).unwrap(), std::fs::read(&whole).unwrap());
     std::fs::remove_dir_all(&d).unwrap();
 }
+
+// 7. Heading 1e30 is accepted and reduced wrongly.
+#[test]
+fn d7_a_heading_beyond_the_bound_is_refused_by_label_and_score() {
+    let (d, set) = with_set("heading", 2);
+    let q = d.join("q.csv");
+    std::fs::write(&q, "scene,step,x,y,heading\n0,1,1,0,0\n1,4,2,0,1e30\n").unwrap();
+    assert_refused(
+        &run(&args!["label", "--scenes", set, "--queries", q, "--out", d.join("l.csv")]),
+        "q.csv:3: heading 1e30 is beyond ±1000000 rad",
+    );
+    let t = d.join("t.csv");
+    let mut plan = String::from("scene,step,x,y,heading\n");
+    for s in 0..2 {
+        for k in 1..=8 {
+            plan += &format!("{s},{k},{},0,{}\n", 2 * k, if s == 1 && k == 3 { "-1e30" } else { "0" });
+        }
+    }
+    std::fs::write(&t, plan).unwrap();
+    assert_refused(&run(&args!["score", "--scenes", set, "--trajectories", t]), "t.csv:12: heading -1e30 is beyond");
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+/// Overwrites the first f32 of tensor `name` (and of its EMA copy) in a safetensors file.
+fn poison(path: &Path, name: &str, value: f32) {
+    let mut bytes = std::fs::read(path).unwrap();
+    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
+    for key in [name.to_owned(), format!("ema.{name}")] {
+        if let Some(t) = header.get(&key) {
+            let at = 8 + n + t["data_offsets"][0].as_u64().unwrap() as usize;
+            bytes[at..at + 4].copy_from_slice(&value.to_le_bytes());
+        }
+    }
+    std::fs::write(path, bytes).unwrap();
+}
+
+// 8. A NaN weight in a checkpoint makes `plan` write NaN plans with exit 0.
+#[test]
+fn d8_a_non_finite_weight_is_refused_on_load_naming_the_tensor() {
+    let (d, set) = with_set("nan", 12);
+    let model = d.join("run");
+    let o = run(&args!["train", "--scenes", set, "--out", model, "--preset", "tiny", "--variant", "m0"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let ckpt = model.join("checkpoint.safetensors");
+    let bytes = std::fs::read(&ckpt).unwrap();
+    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
+    let name = header
+        .as_object()
+        .unwrap()
+        .keys()
+        .find(|k| k.ends_with(".weight") && !["ema.", "adam.", "extra."].iter().any(|p| k.starts_with(p)))
+        .unwrap()
+        .clone();
+    poison(&ckpt, &name, f32::NAN);
+    let plans = d.join("plans.csv");
+    let before = listing(&d);
+    assert_refused(
+        &run(&args!["plan", "--model", model, "--scenes", set, "--out", plans]),
+        &format!("tensor {name}: element 0 is NaN, not finite"),
+    );
+    assert_refused(&run(&args!["eval", "--model", model, "--scenes", set]), &format!("tensor {name}"));
+    assert_eq!(listing(&d), before);
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+// 10. A corrupt MCAP summary gives a 10-line error with ANSI codes and a backtrace box.
+#[test]
+fn d10_a_corrupt_summary_is_one_plain_line() {
+    let (d, set) = with_set("summary", 5);
+    let mut bytes = std::fs::read(&set).unwrap();
+    // The footer's summary_start: 28 bytes before the end (then summary offset, CRC, magic).
+    let at = bytes.len() - 28;
+    let summary_start = u64::from_le_bytes(bytes[at..at + 8].try_into().unwrap()) as usize;
+    bytes[summary_start + 20..summary_start + 28].fill(0xff);
+    let bad = d.join("bad.mcap");
+    std::fs::write(&bad, bytes).unwrap();
+    for a in [
+        args!["score", "--scenes", bad, "--planner", "log"],
+        args!["render", "--scenes", bad, "--out", d.join("img")],
+        args!["merge", "--out", d.join("m.mcap"), bad],
+    ] {
+        let o = run(&a);
+        assert_refused(&o, "bad.mcap: not a readable MCAP scene set (Record parse failed");
+        let err = stderr(&o);
+        assert_eq!(err.lines().count(), 1, "{err}");
+        assert!(!err.contains('\u{1b}') && !err.contains("Backtrace") && !err.contains(".rs:"), "{err}");
+    }
+    std::fs::remove_dir_all(&d).unwrap();
+}

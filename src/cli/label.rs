@@ -9,15 +9,16 @@ use crate::feasibility::{Query, class_of};
 use crate::scene::SceneReader;
 use crate::util::csv::read_pose_rows;
 use crate::util::shard::{JobId, table_line};
-use crate::util::{AtomicFile, output};
+use crate::util::{AtomicFile, count, output};
 
 /// Label query poses against a scene set.
 ///
 /// QUERIES is a CSV with the header `scene,step,x,y,heading`: scene is the 0-based index of a
 /// sample in the set, step 0..8 is t = 0.5·step s, and the pose is the ego rear axle in that
-/// sample's ego frame (m, rad; |x|, |y| ≤ 1000 m, headings reduced to (−π, π]). The output
-/// repeats those columns and adds `clearance` (m, exact up to 4 m and saturated there) and
-/// `class` (0..4: how many of 0, 0.5, 1, 2 m it exceeds), one row per query in query order.
+/// sample's ego frame (m, rad; |x|, |y| ≤ 1000 m, |heading| ≤ 1e6 rad, reduced to (−π, π] for
+/// the labelling). The output repeats those columns exactly as written and adds `clearance` (m,
+/// exact up to 4 m and saturated there) and `class` (0..4: how many of 0, 0.5, 1, 2 m it
+/// exceeds), one row per query in query order.
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// Scene set (MCAP) from `gen` or `import`.
@@ -90,7 +91,7 @@ pub fn run(args: &Args) -> CliResult {
         }
         writeln!(f, "scene,step,x,y,heading,clearance,class")?;
         for (r, d) in rows.iter().zip(&out) {
-            writeln!(f, "{},{},{},{},{},{:.6},{}", r.scene, r.step, r.x, r.y, r.heading, d, class_of(*d))?;
+            writeln!(f, "{},{:.6},{}", r.given, d, class_of(*d))?;
         }
         Ok(())
     };
@@ -98,6 +99,11 @@ pub fn run(args: &Args) -> CliResult {
     f.commit()?;
     let part =
         if shard.is_whole() { String::new() } else { format!(" (shard {shard}: rows {}..{})", range.start, range.end) };
-    eprintln!("labelled {} queries over {scenes} scenes{part} -> {}", rows.len(), args.out.display());
+    eprintln!(
+        "labelled {} over {}{part} -> {}",
+        count(rows.len(), "query", "queries"),
+        count(scenes, "scene", "scenes"),
+        args.out.display()
+    );
     Ok(())
 }

@@ -204,8 +204,18 @@ fn take(path: &Path, st: &SafeTensors, name: &str, spec: &ParamSpec, flat: &mut 
     if t.dtype() != Dtype::F32 || t.shape() != want.as_slice() {
         return Err(err(path, format!("tensor {name} is {:?} {:?}, expected F32 {:?}", t.dtype(), t.shape(), want)));
     }
+    finite(path, name, t.data())?;
     import(spec, t.data(), flat);
     Ok(())
+}
+
+/// Refuses a tensor holding a NaN or an infinity (a corrupt file would plan NaN), naming it.
+fn finite(path: &Path, name: &str, data: &[u8]) -> Result<(), NnError> {
+    let bad = data.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).enumerate().find(|(_, v)| !v.is_finite());
+    match bad {
+        Some((k, v)) => Err(err(path, format!("tensor {name}: element {k} is {v}, not finite; the checkpoint is corrupt"))),
+        None => Ok(()),
+    }
 }
 
 fn known(name: &str, store: &ParamStore) -> bool {
@@ -279,6 +289,7 @@ fn read_extras(path: &Path, st: &SafeTensors) -> Result<Vec<ExtraTensor>, NnErro
         if t.dtype() != Dtype::F32 {
             return Err(err(path, format!("tensor {n} is {:?}, expected F32", t.dtype())));
         }
+        finite(path, &n, t.data())?;
         let data = t.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
         out.push(ExtraTensor { name: n[EXTRA_PREFIX.len()..].to_owned(), shape: t.shape().to_vec(), data });
     }

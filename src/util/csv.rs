@@ -1,6 +1,7 @@
 //! Pose tables `scene,step,x,y,heading`, the query and trajectory format of `label` and
 //! `score`. Every error names its file and line. A UTF-8 byte-order mark before the header is
-//! ignored; headings are reduced to (−π, π] as read, so every consumer sees the same angle.
+//! ignored; headings are bounded (`MAX_ABS_HEADING`) and reduced to (−π, π] as read, so every
+//! consumer sees the same angle, and each row keeps its fields as written.
 
 use std::path::Path;
 
@@ -10,11 +11,32 @@ pub const POSE_HEADER: &str = "scene,step,x,y,heading";
 /// its centimetres long before.
 pub const MAX_ABS_COORDINATE: f64 = 1000.0;
 
-/// `h` reduced to (−π, π].
+/// Headings beyond this many radians (about 159 000 turns) are rejected as malformed: a pose's
+/// heading is an angle of a few turns at most, and within it `reduce_heading` is exact to about
+/// an ulp (beyond, an f64 angle no longer holds its fraction of a turn to the precision the
+/// labels need, and at 1e30 not at all).
+pub const MAX_ABS_HEADING: f64 = 1e6;
+
+/// `h` reduced to (−π, π]; unchanged when it is in [−π, π] as an f64 already. Subtracts n·2π
+/// with 2π as `TAU` plus its remainder `TAU_LO` in fused multiply-adds, so for |h| ≤
+/// `MAX_ABS_HEADING` (n < 2^18) the result is within about an ulp of the true remainder (plain
+/// `rem_euclid(TAU)` is off by n·2.4e-16, and by a whole angle at 1e30).
 pub fn reduce_heading(h: f64) -> f64 {
     use std::f64::consts::{PI, TAU};
-    let r = h.rem_euclid(TAU);
-    if r > PI { r - TAU } else { r }
+    /// 2π − TAU, rounded to f64.
+    const TAU_LO: f64 = 2.449_293_598_294_706_4e-16;
+    if h.abs() <= PI {
+        return h;
+    }
+    let n = (h / TAU).round();
+    let r = (-n).mul_add(TAU_LO, (-n).mul_add(TAU, h));
+    if r > PI {
+        r - TAU
+    } else if r <= -PI {
+        r + TAU
+    } else {
+        r
+    }
 }
 
 /// One parsed row.
@@ -26,7 +48,10 @@ pub struct PoseRow {
     pub step: u8,
     pub x: f64,
     pub y: f64,
+    /// Reduced to (−π, π].
     pub heading: f64,
+    /// The row's five fields as written (trimmed), for outputs that repeat the query.
+    pub given: String,
 }
 
 /// `file:line: msg`, or `file: msg` for the file as a whole (line 0).
@@ -100,7 +125,12 @@ pub fn parse_pose_rows(
         if x.abs().max(y.abs()) > MAX_ABS_COORDINATE {
             return Err((n, format!("({}, {}) is more than {MAX_ABS_COORDINATE} m from the ego", f[2], f[3])));
         }
-        rows.push(PoseRow { line: n, scene, step, x, y, heading: reduce_heading(num(4, "heading")?) });
+        let heading = num(4, "heading")?;
+        if heading.abs() > MAX_ABS_HEADING {
+            return Err((n, format!("heading {} is beyond ±{MAX_ABS_HEADING} rad", f[4])));
+        }
+        let given = f.join(",");
+        rows.push(PoseRow { line: n, scene, step, x, y, heading: reduce_heading(heading), given });
     }
     Ok(rows)
 }
@@ -132,22 +162,43 @@ mod tests {
     }
 
     #[test]
-    fn a_byte_order_mark_is_ignored_and_headings_are_reduced() {
+    fn a_byte_order_mark_is_ignored_fields_are_kept_as_written_and_headings_reduced() {
         let rows = parse_pose_rows(
-            "\u{feff}scene,step,x,y,heading\r\n0,1,1,1,100000000.5\r\n0,2,1,1,-3.141592653589793\r\n",
+            "\u{feff}scene,step,x,y,heading\r\n0,1, 1.50 ,1,1000.3\r\n0,2,1,1,-3.141592653589793\r\n",
             0..=8,
             1,
         )
         .unwrap();
-        let expect = 100000000.5f64.rem_euclid(std::f64::consts::TAU);
-        let expect = if expect > std::f64::consts::PI { expect - std::f64::consts::TAU } else { expect };
-        assert_eq!(rows[0].heading, expect);
-        assert!(rows[0].heading.abs() <= std::f64::consts::PI);
-        assert_eq!(rows[1].heading, std::f64::consts::PI, "-π is reduced to π");
-        for h in [-7.0, -3.2, 0.0, 1.0, 3.2, 1e8, -1e12] {
-            let r = reduce_heading(h);
-            assert!(r > -std::f64::consts::PI && r <= std::f64::consts::PI, "{h} -> {r}");
-            assert!(((r - h) / std::f64::consts::TAU).fract().abs() < 1e-6 || h.abs() > 1e6, "{h} -> {r}");
+        assert_eq!(rows[0].given, "0,1,1.50,1,1000.3");
+        assert_eq!(rows[0].heading, reduce_heading(1000.3));
+        assert_eq!(rows[1].heading, -std::f64::consts::PI, "within [-π, π] as an f64: unchanged");
+        let e = parse_pose_rows("scene,step,x,y,heading\n0,1,1,1,1e30\n", 0..=8, 1).unwrap_err();
+        assert_eq!(e, (2, "heading 1e30 is beyond ±1000000 rad".into()));
+        assert!(parse_pose_rows("scene,step,x,y,heading\n0,1,1,1,-1000000\n", 0..=8, 1).is_ok());
+    }
+
+    #[test]
+    fn headings_reduce_to_the_true_remainder_within_an_ulp() {
+        // (h, h − 2π·round(h/2π) in (−π, π], computed with 100-digit decimals from Machin's
+        // formula for π and rounded to f64).
+        let reference = [
+            (1000.3, 1.2735361584457048),
+            (-30001.7, 0.5098417825246997),
+            (700002.9, -0.4918875705265247),
+            (-999999.5, 0.857564167085735),
+            (1e6, -0.357564167085735),
+            (4.0, -2.2831853071795867),
+            (-3.5, 2.7831853071795867),
+            (6.283185307179586, -2.4492935982947064e-16),
+            (9.42477796076938, 3.1415926535897927),
+        ];
+        for (h, want) in reference {
+            let got = reduce_heading(h);
+            assert!((got - want).abs() <= 4.5e-16, "{h}: {got} vs {want}");
+            assert!(got > -std::f64::consts::PI && got <= std::f64::consts::PI);
         }
+        // What `rem_euclid(TAU)` gives at 1e6 is 3.9e-11 off: the test tells the two apart.
+        let naive = 1e6f64.rem_euclid(std::f64::consts::TAU) - std::f64::consts::TAU;
+        assert!((naive - -0.357564167085735).abs() > 1e-11);
     }
 }
