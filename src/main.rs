@@ -1,4 +1,5 @@
-//! `feasibleflow`: one binary, one subcommand per job. Bad input exits 1 with one line.
+//! `feasibleflow`: one binary, one subcommand per job. Bad input exits 1 with one line; a usage
+//! error (the command line itself) exits 2 with the error and the usage line.
 
 use clap::{Parser, Subcommand};
 use feasibleflow::cli;
@@ -27,7 +28,7 @@ enum Command {
     /// PNG images of the exact feasibility field of every scene and step (with --model, a
     /// planner's predicted field and candidates beside it).
     Render(cli::render::Args),
-    /// PDM score (NAVSIM v1) of a planner's plans on a scene set.
+    /// PDM score (NAVSIM v1.1) of a planner's plans on a scene set.
     Score(cli::score::Args),
     /// Train the FeasibleFlow planner on a scene set (supervised).
     Train(cli::train::Args),
@@ -45,13 +46,41 @@ enum Command {
     Bench(cli::bench::Args),
 }
 
+/// Help and version go out as clap writes them; a usage error (an unknown option, a missing or
+/// malformed argument) is two lines, the error and the usage, and exits 2 as Unix tools do.
+fn usage_error(e: clap::Error) -> ! {
+    use clap::error::ErrorKind;
+    if matches!(
+        e.kind(),
+        ErrorKind::DisplayHelp | ErrorKind::DisplayVersion | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand
+    ) {
+        e.exit();
+    }
+    let text = e.render().to_string();
+    let (what, rest) = text.split_once("\nUsage:").unwrap_or((&text, ""));
+    let mut line = String::new();
+    for l in what.lines().map(str::trim).filter(|l| !l.is_empty() && !l.starts_with("For more information")) {
+        let sep = if line.is_empty() { "" } else if l.starts_with("tip:") { "; " } else { " " };
+        line += sep;
+        line += l;
+    }
+    eprintln!("{line}");
+    if let Some(usage) = rest.lines().next().map(str::trim).filter(|u| !u.is_empty()) {
+        eprintln!("Usage: {usage} (--help lists the options)");
+    }
+    std::process::exit(2);
+}
+
 fn main() {
     // Both before any thread exists: one sets the environment, the other spawns the signal thread.
     feasibleflow::gpu::headless_runtime_dir();
     if let Err(e) = feasibleflow::util::output::remove_temporaries_on_signal() {
         eprintln!("warning: cannot watch for signals ({e}); an interrupted run may leave NAME.tmp files");
     }
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => usage_error(e),
+    };
     let result = match &cli.command {
         Command::Info(a) => cli::info::run(a),
         Command::Demo(a) => cli::demo::run(a),

@@ -34,7 +34,8 @@ fn d1_a_headless_gpu_run_prints_only_the_tools_own_lines() {
                 "epoch ",
                 "trained ",
                 "planned ",
-                "wrote "
+                "wrote ",
+                "progress: "
             ]
             .iter()
             .any(|p| line.starts_with(p)),
@@ -380,6 +381,39 @@ fn bad_input_sweep_one_line_exit_1_nothing_left() {
     all.push((args!["import", "commonroad", d.join("nothing"), "--out", d.join("i.mcap")], "nothing".into()));
     all.push((args!["merge", "--out", d.join("m.csv"), &good, set], "one kind".into()));
     all.push((args!["merge", "--out", d.join("m.csv"), &good, d.join("scene.csv"), d], "one kind".into()));
+    // Issue 17's cases: far values and files that contradict themselves, headings beyond the
+    // bound, outputs that are links or FIFOs, whole outputs given to merge, a corrupt summary,
+    // a training set used as the test set.
+    let bad = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/commonroad/bad");
+    for (file, expect) in [
+        ("far_1e308.xml", "far_1e308.xml:15: <x>: '1e308' is outside"),
+        ("far_1e9.xml", "far_1e9.xml:15: <x>: '1e9' is outside"),
+        ("half_time_step.xml", "speed check"),
+        ("heading_from_north.xml", "heading check"),
+        ("off_map.xml", "drivable check"),
+        ("no_vehicle.xml", "no samples"),
+    ] {
+        all.push((args!["import", "commonroad", bad.join(file), "--out", d.join("i.mcap")], expect.into()));
+    }
+    let fixture = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/commonroad/minimal_2020a.xml");
+    all.push((args!["import", "commonroad", fixture, "--time-step", "0", "--out", d.join("i.mcap")], "--time-step".into()));
+    let huge = q("huge.csv", "0,1,1,0,1e30\n");
+    all.push((args!["label", "--scenes", set, "--queries", huge, "--out", out], "beyond ±1000000 rad".into()));
+    #[cfg(unix)]
+    {
+        std::os::unix::fs::symlink(d.join("good.csv"), d.join("link.csv")).unwrap();
+        assert!(Command::new("mkfifo").arg(d.join("fifo")).status().unwrap().success());
+        all.push((args!["score", "--scenes", set, "--planner", "log", "--out", d.join("link.csv")], "symbolic link".into()));
+        all.push((args!["gen", "--scenes", "2", "--out", d.join("fifo")], "is a FIFO".into()));
+    }
+    all.push((args!["merge", "--out", d.join("m.mcap"), set, set], "not the output of a --shard".into()));
+    let mut corrupt = bytes.clone();
+    let at = corrupt.len() - 28;
+    let summary = u64::from_le_bytes(corrupt[at..at + 8].try_into().unwrap()) as usize;
+    corrupt[summary + 20..summary + 28].fill(0xff);
+    std::fs::write(d.join("corrupt.mcap"), corrupt).unwrap();
+    all.push((args!["score", "--scenes", d.join("corrupt.mcap"), "--planner", "log"], "Record parse failed".into()));
+    all.push((args!["ablate", "--train", set, "--test", set, "--out", d.join("abl")], "the same set".into()));
     let before = listing(&d);
     for (args, expect) in &all {
         let o = bin().args(args).output().unwrap();

@@ -312,3 +312,95 @@ fn d10_a_corrupt_summary_is_one_plain_line() {
     }
     std::fs::remove_dir_all(&d).unwrap();
 }
+
+// 12. Say what a score cannot mean.
+#[test]
+fn d12_score_warns_when_the_map_lacks_where_the_log_drives() {
+    let (d, set) = with_set("offmap", 8);
+    let samples = feasibleflow::scene::io::read_all(&set).unwrap();
+    let cut = d.join("cut.mcap");
+    let mut w = feasibleflow::scene::SceneWriter::create(&cut, &Default::default()).unwrap();
+    for (i, mut s) in samples.clone().into_iter().enumerate() {
+        // A quarter of the scenes keep only a patch of road 300 m away: the log leaves the map.
+        if i % 4 == 0 {
+            let patch = vec![[300.0, -2.0], [310.0, -2.0], [310.0, 2.0], [300.0, 2.0]];
+            s.map.drivable = vec![feasibleflow::scene::Polygon { exterior: patch, holes: vec![] }];
+        }
+        w.write(&s).unwrap();
+    }
+    w.finish().unwrap();
+    let o = run(&args!["score", "--scenes", cut, "--planner", "log"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let warnings: Vec<String> = stderr(&o).lines().filter(|l| l.starts_with("warning:")).map(String::from).collect();
+    assert_eq!(warnings.len(), 1, "{}", stderr(&o));
+    assert!(warnings[0].contains("2 scenes of 8 (25.0%) have an expert pose whose centre is off the drivable region"), "{warnings:?}");
+    let table = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(table.starts_with("PDM score of log on 8 scenes (NAVSIM v1.1, x100)"), "{table}");
+    let o = run(&args!["score", "--scenes", set, "--planner", "pdm-closed"]);
+    assert!(o.status.success() && !stderr(&o).contains("warning:"), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).starts_with("PDM score of pdm-closed on 8 scenes"));
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+// 14. Progress only shows when stderr is a terminal.
+#[test]
+fn d14_without_a_terminal_progress_is_a_plain_line_every_few_seconds() {
+    let d = workdir("progress");
+    let o = bin()
+        .args(args!["gen", "--scenes", "400", "--threads", "1", "--out", d.join("s.mcap")])
+        .env("FEASIBLEFLOW_PROGRESS_SECONDS", "0.05")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let lines: Vec<String> = stderr(&o).lines().filter(|l| l.starts_with("progress: ")).map(String::from).collect();
+    assert!(!lines.is_empty(), "{}", stderr(&o));
+    for l in &lines {
+        let (count, rest) = l["progress: scenes ".len()..].split_once(' ').unwrap();
+        let (pos, len) = count.split_once('/').unwrap();
+        assert!(pos.parse::<u64>().unwrap() <= 400 && len == "400" && rest.contains("/s, "), "{l}");
+    }
+    // Work shorter than the interval (5 s by default) prints none.
+    let o = run(&args!["gen", "--scenes", "1", "--out", d.join("one.mcap")]);
+    assert!(!stderr(&o).contains("progress:"), "{}", stderr(&o));
+    assert!(stderr(&o).starts_with("wrote 1 scene to "), "{}", stderr(&o));
+    // Training prints its step line at the first step, then every interval and at the last.
+    let o = bin()
+        .args(args!["train", "--scenes", d.join("s.mcap"), "--out", d.join("run"), "--preset", "tiny", "--variant", "m0"])
+        .env("FEASIBLEFLOW_PROGRESS_SECONDS", "1000")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let err = stderr(&o);
+    let steps: Vec<&str> = err.lines().filter(|l| l.starts_with("step ")).map(|l| l.split(':').next().unwrap()).collect();
+    assert_eq!(steps.len(), 2, "{err}");
+    let total = steps[1].split('/').nth(1).unwrap();
+    assert_eq!(steps, [format!("step 1/{total}"), format!("step {total}/{total}")], "{err}");
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+// 15. Argument errors: exit 2 (the Unix convention for usage errors), the error and the usage.
+#[test]
+fn d15_a_usage_error_exits_2_with_the_error_and_the_usage_line() {
+    for (a, expect) in [
+        (args!["gen", "--bogus"], "error: unexpected argument '--bogus' found"),
+        (args!["gen"], "error: the following required arguments were not provided: --out <FILE>"),
+        (args!["render", "--scenes", "x", "--out", "y", "--resolution", "abc"], "error: invalid value 'abc' for '--resolution"),
+        (args!["gen", "--sceens", "3", "--out", "x"], "error: unexpected argument '--sceens' found; tip: a similar argument exists: '--scenes'"),
+        (args!["no-such-command"], "error: unrecognized subcommand 'no-such-command'"),
+    ] {
+        let o = run(&a);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{a:?}: {err}");
+        let lines: Vec<&str> = err.lines().collect();
+        assert!(!lines.is_empty() && lines.len() <= 2, "{a:?}: {err}");
+        assert!(lines[0].starts_with(expect), "{a:?}: {err}");
+        assert!(lines.get(1).is_none_or(|u| u.starts_with("Usage: feasibleflow ")), "{a:?}: {err}");
+    }
+    // Help and version are not errors.
+    for a in [args!["gen", "--help"], args!["--version"]] {
+        let o = run(&a);
+        assert!(o.status.success() && o.stderr.is_empty(), "{a:?}");
+    }
+    let help = String::from_utf8_lossy(&run(&args!["train", "--help"]).stdout).into_owned();
+    assert!(help.contains("m2 (m1 with the outcome ranker"), "{help}");
+}

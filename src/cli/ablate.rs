@@ -110,6 +110,13 @@ pub fn run(a: &Args) -> CliResult {
     if a.out.is_file() {
         return Err(fail!("--out {} is a file, not a directory", a.out.display()));
     }
+    if crate::util::output::same_file(&a.train, &a.test) {
+        return Err(fail!(
+            "--train {} and --test {} are the same set: the test set must be held out from training",
+            a.train.display(),
+            a.test.display()
+        ));
+    }
     let train_set = crate::scene::io::read_all(&a.train).map_err(|e| fail!("{}: {e}", a.train.display()))?;
     let test_set = crate::scene::io::read_all(&a.test).map_err(|e| fail!("{}: {e}", a.test.display()))?;
     if train_set.is_empty() || test_set.is_empty() {

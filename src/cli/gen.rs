@@ -11,7 +11,7 @@ use crate::fail;
 use crate::scene::SceneWriter;
 use crate::scene::io::{JOB_KEY, SHARD_KEY};
 use crate::scene::synth::{self, Generated, Kind};
-use crate::util::output;
+use crate::util::{count, output};
 use crate::util::shard::JobId;
 
 /// Generate a synthetic scene set as an MCAP file.
@@ -108,7 +108,8 @@ pub fn run(args: &Args) -> CliResult {
     let mix: Vec<String> =
         Kind::MIX.iter().map(|(k, _)| format!("{}={}", k.name(), kinds.get(k).copied().unwrap_or(0))).collect();
     eprintln!(
-        "wrote {written} scenes to {} in {:.1} s ({} rejected attempts, {fallbacks} fallbacks); mix: {}",
+        "wrote {} to {} in {:.1} s ({} rejected attempts, {fallbacks} fallbacks); mix: {}",
+        count(written, "scene", "scenes"),
         args.out.display(),
         start.elapsed().as_secs_f64(),
         rejected,

@@ -84,7 +84,7 @@ pub struct Args {
     pub candidates: Option<PathBuf>,
 }
 
-/// Plan a scene set and score the plans with the exact evaluator (PDM score, NAVSIM v1).
+/// Plan a scene set and score the plans with the exact evaluator (PDM score, NAVSIM v1.1).
 #[derive(clap::Args, Debug)]
 pub struct EvalArgs {
     #[command(flatten)]
@@ -288,7 +288,7 @@ pub fn eval(a: &EvalArgs) -> CliResult {
     };
     let m = means(&scores);
     println!(
-        "PDM score of {} ({}, {} selection, {} step{}) on {} scenes (NAVSIM v1, x100)",
+        "PDM score of {} ({}, {} selection, {} step{}) on {} scenes (NAVSIM v1.1, x100)",
         checkpoint_of(&a.plan.model).display(),
         model.cfg().variant.name(),
         match a.plan.select {

@@ -195,9 +195,9 @@ pub fn run(args: &Args) -> CliResult {
     dir.commit()?;
     let secs = t.elapsed().as_secs_f64();
     eprintln!(
-        "rendered {} images of {} scenes in {secs:.1} s ({:.1} images/s) -> {}",
-        stats.images,
-        stats.scenes,
+        "rendered {} of {} in {secs:.1} s ({:.1} images/s) -> {}",
+        crate::util::count(stats.images, "image", "images"),
+        crate::util::count(stats.scenes, "scene", "scenes"),
         stats.images as f64 / secs,
         args.out.display()
     );

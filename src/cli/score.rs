@@ -18,10 +18,11 @@ use crate::eval::scene::EvalOptions;
 use crate::eval::score::PlanScore;
 use crate::eval::tracker::SimState;
 use crate::fail;
+use crate::scene::commonroad::quality::{SCORE_WARNING_SHARE, expert_off_map};
 use crate::scene::io::SceneReader;
 use crate::scene::model::LogTime;
 use crate::util::shard::{JobId, table_line};
-use crate::util::{AtomicFile, output};
+use crate::util::{AtomicFile, count as count_of, output};
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Planner {
@@ -177,9 +178,11 @@ pub fn run(args: &Args) -> CliResult {
     let mut scores: Vec<PlanScore> = Vec::new();
     let mut extended: Vec<EpdmsScore> = Vec::new();
     let mut frames: Vec<(usize, Frame)> = Vec::new();
+    let mut off_map = 0;
     while reader.peek().is_some() {
         let first = range.start + tokens.len();
         let batch: Vec<_> = reader.by_ref().take(BATCH).collect::<Result<_, _>>()?;
+        off_map += batch.iter().filter(|s| expert_off_map(s)).count();
         if let Some((name, plans)) = &plans {
             if let Some(k) = (first..first + batch.len()).find(|k| !plans.contains_key(&(*k as u32))) {
                 return Err(fail!(
@@ -225,11 +228,19 @@ pub fn run(args: &Args) -> CliResult {
     pb.finish_and_clear();
     let what = match (&args.trajectories, args.planner) {
         (Some(p), _) => p.display().to_string(),
-        (None, Some(p)) => format!("{p:?}"),
+        (None, Some(p)) => clap::ValueEnum::to_possible_value(&p).expect("no skipped variants").get_name().to_owned(),
         (None, None) => unreachable!(),
     };
+    if off_map as f64 > SCORE_WARNING_SHARE * scores.len() as f64 {
+        eprintln!(
+            "warning: {} of {} ({:.1}%) have an expert pose whose centre is off the drivable region: the map lacks where the log drives, so DAC and EP of every planner measure the map there, not the planner",
+            count_of(off_map, "scene", "scenes"),
+            scores.len(),
+            100.0 * off_map as f64 / scores.len() as f64
+        );
+    }
     match metric {
-        _ if scores.is_empty() => eprintln!("shard {shard} of {count} scenes has none"),
+        _ if scores.is_empty() => eprintln!("shard {shard} of {} has none", count_of(count, "scene", "scenes")),
         Metric::Pdms => print_summary(&what, &scores),
         Metric::Epdms => print_epdms_summary(&what, &extended),
     }
@@ -244,7 +255,7 @@ pub fn run(args: &Args) -> CliResult {
         };
         written.map_err(|e| fail!("{}: {}", out.display(), crate::util::error_chain(&e)))?;
         f.commit().map_err(|e| fail!("{}: {e}", out.display()))?;
-        eprintln!("wrote {} rows to {}", scores.len(), out.display());
+        eprintln!("wrote {} to {}", count_of(scores.len(), "row", "rows"), out.display());
     }
     Ok(())
 }
@@ -259,9 +270,9 @@ fn print_epdms_summary(what: &str, scores: &[EpdmsScore]) {
         format!("{:>5.1}", 100.0 * ecs.iter().sum::<f64>() / ecs.len() as f64)
     };
     println!(
-        "Extended PDM score of {what} on {} scenes (NAVSIM v2, x100; EC over {} scenes with a previous frame)",
-        scores.len(),
-        ecs.len()
+        "Extended PDM score of {what} on {} (NAVSIM v2, x100; EC over {} with a previous frame)",
+        count_of(scores.len(), "scene", "scenes"),
+        count_of(ecs.len(), "scene", "scenes")
     );
     println!("|    NC |   DAC |   DDC |   TLC |    EP |   TTC |    LK |    HC |    EC | EPDMS |");
     println!("|-------|-------|-------|-------|-------|-------|-------|-------|-------|-------|");
@@ -282,7 +293,7 @@ fn print_epdms_summary(what: &str, scores: &[EpdmsScore]) {
 fn print_summary(what: &str, scores: &[PlanScore]) {
     let n = scores.len() as f64;
     let mean = |f: fn(&PlanScore) -> f64| 100.0 * scores.iter().map(f).sum::<f64>() / n;
-    println!("PDM score of {what} on {} scenes (NAVSIM v1.1, x100)", scores.len());
+    println!("PDM score of {what} on {} (NAVSIM v1.1, x100)", count_of(scores.len(), "scene", "scenes"));
     println!("| {:>5} | {:>5} | {:>5} | {:>5} | {:>5} | {:>5} |", "NC", "DAC", "TTC", "Comf.", "EP", "PDMS");
     println!("|-------|-------|-------|-------|-------|-------|");
     println!(

@@ -41,7 +41,7 @@ pub struct Args {
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub sets: Vec<String>,
     /// Ablation variant: m0 (no field), static (field as a static condition), m1 (joint, the
-    /// default).
+    /// default), m2 (m1 with the outcome ranker for ARR; m3 is m2 post-trained by `posttrain`).
     #[arg(long)]
     pub variant: Option<Variant>,
     /// Seed of the initialisation, the mixture and every draw.
@@ -162,7 +162,7 @@ pub fn open_run(
 
 /// The progress bar of a training command.
 pub fn training_bar(name: &str) -> indicatif::ProgressBar {
-    let bar = super::progress(1, name);
+    let bar = super::bar(1, name);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg}")
             .expect("valid template")
@@ -173,7 +173,8 @@ pub fn training_bar(name: &str) -> indicatif::ProgressBar {
 
 /// The handler of a training run's events on `bar`: `what` (train scenes, held out, steps per
 /// epoch) opens the run, steps are counted in `unit`, `after` follows each validation line.
-/// Headless (no terminal) the bar is hidden, so progress goes out as lines.
+/// Headless (no terminal) the bar is hidden, so progress goes out as lines: a step line every
+/// `plain_interval()` and at the last step.
 pub fn events<'a>(
     bar: &'a indicatif::ProgressBar,
     prefix: &'a str,
@@ -181,6 +182,7 @@ pub fn events<'a>(
     unit: &'a str,
     after: &'a str,
 ) -> impl FnMut(Event) + 'a {
+    let mut last_line: Option<std::time::Instant> = None;
     move |e: Event| match e {
         Event::Start { train, val, steps_per_epoch, total_steps, first_step } => {
             bar.set_length(total_steps);
@@ -193,7 +195,9 @@ pub fn events<'a>(
             bar.set_position(step);
             let l: Vec<String> = losses.iter().map(|(n, v)| format!("{n} {v:.3}")).collect();
             let msg = format!("{} | {steps_per_s:.2} {unit}/s", l.join(" "));
-            if bar.is_hidden() {
+            let due = last_line.is_none_or(|t| t.elapsed() >= super::plain_interval());
+            if bar.is_hidden() && (due || step == total) {
+                last_line = Some(std::time::Instant::now());
                 eprintln!("{} {step}/{total}: {msg}", unit.trim_end_matches('s'));
             }
             bar.set_message(msg);

@@ -32,6 +32,21 @@ impl Quality {
     }
 }
 
+/// A set whose expert poses have their centre off the drivable region in more than this share
+/// of its samples is scored with a warning: DAC and EP of every planner are then bounded by the
+/// map there, not by the planner (`score`).
+pub const SCORE_WARNING_SHARE: f64 = 0.05;
+
+/// Whether any expert pose (plan steps 1..=8) of `sample` has its footprint centre off the
+/// drivable region: the map lacks where the recording drives.
+pub fn expert_off_map(sample: &Sample) -> bool {
+    let region = Region::new(&sample.map.drivable);
+    (1..=PLAN_STEPS).any(|step| {
+        let fp = ego_footprint(sample.ego[frame_of_step(step)].pose);
+        !region.contains([fp.cx, fp.cy])
+    })
+}
+
 /// Separating-axis test of two oriented boxes (touching counts as overlapping).
 pub fn overlaps(a: &Obb, b: &Obb) -> bool {
     let (ca, cb) = (a.corners(), b.corners());
