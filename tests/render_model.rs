@@ -4,10 +4,13 @@
 //! validates against its schemas; bad input is one line, exit 1, nothing left; and `demo`
 //! trains, plans and prints the paper's table.
 
+mod cli_common;
 mod skip;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
+
+use cli_common::{assert_refused, bin, listing, stderr, workdir};
 
 use feasibleflow::cli::render_model::{
     CANDIDATES_TOPIC, EXACT_TOPIC, PREDICTED_TOPIC, PlannedOptions, PlannedRenderer,
@@ -23,23 +26,8 @@ use feasibleflow::scene::SceneReader;
 use feasibleflow::scene::model::Pose;
 use feasibleflow::scene::synth::generate_set;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_feasibleflow"))
-}
-
-fn workdir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("ff-render-model-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
 fn run(args: &[&str]) -> Output {
     bin().args(args).output().unwrap()
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
 fn s(p: &Path) -> &str {
@@ -49,34 +37,6 @@ fn s(p: &Path) -> &str {
 #[track_caller]
 fn assert_ok(o: &Output) {
     assert!(o.status.success(), "{}", stderr(o));
-}
-
-/// Exit 1, one `error:` line containing `expect`, no panic.
-#[track_caller]
-fn assert_refused(o: &Output, expect: &str) {
-    let err = stderr(o);
-    let errors: Vec<&str> = err.lines().filter(|l| l.starts_with("error:")).collect();
-    assert_eq!(o.status.code(), Some(1), "exit status: {err}");
-    assert!(!err.contains("panicked"), "{err}");
-    assert_eq!(errors.len(), 1, "one error line: {err}");
-    assert!(errors[0].contains(expect), "expected '{expect}' in: {err}");
-}
-
-/// Names under `dir`, sorted (what a run left).
-fn listing(dir: &Path) -> Vec<String> {
-    let mut out = Vec::new();
-    let mut stack = vec![dir.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap() {
-            let p = e.unwrap().path();
-            out.push(p.strip_prefix(dir).unwrap().display().to_string());
-            if p.is_dir() {
-                stack.push(p);
-            }
-        }
-    }
-    out.sort();
-    out
 }
 
 fn png_size(path: &Path) -> (u32, u32) {

@@ -310,6 +310,22 @@ fn d10_a_corrupt_summary_is_one_plain_line() {
         assert_eq!(err.lines().count(), 1, "{err}");
         assert!(!err.contains('\u{1b}') && !err.contains("Backtrace") && !err.contains(".rs:"), "{err}");
     }
+    // Corrupt bytes anywhere (a record length among them once asked for 7.5e18 bytes and
+    // aborted): a clean failure of one line, or a read that the checksums let through.
+    let whole = std::fs::read(&set).unwrap();
+    for k in 0..24 {
+        let mut bytes = whole.clone();
+        let at = 8 + k * (whole.len() - 80) / 24;
+        bytes[at..at + 64].iter_mut().for_each(|b| *b ^= 0x5a);
+        std::fs::write(&bad, &bytes).unwrap();
+        let o = run(&args!["score", "--scenes", bad, "--planner", "log"]);
+        let err = stderr(&o);
+        assert!(o.status.code() == Some(0) || o.status.code() == Some(1), "bytes {at}..: {err}");
+        if !o.status.success() {
+            assert_refused(&o, "bad.mcap");
+            assert_eq!(err.lines().count(), 1, "bytes {at}..: {err}");
+        }
+    }
     std::fs::remove_dir_all(&d).unwrap();
 }
 

@@ -150,6 +150,16 @@ pub struct SceneReader {
     other_topics: std::collections::BTreeSet<String>,
 }
 
+/// The longest record a reader accepts, bytes: no record of a set comes near it, and a corrupt
+/// length beyond it is an error instead of an allocation that aborts the process.
+pub const RECORD_LIMIT: usize = 1 << 28;
+
+/// A message reader of `f` with `RECORD_LIMIT`.
+pub(crate) fn message_reader(f: File) -> mcap::io::MessageReader<BufReader<File>> {
+    let options = mcap::sans_io::LinearReaderOptions::default().with_record_length_limit(RECORD_LIMIT);
+    mcap::io::MessageReader::new_with_options(BufReader::with_capacity(1 << 20, f), options)
+}
+
 /// MCAP's leading magic bytes.
 const MAGIC: &[u8] = b"\x89MCAP0\r\n";
 
@@ -157,7 +167,9 @@ const MAGIC: &[u8] = b"\x89MCAP0\r\n";
 fn read_summary(f: &mut File, size: u64) -> mcap::McapResult<Option<mcap::Summary>> {
     use mcap::sans_io::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
     use std::io::{Read, Seek};
-    let mut reader = SummaryReader::new_with_options(SummaryReaderOptions::default().with_file_size(size));
+    let mut reader = SummaryReader::new_with_options(
+        SummaryReaderOptions::default().with_file_size(size).with_record_length_limit(RECORD_LIMIT),
+    );
     while let Some(event) = reader.next_event() {
         match event? {
             SummaryReadEvent::ReadRequest(n) => {
@@ -228,7 +240,7 @@ impl SceneReader {
         }
         f.rewind().map_err(|e| io(e.to_string()))?;
         let reader = |f: File, len: usize, metadata: BTreeMap<String, String>| Self {
-            inner: mcap::io::MessageReader::new(BufReader::with_capacity(1 << 20, f)),
+            inner: message_reader(f),
             path: path.clone(),
             index: 0,
             failed: false,

@@ -49,7 +49,7 @@ impl OverlayWriter {
         let err =
             |e: &dyn std::error::Error| SceneIoError::Io { path: out.to_path_buf(), msg: crate::util::error_chain(e) };
         let f = File::open(input).map_err(|e| in_err(&e))?;
-        let reader = mcap::io::MessageReader::new(BufReader::with_capacity(1 << 20, f));
+        let reader = super::io::message_reader(f);
         let mut w = create_mcap(out)?;
         let none = BTreeMap::new();
         let mut channels = HashMap::new();
