@@ -124,7 +124,7 @@ fn epdms_scores_every_scene_and_extended_comfort_pairs_consecutive_frames() {
     ]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let table = String::from_utf8_lossy(&r.stdout);
-    assert!(table.contains("EPDMS") && table.contains("EC over 1 scenes"), "{table}");
+    assert!(table.contains("EPDMS") && table.contains("EC over 1 scene with a previous frame"), "{table}");
     let rows = std::fs::read_to_string(&out).unwrap();
     let lines: Vec<&str> = rows.lines().collect();
     assert_eq!(lines[0], EPDMS_HEADER);
