@@ -60,7 +60,13 @@ fn usage_error(e: clap::Error) -> ! {
     let (what, rest) = text.split_once("\nUsage:").unwrap_or((&text, ""));
     let mut line = String::new();
     for l in what.lines().map(str::trim).filter(|l| !l.is_empty() && !l.starts_with("For more information")) {
-        let sep = if line.is_empty() { "" } else if l.starts_with("tip:") { "; " } else { " " };
+        let sep = if line.is_empty() {
+            ""
+        } else if l.starts_with("tip:") {
+            "; "
+        } else {
+            " "
+        };
         line += sep;
         line += l;
     }

@@ -266,7 +266,9 @@ fn import_command_writes_a_set_and_leaves_nothing_on_bad_input() {
     // A folder is searched recursively (the fixtures' own folder also holds bad/).
     let folder = dir.join("in");
     std::fs::create_dir_all(folder.join("sub")).unwrap();
-    for (f, to) in [("minimal_2018a.xml", "a.xml"), ("minimal_2018b.xml", "sub/b.xml"), ("minimal_2020a.xml", "sub/c.xml")] {
+    for (f, to) in
+        [("minimal_2018a.xml", "a.xml"), ("minimal_2018b.xml", "sub/b.xml"), ("minimal_2020a.xml", "sub/c.xml")]
+    {
         std::fs::copy(fixture(f), folder.join(to)).unwrap();
     }
     let run = |args: &[&str]| std::process::Command::new(bin).args(args).output().unwrap();
@@ -341,11 +343,18 @@ fn a_file_that_contradicts_itself_is_refused_saying_what_would_make_it_agree() {
     assert!(e.contains("heading check: the orientation differs from the direction of motion by more than 45° in 100% of 139 moving pairs (median 90°)"), "{e}");
     let off = fixture("bad/off_map.xml");
     let e = refusal(&import_cli(&off, &out, &[]), &out);
-    assert!(e.contains("drivable check: 100.0% of the expert poses (32 of 32) have their centre off every lanelet"), "{e}");
+    assert!(
+        e.contains("drivable check: 100.0% of the expert poses (32 of 32) have their centre off every lanelet"),
+        "{e}"
+    );
     // --lenient imports it, the summary says which check failed, and every sample is marked.
     let o = import_cli(&off, &out, &["--lenient"]);
     let summary = String::from_utf8_lossy(&o.stderr);
-    assert!(o.status.success() && summary.contains("heading ok (0.0% beyond 45°, median 0.0°), drivable FAILED (100.00% off)"), "{summary}");
+    assert!(
+        o.status.success()
+            && summary.contains("heading ok (0.0% beyond 45°, median 0.0°), drivable FAILED (100.00% off)"),
+        "{summary}"
+    );
     let set = feasibleflow::scene::io::read_all(&out).unwrap();
     assert!(set.len() == 4 && set.iter().all(|s| s.source.as_ref().unwrap().failed_checks == ["drivable"]));
     let e = refusal(&import_cli(&fixture("bad/no_vehicle.xml"), &dir.join("none.mcap"), &[]), &dir.join("none.mcap"));

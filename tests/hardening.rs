@@ -396,14 +396,20 @@ fn bad_input_sweep_one_line_exit_1_nothing_left() {
         all.push((args!["import", "commonroad", bad.join(file), "--out", d.join("i.mcap")], expect.into()));
     }
     let fixture = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/commonroad/minimal_2020a.xml");
-    all.push((args!["import", "commonroad", fixture, "--time-step", "0", "--out", d.join("i.mcap")], "--time-step".into()));
+    all.push((
+        args!["import", "commonroad", fixture, "--time-step", "0", "--out", d.join("i.mcap")],
+        "--time-step".into(),
+    ));
     let huge = q("huge.csv", "0,1,1,0,1e30\n");
     all.push((args!["label", "--scenes", set, "--queries", huge, "--out", out], "beyond ±1000000 rad".into()));
     #[cfg(unix)]
     {
         std::os::unix::fs::symlink(d.join("good.csv"), d.join("link.csv")).unwrap();
         assert!(Command::new("mkfifo").arg(d.join("fifo")).status().unwrap().success());
-        all.push((args!["score", "--scenes", set, "--planner", "log", "--out", d.join("link.csv")], "symbolic link".into()));
+        all.push((
+            args!["score", "--scenes", set, "--planner", "log", "--out", d.join("link.csv")],
+            "symbolic link".into(),
+        ));
         all.push((args!["gen", "--scenes", "2", "--out", d.join("fifo")], "is a FIFO".into()));
     }
     all.push((args!["merge", "--out", d.join("m.mcap"), set, set], "not the output of a --shard".into()));

@@ -40,13 +40,24 @@ fn d1_a_file_named_like_a_temporary_is_never_opened_or_removed() {
     std::fs::create_dir(&fields_tmp).unwrap();
     std::fs::write(fields_tmp.join("notes"), "x\n").unwrap();
     std::fs::copy(&set, fields_tmp.join("set.mcap")).unwrap();
-    let before: Vec<(PathBuf, Vec<u8>)> =
-        [&set, &q, &fields_tmp.join("notes"), &fields_tmp.join("set.mcap")].map(|p| (p.clone(), std::fs::read(p).unwrap())).into();
+    let before: Vec<(PathBuf, Vec<u8>)> = [&set, &q, &fields_tmp.join("notes"), &fields_tmp.join("set.mcap")]
+        .map(|p| (p.clone(), std::fs::read(p).unwrap()))
+        .into();
     for a in [
         args!["score", "--scenes", set, "--planner", "log", "--out", d.join("s.mcap")],
         args!["label", "--scenes", set, "--queries", q, "--out", d.join("q.csv")],
         args!["render", "--scenes", set, "--out", d.join("fields"), "--resolution", "16", "--limit", "2"],
-        args!["render", "--scenes", fields_tmp.join("set.mcap"), "--out", d.join("fields"), "--resolution", "16", "--limit", "2"],
+        args![
+            "render",
+            "--scenes",
+            fields_tmp.join("set.mcap"),
+            "--out",
+            d.join("fields"),
+            "--resolution",
+            "16",
+            "--limit",
+            "2"
+        ],
     ] {
         let o = run(&a);
         assert!(o.status.success(), "{a:?}: {}", stderr(&o));
@@ -57,7 +68,16 @@ fn d1_a_file_named_like_a_temporary_is_never_opened_or_removed() {
     let left: Vec<String> = listing(&d).into_iter().filter(|n| !n.starts_with("fields/")).collect();
     assert_eq!(
         left,
-        ["fields", "fields.tmp", "fields.tmp/notes", "fields.tmp/set.mcap", "q.csv", "q.csv.tmp", "s.mcap", "s.mcap.tmp"]
+        [
+            "fields",
+            "fields.tmp",
+            "fields.tmp/notes",
+            "fields.tmp/set.mcap",
+            "q.csv",
+            "q.csv.tmp",
+            "s.mcap",
+            "s.mcap.tmp"
+        ]
     );
     std::fs::remove_dir_all(&d).unwrap();
 }
@@ -349,7 +369,10 @@ fn d12_score_warns_when_the_map_lacks_where_the_log_drives() {
     assert!(o.status.success(), "{}", stderr(&o));
     let warnings: Vec<String> = stderr(&o).lines().filter(|l| l.starts_with("warning:")).map(String::from).collect();
     assert_eq!(warnings.len(), 1, "{}", stderr(&o));
-    assert!(warnings[0].contains("2 scenes of 8 (25.0%) have an expert pose whose centre is off the drivable region"), "{warnings:?}");
+    assert!(
+        warnings[0].contains("2 scenes of 8 (25.0%) have an expert pose whose centre is off the drivable region"),
+        "{warnings:?}"
+    );
     let table = String::from_utf8_lossy(&o.stdout).into_owned();
     assert!(table.starts_with("PDM score of log on 8 scenes (NAVSIM v1.1, x100)"), "{table}");
     let o = run(&args!["score", "--scenes", set, "--planner", "pdm-closed"]);
@@ -381,13 +404,24 @@ fn d14_without_a_terminal_progress_is_a_plain_line_every_few_seconds() {
     assert!(stderr(&o).starts_with("wrote 1 scene to "), "{}", stderr(&o));
     // Training prints its step line at the first step, then every interval and at the last.
     let o = bin()
-        .args(args!["train", "--scenes", d.join("s.mcap"), "--out", d.join("run"), "--preset", "tiny", "--variant", "m0"])
+        .args(args![
+            "train",
+            "--scenes",
+            d.join("s.mcap"),
+            "--out",
+            d.join("run"),
+            "--preset",
+            "tiny",
+            "--variant",
+            "m0"
+        ])
         .env("FEASIBLEFLOW_PROGRESS_SECONDS", "1000")
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     let err = stderr(&o);
-    let steps: Vec<&str> = err.lines().filter(|l| l.starts_with("step ")).map(|l| l.split(':').next().unwrap()).collect();
+    let steps: Vec<&str> =
+        err.lines().filter(|l| l.starts_with("step ")).map(|l| l.split(':').next().unwrap()).collect();
     assert_eq!(steps.len(), 2, "{err}");
     let total = steps[1].split('/').nth(1).unwrap();
     assert_eq!(steps, [format!("step 1/{total}"), format!("step {total}/{total}")], "{err}");
@@ -400,8 +434,14 @@ fn d15_a_usage_error_exits_2_with_the_error_and_the_usage_line() {
     for (a, expect) in [
         (args!["gen", "--bogus"], "error: unexpected argument '--bogus' found"),
         (args!["gen"], "error: the following required arguments were not provided: --out <FILE>"),
-        (args!["render", "--scenes", "x", "--out", "y", "--resolution", "abc"], "error: invalid value 'abc' for '--resolution"),
-        (args!["gen", "--sceens", "3", "--out", "x"], "error: unexpected argument '--sceens' found; tip: a similar argument exists: '--scenes'"),
+        (
+            args!["render", "--scenes", "x", "--out", "y", "--resolution", "abc"],
+            "error: invalid value 'abc' for '--resolution",
+        ),
+        (
+            args!["gen", "--sceens", "3", "--out", "x"],
+            "error: unexpected argument '--sceens' found; tip: a similar argument exists: '--scenes'",
+        ),
         (args!["no-such-command"], "error: unrecognized subcommand 'no-such-command'"),
     ] {
         let o = run(&a);

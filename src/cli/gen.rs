@@ -11,8 +11,8 @@ use crate::fail;
 use crate::scene::SceneWriter;
 use crate::scene::io::{JOB_KEY, SHARD_KEY};
 use crate::scene::synth::{self, Generated, Kind};
-use crate::util::{count, output};
 use crate::util::shard::JobId;
+use crate::util::{count, output};
 
 /// Generate a synthetic scene set as an MCAP file.
 ///

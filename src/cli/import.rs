@@ -9,8 +9,8 @@ use crate::fail;
 use crate::scene::SceneWriter;
 use crate::scene::commonroad::{self, Options, consistency, quality};
 use crate::scene::io::{JOB_KEY, SHARD_KEY};
-use crate::util::{count, output};
 use crate::util::shard::JobId;
+use crate::util::{count, output};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -88,7 +88,10 @@ pub fn run(args: &Args) -> CliResult {
     if let Some(t) = a.time_step
         && !(t > 0.0 && t <= commonroad::parse::MAX_TIME_STEP)
     {
-        return Err(fail!("--time-step must be a positive number of at most {} s, got {t}", commonroad::parse::MAX_TIME_STEP));
+        return Err(fail!(
+            "--time-step must be a positive number of at most {} s, got {t}",
+            commonroad::parse::MAX_TIME_STEP
+        ));
     }
     let shard = a.shard.get()?;
     let mut all = Vec::new();

@@ -11,10 +11,10 @@ use crate::fail;
 use crate::render::bulk::{INDEX_FILE, is_output_name};
 use crate::scene::io::{JOB_KEY, SHARD_KEY};
 use crate::scene::{SceneReader, SceneWriter};
-use crate::util::{AtomicFile, count};
 use crate::util::csv::read_table;
 use crate::util::output::{self, OutputDir};
 use crate::util::shard::{Shard, parse_table_line};
+use crate::util::{AtomicFile, count};
 
 /// Join the outputs of the N shards of a job, in order, into the single run's output.
 ///
@@ -138,7 +138,9 @@ fn merged_metadata(readers: &[SceneReader]) -> Result<BTreeMap<String, String>, 
     for r in readers {
         let shard = match r.metadata().get(SHARD_KEY) {
             None => None,
-            Some(spec) => Some(spec.parse::<Shard>().map_err(|e| fail!("{}: metadata 'shard': {e}", r.path().display()))?),
+            Some(spec) => {
+                Some(spec.parse::<Shard>().map_err(|e| fail!("{}: metadata 'shard': {e}", r.path().display()))?)
+            }
         };
         ids.push((r.path(), shard, None));
     }
@@ -175,7 +177,12 @@ fn merge_sets(inputs: &[&Path], out: &Path) -> CliResult {
     }
     bar.finish_and_clear();
     let n = writer.finish()?;
-    eprintln!("merged {} from {} -> {}", count(n, "sample", "samples"), count(inputs.len(), "set", "sets"), out.display());
+    eprintln!(
+        "merged {} from {} -> {}",
+        count(n, "sample", "samples"),
+        count(inputs.len(), "set", "sets"),
+        out.display()
+    );
     Ok(())
 }
 
@@ -243,7 +250,12 @@ fn merge_tables(inputs: &[&Path], out: &Path) -> CliResult {
     output::check_file(out, inputs)?;
     let (merged, rows) = concat_tables(inputs)?;
     write_whole(out, &merged)?;
-    eprintln!("merged {} from {} -> {}", count(rows, "row", "rows"), count(inputs.len(), "table", "tables"), out.display());
+    eprintln!(
+        "merged {} from {} -> {}",
+        count(rows, "row", "rows"),
+        count(inputs.len(), "table", "tables"),
+        out.display()
+    );
     Ok(())
 }
 

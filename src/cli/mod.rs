@@ -115,7 +115,11 @@ fn plain_lines(pb: &indicatif::ProgressBar) {
                 m if m.is_empty() => pb.prefix(),
                 m => m,
             };
-            eprintln!("progress: {what} {pos}/{len}{pct}, {:.1}/s, {:.0} s", pos as f64 / t.as_secs_f64(), t.as_secs_f64());
+            eprintln!(
+                "progress: {what} {pos}/{len}{pct}, {:.1}/s, {:.0} s",
+                pos as f64 / t.as_secs_f64(),
+                t.as_secs_f64()
+            );
         }
     });
 }

@@ -220,7 +220,10 @@ pub fn run(a: &Args) -> CliResult {
     let (nn, model, samples) = load(&a.plan)?;
     let p = plan_all(&nn, &model, samples, &a.plan)?;
     if let Some(i) = p.candidates.iter().position(|c| c.plans.iter().flatten().any(|q| !q.is_finite())) {
-        return Err(fail!("scene {i} ('{}'): the planner gave a non-finite plan; nothing is written", p.samples[i].token));
+        return Err(fail!(
+            "scene {i} ('{}'): the planner gave a non-finite plan; nothing is written",
+            p.samples[i].token
+        ));
     }
     write_rows(
         &a.out,

@@ -211,9 +211,15 @@ fn take(path: &Path, st: &SafeTensors, name: &str, spec: &ParamSpec, flat: &mut 
 
 /// Refuses a tensor holding a NaN or an infinity (a corrupt file would plan NaN), naming it.
 fn finite(path: &Path, name: &str, data: &[u8]) -> Result<(), NnError> {
-    let bad = data.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).enumerate().find(|(_, v)| !v.is_finite());
+    let bad = data
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+        .enumerate()
+        .find(|(_, v)| !v.is_finite());
     match bad {
-        Some((k, v)) => Err(err(path, format!("tensor {name}: element {k} is {v}, not finite; the checkpoint is corrupt"))),
+        Some((k, v)) => {
+            Err(err(path, format!("tensor {name}: element {k} is {v}, not finite; the checkpoint is corrupt")))
+        }
         None => Ok(()),
     }
 }

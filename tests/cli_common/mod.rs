@@ -117,4 +117,3 @@ pub fn queries(path: &Path, rows: &[(u32, u8, f64, f64, f64)]) {
 pub fn pngs(dir: &Path) -> Vec<String> {
     listing(dir).into_iter().filter(|n| n.ends_with(".png")).collect()
 }
-

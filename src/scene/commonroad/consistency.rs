@@ -187,7 +187,12 @@ pub fn heading(m: &Measured) -> Outcome {
         ))
     });
     let value = m.heading.map_or(String::new(), |h| {
-        format!("{:.1}% beyond {:.0}°, median {:.1}°", 100.0 * h.off_share, HEADING_ANGLE.to_degrees(), h.median.to_degrees())
+        format!(
+            "{:.1}% beyond {:.0}°, median {:.1}°",
+            100.0 * h.off_share,
+            HEADING_ANGLE.to_degrees(),
+            h.median.to_degrees()
+        )
     });
     Outcome { check: Check::Heading, result, value }
 }
@@ -274,7 +279,10 @@ mod tests {
         assert_eq!(heading(&m).result, Some(Ok(())));
         let m = measure(&doc(2.0, 0.0));
         let e = speed(&m, 0.1, true).result.unwrap().unwrap_err();
-        assert!(e.contains("2.00×") && e.contains("a time step of 0.2 s would make them agree (--time-step 0.2)"), "{e}");
+        assert!(
+            e.contains("2.00×") && e.contains("a time step of 0.2 s would make them agree (--time-step 0.2)"),
+            "{e}"
+        );
         let e = speed(&m, 0.1, false).result.unwrap().unwrap_err();
         assert!(e.contains("in seconds"), "{e}");
         let m = measure(&doc(1.0, std::f64::consts::FRAC_PI_2));

@@ -194,7 +194,13 @@ fn footprint(shape: Node, warnings: &mut Vec<String>) -> Result<Footprint, Parse
         return fail(shape, "has a zero-area bounding rectangle");
     }
     if length.max(width) > SIZE.max {
-        return fail(shape, format!("its bounding rectangle is {length:.0} × {width:.0} m, beyond the bound of {} m on shape sizes", SIZE.max));
+        return fail(
+            shape,
+            format!(
+                "its bounding rectangle is {length:.0} × {width:.0} m, beyond the bound of {} m on shape sizes",
+                SIZE.max
+            ),
+        );
     }
     Ok(Footprint { length, width, center: [0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1])], orientation: 0.0 })
 }
@@ -433,7 +439,12 @@ pub fn parse_with(text: &str, step_override: Option<f64>) -> Result<Document, Pa
         let l = lanelet(n, &signs)?;
         total += polyline_length(&l.left) + polyline_length(&l.right);
         if total > MAX_TOTAL_BOUND_LENGTH {
-            return fail(n, format!("the lanelet bounds so far are {total:.0} m long, beyond the bound of {MAX_TOTAL_BOUND_LENGTH} m on a file's"));
+            return fail(
+                n,
+                format!(
+                    "the lanelet bounds so far are {total:.0} m long, beyond the bound of {MAX_TOTAL_BOUND_LENGTH} m on a file's"
+                ),
+            );
         }
         lanelets.push(l);
     }
