@@ -294,6 +294,8 @@ fn ablate_tabulates_variants_and_selectors_and_resumes_without_retraining() {
         "1",
         "--variants",
         "m0,m2,m3",
+        "--source-seeds",
+        "0,1",
         "--set",
         "train.epochs=1",
         "--set",
@@ -305,32 +307,44 @@ fn ablate_tabulates_variants_and_selectors_and_resumes_without_retraining() {
     for row in ["| m0 | 1 |", "| m2 | 1 |", "| m3 | 1 |", "| log replay |", "| PDM-Closed |"] {
         assert!(results.contains(row), "{row} in\n{results}");
     }
-    // Per run: the oracle is the best of the slate, so no selector beats it.
+    // Per run and source seed: the oracle is the best of the slate, so no selector beats it.
+    let seeds = ["0", "1"];
     for (run, names) in [
-        ("m0-s0", vec!["imitation", "oracle"]),
-        ("m2-s0", vec!["ARR", "imitation", "oracle"]),
-        ("m3-s0", vec!["ARR", "imitation", "oracle"]),
+        ("m0-s0", vec!["imitation", "oracle", "nearest-to-expert"]),
+        ("m2-s0", vec!["ARR", "imitation", "oracle", "nearest-to-expert"]),
+        ("m3-s0", vec!["ARR", "imitation", "oracle", "nearest-to-expert"]),
     ] {
         let text = std::fs::read_to_string(out.join(run).join("selectors.csv")).unwrap();
-        let rows: Vec<(String, f64)> = text
+        assert!(text.starts_with("source_seed,selector,"), "{run}: {text}");
+        let rows: Vec<(String, String, f64)> = text
             .lines()
             .skip(1)
-            .map(|l| (l.split(',').next().unwrap().to_owned(), l.rsplit(',').next().unwrap().parse().unwrap()))
+            .map(|l| {
+                let f: Vec<&str> = l.split(',').collect();
+                (f[0].to_owned(), f[1].to_owned(), f.last().unwrap().parse().unwrap())
+            })
             .collect();
-        assert_eq!(rows.iter().map(|r| r.0.as_str()).collect::<Vec<_>>(), names, "{run}");
-        let oracle = rows.last().unwrap().1;
-        assert!(rows.iter().all(|r| r.1 <= oracle + 1e-9), "{run}: {rows:?}");
+        let want: Vec<(&str, &str)> = seeds.iter().flat_map(|s| names.iter().map(move |n| (*s, *n))).collect();
+        assert_eq!(rows.iter().map(|r| (r.0.as_str(), r.1.as_str())).collect::<Vec<_>>(), want, "{run}");
+        for seed in seeds {
+            let of_seed: Vec<_> = rows.iter().filter(|r| r.0 == seed).collect();
+            let oracle = of_seed.iter().find(|r| r.1 == "oracle").unwrap().2;
+            assert!(of_seed.iter().all(|r| r.2 <= oracle + 1e-9), "{run}: {rows:?}");
+        }
     }
     // The outcome ranker's check: concordances are shares, ARR's moves are counted.
     for run in ["m2-s0", "m3-s0"] {
         let text = std::fs::read_to_string(out.join(run).join("ranker.csv")).unwrap();
-        let f: Vec<f64> = text.lines().nth(1).unwrap().split(',').map(|x| x.parse().unwrap()).collect();
-        assert_eq!(f.len(), 11, "{text}");
-        for c in [1, 3, 5] {
-            assert!(f[c].is_nan() && f[c - 1] == 0.0 || (0.0..=1.0).contains(&f[c]), "{run}: {text}");
+        assert_eq!(text.lines().count(), 1 + seeds.len(), "{run}: {text}");
+        for line in text.lines().skip(1) {
+            let f: Vec<f64> = line.split(',').skip(1).map(|x| x.parse().unwrap()).collect();
+            assert_eq!(f.len(), 11, "{text}");
+            for c in [1, 3, 5] {
+                assert!(f[c].is_nan() && f[c - 1] == 0.0 || (0.0..=1.0).contains(&f[c]), "{run}: {text}");
+            }
+            assert!(f[6] >= 1.0 && f[6] <= 8.0 && (0.0..=1.0).contains(&f[7]), "{run}: {text}");
+            assert!(f[8] + f[9] <= (f[7] * 6.0).round(), "{run}: moves on 6 test scenes: {text}");
         }
-        assert!(f[6] >= 1.0 && f[6] <= 8.0 && (0.0..=1.0).contains(&f[7]), "{run}: {text}");
-        assert!(f[8] + f[9] <= (f[7] * 6.0).round(), "{run}: moves on 6 test scenes: {text}");
     }
     assert!(results.contains("| m2 | 0 |") && results.contains("| m3 | 0 |"), "{results}");
     // A second call finds every run evaluated and trains nothing.

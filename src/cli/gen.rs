@@ -7,9 +7,10 @@ use std::time::Instant;
 use super::CliResult;
 use crate::fail;
 use crate::scene::SceneWriter;
-use crate::scene::io::SHARD_KEY;
+use crate::scene::io::{JOB_KEY, SHARD_KEY};
 use crate::scene::synth::{self, Kind};
-use crate::util::output;
+use crate::util::shard::JobId;
+use crate::util::{count, output};
 
 /// Generate a synthetic scene set as an MCAP file.
 ///
@@ -54,7 +55,9 @@ pub fn run(args: &Args) -> CliResult {
         ("scenes".to_owned(), args.scenes.to_string()),
     ]);
     if !shard.is_whole() {
+        let job = meta.iter().fold(JobId::new("gen"), |id, (k, v)| id.option(k, v));
         meta.insert(SHARD_KEY.to_owned(), shard.to_string());
+        meta.insert(JOB_KEY.to_owned(), job.hex());
     }
     output::check_file(&args.out, &[])?;
     let mut writer = SceneWriter::create(&args.out, &meta)?;
@@ -75,7 +78,8 @@ pub fn run(args: &Args) -> CliResult {
     let mix: Vec<String> =
         Kind::MIX.iter().map(|(k, _)| format!("{}={}", k.name(), kinds.get(k).copied().unwrap_or(0))).collect();
     eprintln!(
-        "wrote {written} scenes to {} in {:.1} s ({} rejected attempts, {fallbacks} fallbacks); mix: {}",
+        "wrote {} to {} in {:.1} s ({} rejected attempts, {fallbacks} fallbacks); mix: {}",
+        count(written, "scene", "scenes"),
         args.out.display(),
         start.elapsed().as_secs_f64(),
         rejected,

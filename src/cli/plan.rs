@@ -70,7 +70,7 @@ pub struct Args {
     pub candidates: Option<PathBuf>,
 }
 
-/// Plan a scene set and score the plans with the exact evaluator (PDM score, NAVSIM v1).
+/// Plan a scene set and score the plans with the exact evaluator (PDM score, NAVSIM v1.1).
 #[derive(clap::Args, Debug)]
 pub struct EvalArgs {
     #[command(flatten)]
@@ -160,6 +160,9 @@ pub fn run(a: &Args) -> CliResult {
     }
     let (nn, model, samples) = load(&a.plan)?;
     let (p, seconds) = plan_all(&nn, &model, &samples, &a.plan)?;
+    if let Some(i) = p.candidates.iter().position(|c| c.plans.iter().flatten().any(|q| !q.is_finite())) {
+        return Err(fail!("scene {i} ('{}'): the planner gave a non-finite plan; nothing is written", samples[i].token));
+    }
     write_file(&a.out, |f| write_plans(f, (0..samples.len()).map(|i| p.plan(i))))?;
     if let Some(path) = &a.candidates {
         let slates = p.candidates.iter().zip(&p.picks.chosen).map(|(c, &k)| (&c.plans[..], &c.scores[..], k));
@@ -191,13 +194,13 @@ pub fn eval(a: &EvalArgs) -> CliResult {
         None => score_slates(&refs, a.plan.threads, |i| vec![p.plan(i)])?.into_iter().map(|s| s[0]).collect(),
     };
     println!(
-        "PDM score of {} ({}, {} selection, {} step{}) on {} scenes (NAVSIM v1, x100)",
+        "PDM score of {} ({}, {} selection, {} step{}) on {} (NAVSIM v1.1, x100)",
         RunDir::checkpoint_of(&a.plan.model).display(),
         model.cfg().variant.name(),
         a.plan.select.name(),
         a.plan.steps,
         if a.plan.steps == 1 { "" } else { "s" },
-        scores.len()
+        crate::util::count(scores.len(), "scene", "scenes")
     );
     print!("{}", pdms_table(&scores));
     if a.field {

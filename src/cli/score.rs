@@ -3,6 +3,7 @@
 //! gets one row per scene.
 
 use std::collections::BTreeMap;
+use std::io::Write;
 use std::path::PathBuf;
 
 use super::{CliResult, ScoreMetric};
@@ -16,8 +17,10 @@ use crate::eval::score::PlanScore;
 use crate::eval::table::{epdms_table, pdms_table};
 use crate::eval::tracker::SimState;
 use crate::fail;
+use crate::scene::commonroad::quality::{SCORE_WARNING_SHARE, expert_off_map};
 use crate::scene::io::SceneReader;
-use crate::util::{AtomicFile, output};
+use crate::util::shard::{JobId, table_line};
+use crate::util::{AtomicFile, count as count_of, output};
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Planner {
@@ -109,6 +112,20 @@ pub fn run(args: &Args) -> CliResult {
     if count == 0 {
         return Err(fail!("{}: no scenes to score", args.scenes.display()));
     }
+    let job = match (&args.out, shard.is_whole()) {
+        (Some(_), false) => {
+            let mut id = JobId::new("score")
+                .option("planner", format!("{:?}", args.planner))
+                .option("metric", format!("{:?}", args.metric))
+                .option("speed_fit", format!("{:?}", args.speed_fit))
+                .input(&args.scenes)?;
+            if let Some(t) = &args.trajectories {
+                id = id.input(t)?;
+            }
+            Some(id.hex())
+        }
+        _ => None,
+    };
     let mut file = args.out.as_ref().map(AtomicFile::create).transpose()?;
     reader.skip_samples(range.start)?;
     let mut reader = reader.take(range.len()).peekable();
@@ -117,9 +134,11 @@ pub fn run(args: &Args) -> CliResult {
     let mut scores: Vec<PlanScore> = Vec::new();
     let mut extended: Vec<EpdmsScore> = Vec::new();
     let mut frames: Vec<(usize, Frame)> = Vec::new();
+    let mut off_map = 0;
     while reader.peek().is_some() {
         let first = range.start + tokens.len();
         let batch: Vec<_> = reader.by_ref().take(BATCH).collect::<Result<_, _>>()?;
+        off_map += batch.iter().filter(|s| expert_off_map(s)).count();
         if let Some((name, plans)) = &plans {
             if let Some(k) = (first..first + batch.len()).find(|k| !plans.contains_key(&(*k as u32))) {
                 return Err(fail!(
@@ -165,25 +184,38 @@ pub fn run(args: &Args) -> CliResult {
     pb.finish_and_clear();
     let what = match (&args.trajectories, args.planner) {
         (Some(p), _) => p.display().to_string(),
-        (None, Some(p)) => format!("{p:?}"),
+        (None, Some(p)) => clap::ValueEnum::to_possible_value(&p).expect("no skipped variants").get_name().to_owned(),
         (None, None) => unreachable!(),
     };
+    if off_map as f64 > SCORE_WARNING_SHARE * scores.len() as f64 {
+        eprintln!(
+            "warning: {} of {} ({:.1}%) have an expert pose whose centre is off the drivable region: the map lacks where the log drives, so DAC and EP of every planner measure the map there, not the planner",
+            count_of(off_map, "scene", "scenes"),
+            scores.len(),
+            100.0 * off_map as f64 / scores.len() as f64
+        );
+    }
     match metric {
-        _ if scores.is_empty() => eprintln!("shard {shard} of {count} scenes has none"),
-        Metric::Pdms => {
-            print!("PDM score of {what} on {} scenes (NAVSIM v1.1, x100)\n{}", scores.len(), pdms_table(&scores))
-        }
+        _ if scores.is_empty() => eprintln!("shard {shard} of {} has none", count_of(count, "scene", "scenes")),
+        Metric::Pdms => print!(
+            "PDM score of {what} on {} (NAVSIM v1.1, x100)\n{}",
+            count_of(scores.len(), "scene", "scenes"),
+            pdms_table(&scores)
+        ),
         Metric::Epdms => print!("{}", epdms_table(&what, &extended)),
     }
     if let (Some(out), Some(mut f)) = (&args.out, file.take()) {
         let names = tokens.iter().enumerate().map(|(i, t)| (range.start + i, t.as_str()));
+        if let Some(job) = &job {
+            writeln!(f, "{}", table_line(shard, job)).map_err(|e| fail!("{}: {e}", out.display()))?;
+        }
         let written = match metric {
             Metric::Pdms => write_scores(&mut f, names.zip(&scores).map(|((i, t), s)| (i, t, s))),
             Metric::Epdms => write_epdms_scores(&mut f, names.zip(&extended).map(|((i, t), s)| (i, t, s))),
         };
         written.map_err(|e| fail!("{}: {}", out.display(), crate::util::error_chain(&e)))?;
         f.commit().map_err(|e| fail!("{}: {e}", out.display()))?;
-        eprintln!("wrote {} rows to {}", scores.len(), out.display());
+        eprintln!("wrote {} to {}", count_of(scores.len(), "row", "rows"), out.display());
     }
     Ok(())
 }

@@ -25,10 +25,11 @@ pub fn epdms_table(what: &str, scores: &[EpdmsScore]) -> String {
     } else {
         format!("{:>5.1}", 100.0 * ecs.iter().sum::<f64>() / ecs.len() as f64)
     };
+    let count = crate::util::count;
     let mut t = format!(
-        "Extended PDM score of {what} on {} scenes (NAVSIM v2, x100; EC over {} scenes with a previous frame)\n",
-        scores.len(),
-        ecs.len()
+        "Extended PDM score of {what} on {} (NAVSIM v2, x100; EC over {} with a previous frame)\n",
+        count(scores.len(), "scene", "scenes"),
+        count(ecs.len(), "scene", "scenes")
     );
     t += "|    NC |   DAC |   DDC |   TLC |    EP |   TTC |    LK |    HC |    EC | EPDMS |\n";
     t += "|-------|-------|-------|-------|-------|-------|-------|-------|-------|-------|\n";
