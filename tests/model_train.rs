@@ -429,7 +429,7 @@ fn bad_inputs_are_one_line_errors_and_leave_nothing_half_written() {
     let e =
         one_line_error(&cli(&["plan", "--model", r, "--scenes", s, "--out", out.to_str().unwrap(), "--select", "arr"]));
     assert!(e.contains("outcome ranker") && e.contains("m2"), "{e}");
-    // A diverging run stops with the step number, keeping nothing half-written.
+    // A diverging run stops with the step number, leaving nothing behind.
     let div = dir.join("div");
     let e = one_line_error(&cli(&[
         "train",
@@ -447,7 +447,8 @@ fn bad_inputs_are_one_line_errors_and_leave_nothing_half_written() {
         "train.epochs=3",
     ]));
     assert!(e.contains("non-finite") && e.contains("at step"), "{e}");
-    assert!(std::fs::read_dir(&div).unwrap().all(|f| !f.unwrap().file_name().to_string_lossy().ends_with(".tmp")));
+    // It failed before its first checkpoint, so the run it made is gone (issue 17 item 9).
+    assert!(!div.exists(), "{:?}", std::fs::read_dir(&div).map(|d| d.count()));
     // A scene set whose samples lack the expert's future does not read.
     let short = dir.join("short.mcap");
     let mut w = SceneWriter::create(&short, &Default::default()).unwrap();

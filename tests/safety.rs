@@ -1,6 +1,6 @@
-//! Nothing lost, nothing silently wrong (issue 17): one test per defect, numbered as there (6 and
-//! 9, the training run's, live with the training tests). Each failed on the code before its fix;
-//! every refusal is one `error:` line, exit 1, and leaves the disk as it was.
+//! Nothing lost, nothing silently wrong (issue 17): one test per defect, numbered as there, and
+//! the defaults of items 13 and 16. Each failed on the code before its fix; every refusal is one
+//! `error:` line, exit 1, and leaves the disk as it was.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -305,6 +305,91 @@ fn d8_a_non_finite_weight_is_refused_on_load_naming_the_tensor() {
     );
     assert_refused(&run(&args!["eval", "--model", model, "--scenes", set]), &format!("tensor {name}"));
     assert_eq!(listing(&d), before);
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+// 6. `train --resume` with another scene set of the same size trained on it silently.
+#[test]
+fn d6_resume_refuses_another_scene_set_and_says_where_it_continues() {
+    let (d, set) = with_set("resume", 12);
+    let other = d.join("other.mcap");
+    gen_seed(&other, 12, 99);
+    let model = d.join("run");
+    let train = |scenes: &Path, extra: &[&str]| {
+        let mut a = args!["train", "--scenes", scenes, "--out", model, "--preset", "tiny", "--variant", "m0"];
+        a.extend(extra.iter().map(|x| x.to_string()));
+        run(&a)
+    };
+    let o = train(&set, &["--stop-after", "1"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let before = tree(&model);
+    assert_refused(&train(&other, &["--resume"]), "is not the scene set");
+    assert_eq!(tree(&model), before, "a refused resume changed the run");
+    let o = train(&set, &["--resume"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("resuming after epoch 1 of 2 (step "), "{}", stderr(&o));
+    // A finished run says so rather than "trained N steps in 0.1 s".
+    let o = train(&set, &["--resume"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(err.contains("resuming: the run is complete (2 of 2 epochs); nothing to train"), "{err}");
+    assert!(!err.contains("trained "), "{err}");
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+// 9. A failed `train` left RUN/config.toml, so the retry said "not empty".
+#[test]
+fn d9_a_run_that_fails_before_its_first_checkpoint_leaves_nothing() {
+    let (d, set) = with_set("failed", 12);
+    let one = d.join("one.mcap");
+    gen_seed(&one, 1, 5);
+    let before = listing(&d);
+    let fresh = d.join("run");
+    let train = |scenes: &Path, out: &Path, variant: &str| {
+        run(&args!["train", "--scenes", scenes, "--out", out, "--preset", "tiny", "--variant", variant])
+    };
+    assert_refused(&train(&one, &fresh, "m0"), "need at least the batch");
+    assert_refused(&train(&set, &fresh, "m3"), "posttrain");
+    assert_eq!(listing(&d), before, "a failed run left files");
+    // A directory the user made stays, empty.
+    std::fs::create_dir(&fresh).unwrap();
+    assert_refused(&train(&one, &fresh, "m0"), "need at least the batch");
+    assert!(listing(&fresh).is_empty(), "{:?}", listing(&fresh));
+    // The retry with good options trains into it.
+    let o = train(&set, &fresh, "m0");
+    assert!(o.status.success(), "{}", stderr(&o));
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+// 13. `plan` and `eval` selected by imitation for every variant.
+#[test]
+fn d13_plan_and_eval_select_with_the_variants_own_selector_and_say_which() {
+    let (d, set) = with_set("select", 12);
+    let model = d.join("m2");
+    let o = run(&args!["train", "--scenes", set, "--out", model, "--preset", "tiny", "--variant", "m2"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let plan = |out: &Path, select: &[&str]| {
+        let mut a = args!["plan", "--model", model, "--scenes", set, "--out", out];
+        a.extend(select.iter().map(|x| x.to_string()));
+        run(&a)
+    };
+    let (own, arr, imi) = (d.join("own.csv"), d.join("arr.csv"), d.join("imi.csv"));
+    let o = plan(&own, &[]);
+    assert!(stderr(&o).contains("ARR selection"), "{}", stderr(&o));
+    let o = plan(&arr, &["--select", "arr"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = plan(&imi, &["--select", "imitation"]);
+    assert!(stderr(&o).contains("imitation selection"), "{}", stderr(&o));
+    assert_eq!(std::fs::read(&own).unwrap(), std::fs::read(&arr).unwrap());
+    let o = run(&args!["eval", "--model", model, "--scenes", set]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("(m2, ARR selection"), "{}", String::from_utf8_lossy(&o.stdout));
+    // An m0 run keeps imitation.
+    let m0 = d.join("m0");
+    let o = run(&args!["train", "--scenes", set, "--out", m0, "--preset", "tiny", "--variant", "m0"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = run(&args!["eval", "--model", m0, "--scenes", set]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("(m0, imitation selection"), "{}", String::from_utf8_lossy(&o.stdout));
     std::fs::remove_dir_all(&d).unwrap();
 }
 

@@ -38,9 +38,10 @@ pub struct PlanArgs {
     /// Seed of the sources (scene i's come from the stream (seed, i)).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Selection among the K candidates.
-    #[arg(long, value_enum, default_value_t = Selector::Imitation)]
-    pub select: Selector,
+    /// Selection among the K candidates [default: the variant's own: arr for m2, m2e, m3 and
+    /// m3e (their outcome ranker), imitation for the others].
+    #[arg(long, value_enum)]
+    pub select: Option<Selector>,
     /// Average each candidate over this many field sources F_1, the action sources held (a
     /// study of how much the one-step action reads the field's noise; 1: the paper's inference).
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=64))]
@@ -96,7 +97,7 @@ pub fn load(a: &PlanArgs) -> Result<(Nn, Model, Vec<Sample>), Fail> {
     }
     // Check the file before touching the device.
     let cfg = Model::read_config(&ckpt)?;
-    if a.select == Selector::Arr && !cfg.variant.has_outcome_ranker() {
+    if a.select == Some(Selector::Arr) && !cfg.variant.has_outcome_ranker() {
         return Err(fail!(
             "--select arr: {} is variant {}, which has no outcome ranker (train with --variant m2)",
             ckpt.display(),
@@ -113,11 +114,16 @@ pub fn load(a: &PlanArgs) -> Result<(Nn, Model, Vec<Sample>), Fail> {
 }
 
 impl PlanArgs {
+    /// The selector: `--select`, else the variant's own.
+    pub fn selector(&self, model: &Model) -> Selector {
+        self.select.unwrap_or(Selector::of(model.cfg().variant))
+    }
+
     /// The selection these options ask for, on `scenes` scenes.
-    fn select_options(&self, scenes: usize) -> SelectOptions {
+    fn select_options(&self, model: &Model, scenes: usize) -> SelectOptions {
         SelectOptions {
             plan: PlanOptions { steps: self.steps as usize, source_mean: self.source_mean, seed: self.seed },
-            selector: self.select,
+            selector: self.selector(model),
             batch: (self.batch as usize).min(scenes),
             threads: self.threads,
             field_draws: self.field_draws as usize,
@@ -128,7 +134,7 @@ impl PlanArgs {
 /// Plans every scene and selects, with a progress bar; the seconds it took.
 fn plan_all(nn: &Nn, model: &Model, samples: &[Sample], a: &PlanArgs) -> Result<(Planned, f64), Fail> {
     let started = std::time::Instant::now();
-    let selection = Selection::new(nn, model, a.select_options(samples.len()))?;
+    let selection = Selection::new(nn, model, a.select_options(model, samples.len()))?;
     let bar = super::progress(samples.len() as u64, "plan");
     let refs: Vec<&Sample> = samples.iter().collect();
     let p = selection.run(nn, model, &refs, &mut |n| bar.inc(n as u64))?;
@@ -169,10 +175,12 @@ pub fn run(a: &Args) -> CliResult {
         write_file(path, |f| write_candidates(f, slates))?;
     }
     eprintln!(
-        "planned {} scenes ({} steps, K = {}) in {:.1} s; wrote {}",
-        samples.len(),
+        "planned {} ({} step{}, K = {}, {} selection) in {:.1} s; wrote {}",
+        crate::util::count(samples.len(), "scene", "scenes"),
         a.plan.steps,
+        if a.plan.steps == 1 { "" } else { "s" },
         model.planner.k(),
+        a.plan.selector(&model).name(),
         seconds,
         a.out.display()
     );
@@ -197,7 +205,7 @@ pub fn eval(a: &EvalArgs) -> CliResult {
         "PDM score of {} ({}, {} selection, {} step{}) on {} (NAVSIM v1.1, x100)",
         RunDir::checkpoint_of(&a.plan.model).display(),
         model.cfg().variant.name(),
-        a.plan.select.name(),
+        a.plan.selector(&model).name(),
         a.plan.steps,
         if a.plan.steps == 1 { "" } else { "s" },
         crate::util::count(scores.len(), "scene", "scenes")

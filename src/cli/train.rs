@@ -86,6 +86,7 @@ pub fn run(a: &Args) -> CliResult {
         run.check_new()?;
         cfg
     };
+    let created = !a.out.exists();
     let (samples, nn) = open_run(&a.scenes, &a.gpu, &run, a.resume, &cfg)?;
     let bar = training_bar("train");
     let prefix = cfg.variant.name();
@@ -96,14 +97,20 @@ pub fn run(a: &Args) -> CliResult {
         )
     };
     let mut on = events(&bar, prefix, what, "steps", "");
-    let summary = train::run(&nn, &samples, &cfg, &a.out, a.resume, a.stop_after, &mut on)?;
+    let summary = train::run(&nn, &samples, &cfg, &a.out, a.resume, a.stop_after, &mut on);
     bar.finish_and_clear();
-    eprintln!(
-        "trained {} steps in {:.1} s; last validation PDMS {:.1}; checkpoint {}",
-        summary.steps,
-        summary.seconds,
-        summary.last.pdms,
-        run.checkpoint().display()
-    );
+    if summary.is_err() && !a.resume {
+        run.discard_unstarted(created);
+    }
+    let summary = summary?;
+    if summary.steps > summary.first {
+        eprintln!(
+            "trained {} steps in {:.1} s; last validation PDMS {:.1}; checkpoint {}",
+            summary.steps - summary.first,
+            summary.seconds,
+            summary.last.pdms,
+            run.checkpoint().display()
+        );
+    }
     Ok(())
 }

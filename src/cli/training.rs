@@ -10,8 +10,10 @@ use crate::nn::Nn;
 use crate::scene::Sample;
 use crate::train::{Event, RunDir};
 
-/// The scenes, the device, and (for a new run) the run directory with its config.toml: what a
-/// training command does once its options are checked.
+/// The scenes, the device, and (for a new run) the run directory with its config.toml and the
+/// scene set's digest (checked on `--resume`): what a training command does once its options
+/// are checked. A new run that fails before its first checkpoint is removed again
+/// ([`RunDir::discard_unstarted`]).
 pub fn open_run(
     scenes: &Path,
     gpu: &GpuArgs,
@@ -23,9 +25,20 @@ pub fn open_run(
     if samples.is_empty() {
         return Err(fail!("{} holds no scenes", scenes.display()));
     }
+    let digest = crate::util::shard::JobId::new("scenes")
+        .input(scenes)
+        .map_err(|e| fail!("{}: {e}", scenes.display()))?
+        .hex();
+    if resume {
+        run.check_scenes(&digest, scenes)?;
+    }
     let nn = Nn::new(gpu.context()?);
     if !resume {
-        run.create(cfg)?;
+        let created = !run.path().exists();
+        if let Err(e) = run.create(cfg).and_then(|()| run.record_scenes(&digest, scenes)) {
+            run.discard_unstarted(created);
+            return Err(e.into());
+        }
     }
     Ok((samples, nn))
 }
@@ -59,6 +72,16 @@ pub fn events<'a>(
             bar.set_position(first_step);
             bar.set_prefix(prefix.to_owned());
             eprintln!("{}", what(train, val, steps_per_epoch));
+            if first_step > 0 {
+                let epoch = first_step / steps_per_epoch.max(1);
+                let epochs = total_steps / steps_per_epoch.max(1);
+                match first_step >= total_steps {
+                    true => eprintln!("resuming: the run is complete ({epoch} of {epochs} epochs); nothing to train"),
+                    false => eprintln!(
+                        "resuming after epoch {epoch} of {epochs} (step {first_step} of {total_steps})"
+                    ),
+                }
+            }
         }
         Event::Phase(p) => bar.set_message(p.to_owned()),
         Event::Step { step, total, losses, steps_per_s } => {

@@ -143,7 +143,7 @@ impl<'a> PlannedRenderer<'a> {
                 model,
                 SelectOptions {
                     plan: opts.plan,
-                    selector: Selector::Imitation,
+                    selector: Selector::of(model.cfg().variant),
                     batch: Self::scenes_per_batch(opts),
                     threads: 0,
                     field_draws: 1,

@@ -113,7 +113,7 @@ pub fn run(
         step.model().save(nn, Progress { step: step.position(), epoch: epoch + 1 }, &run.checkpoint())?;
         log.write(run)?;
     }
-    Ok(Summary { steps: step.position(), seconds: s.started.elapsed().as_secs_f64(), last })
+    Ok(Summary { first, steps: step.position(), seconds: s.started.elapsed().as_secs_f64(), last })
 }
 
 /// A device failure while reading the losses back: the run stops, its last checkpoint whole.

@@ -70,6 +70,12 @@ pub enum TrainError {
     OutIsFile(PathBuf),
     #[error("{} is not empty (use --resume to continue the run there, or another --out)", .0.display())]
     NotEmpty(PathBuf),
+    #[error(
+        "--resume: {} is not the scene set {} was trained on ({recorded}); resume with that set, or train a new run",
+        given.display(),
+        run.display()
+    )]
+    OtherScenes { run: PathBuf, given: PathBuf, recorded: String },
     #[error("--resume: {} has no checkpoint yet", .0.display())]
     NoCheckpointYet(PathBuf),
     #[error("--resume: {}: {source}", path.display())]

@@ -69,6 +69,8 @@ impl Validation {
 }
 
 pub struct Summary {
+    /// The step the run started from (the checkpoint's, when it resumed), and where it ended.
+    pub first: u64,
     pub steps: u64,
     pub seconds: f64,
     pub last: Validation,

@@ -22,6 +22,7 @@ impl RunDir {
     const RANKER: &'static str = "ranker.csv";
     const FIELD: &'static str = "field.csv";
     const TIMING: &'static str = "timing.csv";
+    const SCENES: &'static str = "scenes.digest";
 
     pub fn new(dir: impl Into<PathBuf>) -> Self {
         Self { dir: dir.into() }
@@ -75,6 +76,51 @@ impl RunDir {
     /// `ablate`: the training's wall time and load average.
     pub fn timing(&self) -> PathBuf {
         self.dir.join(Self::TIMING)
+    }
+
+    /// The digest of the scene set the run trains on (`train`, `posttrain`), so that
+    /// `--resume` refuses another set.
+    pub fn scenes_digest(&self) -> PathBuf {
+        self.dir.join(Self::SCENES)
+    }
+
+    /// Records `digest` (of the scene file `scenes`) as the run's training set, with the file's
+    /// name (not its folder, so the record does not depend on where the run was made).
+    pub fn record_scenes(&self, digest: &str, scenes: &Path) -> Result<(), TrainError> {
+        let name = scenes.file_name().map_or_else(|| scenes.display().to_string(), |n| n.to_string_lossy().into_owned());
+        write_atomic(&self.scenes_digest(), format!("{digest}  {name}\n").as_bytes())
+    }
+
+    /// `--resume`: the scene set must be the one the run recorded (a run from before the record
+    /// existed is not checked).
+    pub fn check_scenes(&self, digest: &str, scenes: &Path) -> Result<(), TrainError> {
+        let path = self.scenes_digest();
+        let Ok(text) = std::fs::read_to_string(&path) else { return Ok(()) };
+        let (own, named) = text.trim_end().split_once("  ").unwrap_or((text.trim_end(), "?"));
+        if own != digest {
+            return Err(TrainError::OtherScenes {
+                run: self.dir.clone(),
+                given: scenes.to_path_buf(),
+                recorded: named.to_owned(),
+            });
+        }
+        Ok(())
+    }
+
+    /// After a failure before the run's first checkpoint: removes what the run wrote (its
+    /// config.toml, scene digest, metrics.csv and losses.png), and the directory itself when
+    /// `created` and then empty, so that a retry finds it as it was. A run with a checkpoint
+    /// is kept whole for `--resume`.
+    pub fn discard_unstarted(&self, created: bool) {
+        if self.checkpoint().exists() {
+            return;
+        }
+        for f in [Self::CONFIG, Self::SCENES, Self::METRICS, Self::PLOT] {
+            let _ = std::fs::remove_file(self.dir.join(f));
+        }
+        if created {
+            let _ = std::fs::remove_dir(&self.dir);
+        }
     }
 
     /// Refuses a file where the directory should be.
