@@ -1,10 +1,24 @@
 //! FeasibleFlow on wgpu.
 //!
-//! Data flow, one direction: `scene` (samples, MCAP sets, generator, import) → `feasibility`
-//! (queries and exact clearance labels) → `render` (field images); `eval` scores plans on the
-//! same scenes (PDM score, PDM-Closed); `nn` is the network engine (fused forward, tangent and
-//! backward kernels) the planner is built on. `geometry`, `gpu` and `util` sit under all of
-//! them; `cli` (one module per subcommand) on top. docs/ARCHITECTURE.md walks the whole.
+//! The crate map, in data-flow order: a module may import the ones above it, never one below
+//! (tests/architecture.rs reads this list and every `crate::` path of src/ to hold it so).
+//!
+//! 1. `util` — seeded randomness, pose tables, output guards, shards, atomic files.
+//! 2. `geometry` — points, poses, polygons and the ego's size; boxes, the ego footprint, the
+//!    drivable region as boundary rings.
+//! 3. `gpu` — the device context, buffers, pipelines, the shader list.
+//! 4. `nn` — the network engine: tensors, recorded tapes of WGSL kernels with forward,
+//!    tangent and backward passes, AdamW, EMA, checkpoints.
+//! 5. `scene` — samples, MCAP scene sets, the synthetic generator, CommonRoad import.
+//! 6. `feasibility` — query poses and their exact clearance labels (GPU kernel, CPU reference).
+//! 7. `eval` — the PDM score and PDM-Closed on the same scenes.
+//! 8. `model` — the planner: configuration, networks and their tapes, planning and selection.
+//! 9. `render` — field images: the exact field, and a planner's predicted one beside it; charts.
+//! 10. `train` — the training loop and its two steps (supervised, Pareto-ReinFlow), run
+//!     directories, the ablation study, the demo's planner part.
+//! 11. `cli` — one module per subcommand: arguments in, library calls, one-line errors.
+//!
+//! docs/ARCHITECTURE.md walks the whole.
 
 pub mod cli;
 pub mod eval;

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use feasibleflow::geometry::Region;
 use feasibleflow::geometry::region::signed_area;
 use feasibleflow::scene::commonroad::{self, Options, lanes::LaneMap, parse};
-use feasibleflow::scene::model::{
+use feasibleflow::scene::sample::{
     AGENT_FRAMES, AgentClass, DrivingCommand, Sample, SignalState, T0, ego, frame_of_step,
 };
 

@@ -15,7 +15,7 @@ use feasibleflow::model::plan::{FieldDecoder, OutcomePredictor, PlanOptions, Pla
 use feasibleflow::model::tails::tails;
 use feasibleflow::model::{Config, Model, Variant};
 use feasibleflow::nn::Nn;
-use feasibleflow::scene::model::{NUM_FRAMES, T0};
+use feasibleflow::scene::sample::{NUM_FRAMES, T0};
 use feasibleflow::scene::synth::generate_set;
 use feasibleflow::scene::{Sample, SceneWriter};
 use feasibleflow::train;

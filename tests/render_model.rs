@@ -22,7 +22,7 @@ use feasibleflow::render::View;
 use feasibleflow::render::field::{expected_class, lane_headings};
 use feasibleflow::render::planned::{CANDIDATES_TOPIC, EXACT_TOPIC, PREDICTED_TOPIC, PlannedOptions, PlannedRenderer};
 use feasibleflow::scene::SceneReader;
-use feasibleflow::scene::model::Pose;
+use feasibleflow::scene::sample::Pose;
 use feasibleflow::scene::synth::generate_set;
 
 fn run(args: &[&str]) -> Output {

@@ -8,7 +8,7 @@ use std::process::Command;
 use feasibleflow::eval::csv::{EPDMS_HEADER, TRAJECTORY_HEADER};
 use feasibleflow::eval::fixtures::{add_car_ahead, straight_road};
 use feasibleflow::scene::io::SceneWriter;
-use feasibleflow::scene::model::LogTime;
+use feasibleflow::scene::sample::LogTime;
 
 fn workdir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("ff-score-{name}-{}", std::process::id()));

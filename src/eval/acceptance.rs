@@ -7,7 +7,7 @@ use super::pdm_closed::build;
 use super::pdm_closed::score_plan;
 use super::score::{PlanScore, simulate_plan};
 use super::{EvalScene, metrics::comfort::comfort_violations};
-use crate::scene::model::{AgentClass, PLAN_STEPS, Pose, Sample};
+use crate::scene::sample::{AgentClass, PLAN_STEPS, Pose, Sample};
 
 /// CIS/TIS are on a 0.1 s grid over 4 s, and the tracker smooths contact times a little.
 const TIME_FRACTION_TOL: f64 = 0.05;
@@ -40,7 +40,7 @@ fn hitting_a_parked_static_object_costs_half() {
 }
 
 fn ego_front_plus(gap: f64) -> f64 {
-    crate::scene::model::ego::REAR_AXLE_TO_FRONT + gap
+    crate::scene::sample::ego::REAR_AXLE_TO_FRONT + gap
 }
 
 #[test]

@@ -14,7 +14,7 @@ use super::tracker::SimState;
 use super::{DT, EvalScene, NUM_STATES};
 use crate::geometry::ego_footprint;
 use crate::geometry::polygon::ring_intersects_obb;
-use crate::scene::model::*;
+use crate::scene::sample::*;
 
 fn epdms(sample: &Sample, plan: &[Pose; PLAN_STEPS]) -> EpdmsScore {
     let scene = EvalScene::new(sample).expect("fixture is valid");

@@ -21,7 +21,7 @@ use super::score::{PlanScore, evaluate, finish, simulate_plan};
 use super::tracker::{SimState, simulate_with};
 use super::{DT, EvalScene, NUM_STATES};
 use crate::geometry::{Obb, ego_footprint, obb_overlap, segment_intersects_obb};
-use crate::scene::model::*;
+use crate::scene::sample::*;
 
 /// CIS/TIS sit on the 0.1 s grid over 4 s; the tracker shifts contact times by a step or so.
 const TIME_FRACTION_TOL: f64 = 0.05;

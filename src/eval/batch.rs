@@ -15,7 +15,7 @@ use super::pdm_closed::{Metric, Reference, build_with};
 use super::scene::{EvalOptions, EvalScene, SceneError};
 use super::score::{PlanScore, simulate_plan};
 use super::tracker::SimState;
-use crate::scene::model::{PLAN_STEPS, Pose, Sample};
+use crate::scene::sample::{PLAN_STEPS, Pose, Sample};
 
 /// One scene, ready to score plans on.
 pub struct SceneScorer {

@@ -9,7 +9,7 @@ use super::fixtures::{LANE_WIDTH, add_car_ahead, add_track, plan_from, straight_
 use super::pdm_closed::{Metric, Reference, build_with};
 use super::scene::{EvalScene, SceneError};
 use super::score_plan;
-use crate::scene::model::{AgentClass, PLAN_STEPS, Pose, Sample};
+use crate::scene::sample::{AgentClass, PLAN_STEPS, Pose, Sample};
 use crate::util::Rng;
 
 /// `n` straight roads with 12 cars and a static object each, seeded by (seed, scene).

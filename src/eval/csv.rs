@@ -9,7 +9,7 @@ use std::path::Path;
 
 use super::epdms::EpdmsScore;
 use super::score::PlanScore;
-use crate::scene::model::{PLAN_STEPS, Pose};
+use crate::scene::sample::{PLAN_STEPS, Pose};
 pub use crate::util::csv::{CsvError, MAX_ABS_COORDINATE, POSE_HEADER as TRAJECTORY_HEADER};
 use crate::util::csv::{PoseRow, parse_pose_rows, read_table};
 pub const SCORE_HEADER: &str = "scene,token,nc,dac,ttc,comfort,ep,pdms,cis,tis,progress";

@@ -26,7 +26,7 @@ use super::scene::EvalScene;
 use super::score::{Choice, footprints, simulate_plan};
 use super::tracker::SimState;
 use super::{DT, NUM_STATES};
-use crate::scene::model::{LogTime, PLAN_STEPS, Pose};
+use crate::scene::sample::{LogTime, PLAN_STEPS, Pose};
 
 pub const EP_WEIGHT: f64 = 5.0;
 pub const TTC_WEIGHT: f64 = 5.0;

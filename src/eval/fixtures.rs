@@ -3,7 +3,7 @@
 //! it at constant speed, and tracks at constant velocity; variants with the left lane
 //! oncoming, and with a signalled connector across a junction box.
 
-use crate::scene::model::*;
+use crate::scene::sample::*;
 
 /// Lane width, m.
 pub const LANE_WIDTH: f64 = 3.5;

@@ -3,7 +3,7 @@
 //! `InterpolatedTrajectory` does with the initial ego state prepended.
 
 use super::{DT, NUM_STATES};
-use crate::scene::model::{FRAMES_PER_STEP, PLAN_STEPS, Pose};
+use crate::scene::sample::{FRAMES_PER_STEP, PLAN_STEPS, Pose};
 
 /// Wraps an angle to [-π, π).
 pub fn wrap_angle(a: f64) -> f64 {

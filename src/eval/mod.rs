@@ -35,7 +35,7 @@ pub mod slate;
 pub mod table;
 pub mod tracker;
 
-use crate::scene::model::FUTURE_FRAMES;
+use crate::scene::sample::FUTURE_FRAMES;
 
 /// Simulation step (the log rate).
 pub const DT: f64 = 0.1;

@@ -62,7 +62,7 @@ pub fn savgol(y: &[f64], window: usize, poly: usize, deriv: usize, delta: f64) -
 /// NAVSIM's speed fit as `batch_lqr_utils.py` builds it: the 2M × M design matrix of the
 /// displacements, the banded difference matrix built by its two assignments (the second
 /// overwriting the first), and `pinv(AᵀA + λ RᵀR) Aᵀ y`. Returns the M speeds.
-pub fn navsim_speed_profile(poses: &[crate::scene::model::Pose], dt: f64, lambda: f64) -> Vec<f64> {
+pub fn navsim_speed_profile(poses: &[crate::scene::sample::Pose], dt: f64, lambda: f64) -> Vec<f64> {
     let m = poses.len() - 1;
     let mut a = vec![vec![0.0; m]; 2 * m];
     let mut y = vec![0.0; 2 * m];

@@ -7,7 +7,7 @@
 //! its own forecast observation (`pdm_closed::forecast`) of the same shape.
 
 use crate::geometry::Obb;
-use crate::scene::model::{AGENT_FUTURE_FRAMES, AgentClass, Point, Sample, SignalState, T0};
+use crate::scene::sample::{AGENT_FUTURE_FRAMES, AgentClass, Point, Sample, SignalState, T0};
 
 /// Frames of an observation: t = 0 ..= 5 s (NC reads 0..=40, TTC up to 49).
 pub const OBSERVATION_FRAMES: usize = AGENT_FUTURE_FRAMES + 1;

@@ -4,7 +4,7 @@
 //! position and (unwrapped) heading linearly in arc length. Projection is onto the nearest
 //! point (shapely's `project`).
 
-use crate::scene::model::{Point, Pose};
+use crate::scene::sample::{Point, Pose};
 
 /// Points closer than this are merged: they carry no direction.
 pub const MIN_SEGMENT: f64 = 1e-6;

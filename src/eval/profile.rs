@@ -8,7 +8,7 @@
 //! Both normal equations are N×N, symmetric positive definite, solved by Cholesky.
 
 use super::interpolate::wrap_angle;
-use crate::scene::model::Pose;
+use crate::scene::sample::Pose;
 
 /// Weight of the speed fit's acceleration penalty (NAVSIM's `jerk_penalty`).
 pub const JERK_PENALTY: f64 = 1e-4;

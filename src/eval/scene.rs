@@ -7,7 +7,7 @@ use super::path::Path;
 use super::profile::SpeedFit;
 use super::tracker::SimState;
 use crate::geometry::{Region, ring_contains};
-use crate::scene::model::{AgentClass, Lane, PLAN_STEPS, Point, Pose, Sample, T0};
+use crate::scene::sample::{AgentClass, Lane, PLAN_STEPS, Point, Pose, Sample, T0};
 
 /// History comfort pads a plan with the logged ego at t = -1.5 ..= -0.2 s: NAVSIM samples its
 /// 1.5 s past trajectory every 0.1 s from its start and drops the last two samples

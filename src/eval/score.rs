@@ -10,7 +10,7 @@ use super::scene::EvalScene;
 use super::tracker::{SimState, simulate_with};
 use super::{DT, HORIZON_S, NUM_STATES};
 use crate::geometry::{Obb, ego_footprint};
-use crate::scene::model::{PLAN_STEPS, Pose};
+use crate::scene::sample::{PLAN_STEPS, Pose};
 
 pub const TTC_WEIGHT: f64 = 5.0;
 pub const EP_WEIGHT: f64 = 5.0;

@@ -7,7 +7,7 @@ use super::batch::{SceneScorer, worker_count};
 use super::pdm_closed::Metric;
 use super::scene::SceneError;
 use super::score::PlanScore;
-use crate::scene::model::{PLAN_STEPS, Pose, Sample};
+use crate::scene::sample::{PLAN_STEPS, Pose, Sample};
 
 /// Scores `plans(i)` (any number of plans) on sample i, for every sample, on `threads` workers
 /// (0: all cores). Results keep the input order.

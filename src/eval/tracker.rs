@@ -14,7 +14,7 @@
 use super::interpolate::wrap_angle;
 use super::profile::{SpeedFit, fit_speed_and_curvature};
 use super::{DT, NUM_STATES};
-use crate::scene::model::{EgoState, Pose, ego};
+use crate::scene::sample::{EgoState, Pose, ego};
 
 pub const Q_LONGITUDINAL: f64 = 10.0;
 pub const R_LONGITUDINAL: f64 = 1.0;
@@ -150,7 +150,7 @@ pub fn simulate_with(reference: &[Pose; NUM_STATES], init: SimState, fit: SpeedF
 mod tests {
     use super::*;
     use crate::eval::interpolate::reference_poses;
-    use crate::scene::model::PLAN_STEPS;
+    use crate::scene::sample::PLAN_STEPS;
 
     #[test]
     fn lags_reach_a_step_command_at_their_time_constants() {

@@ -10,7 +10,7 @@
 
 use super::Query;
 use super::queries::around;
-use crate::scene::model::{PLAN_STEPS, Pose};
+use crate::scene::sample::{PLAN_STEPS, Pose};
 use crate::util::Rng;
 
 /// Poses around each trajectory pose.

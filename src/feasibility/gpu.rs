@@ -6,7 +6,7 @@ use bytemuck::{Pod, Zeroable};
 use super::Query;
 use super::grid::{PACKED_CAP, PackedScenes};
 use crate::gpu::{Binding, GpuContext, GpuError, Kernel, Reusable, grid_2d, read_back, shaders};
-use crate::scene::model::ego;
+use crate::scene::sample::ego;
 
 /// Threads per workgroup; `WG` in the shader.
 pub const WG: u32 = 64;

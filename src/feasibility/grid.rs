@@ -19,7 +19,7 @@ use bytemuck::{Pod, Zeroable};
 
 use super::{CLEARANCE_CAP, SceneGeometry};
 use crate::scene::LABEL_STEPS;
-use crate::scene::model::{Point, ego};
+use crate::scene::sample::{Point, ego};
 
 /// Grid cell edge, metres. A footprint centred in a cell reaches everything within
 /// `REACH` of the cell, so lists shrink with the cell until duplicates dominate: on the
@@ -371,7 +371,7 @@ impl PackedScenes {
 mod tests {
     use super::*;
     use crate::geometry::{Obb, Region};
-    use crate::scene::model::Polygon;
+    use crate::scene::sample::Polygon;
 
     fn scene(boxes: Vec<Obb>) -> SceneGeometry {
         let ring = vec![[0.0, -5.0], [100.0, -5.0], [100.0, 5.0], [0.0, 5.0]];

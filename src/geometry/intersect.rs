@@ -3,7 +3,7 @@
 //! `intersects` does in the evaluator this mirrors.
 
 use super::Obb;
-use crate::scene::model::Point;
+use crate::geometry::planar::Point;
 
 /// The box's two unit axes (length, width).
 fn axes(b: &Obb) -> [Point; 2] {
@@ -58,7 +58,7 @@ pub fn ring_contains(ring: &[Point], p: Point) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scene::model::Pose;
+    use crate::geometry::planar::Pose;
 
     #[test]
     fn segment_hits_box_through_it_and_misses_beside_it() {

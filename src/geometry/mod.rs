@@ -6,11 +6,13 @@
 
 pub mod intersect;
 pub mod obb;
+pub mod planar;
 pub mod polygon;
 pub mod region;
 pub mod sat;
 
 pub use intersect::{ring_contains, segment_intersects_obb};
 pub use obb::{Obb, ego_footprint};
+pub use planar::{Point, Polygon, Pose, ego};
 pub use region::Region;
 pub use sat::obb_overlap;

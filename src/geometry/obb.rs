@@ -1,6 +1,6 @@
 //! Oriented boxes and the ego footprint.
 
-use crate::scene::model::{Point, Pose, ego};
+use crate::geometry::planar::{Point, Pose, ego};
 
 /// An oriented rectangle: centre, heading of its length axis, half extents.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -5,7 +5,7 @@
 
 use super::intersect::{ring_contains, segment_intersects_obb};
 use super::obb::Obb;
-use crate::scene::model::Point;
+use crate::geometry::planar::Point;
 
 fn sub(a: Point, b: Point) -> Point {
     [a[0] - b[0], a[1] - b[1]]
@@ -170,7 +170,7 @@ pub fn ring_meets_square_buffer(ring: &[Point], line: &[Point], r: f64) -> bool 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scene::model::Pose;
+    use crate::geometry::planar::Pose;
 
     #[test]
     fn distances_and_intersections_of_boxes_rings_and_segments() {

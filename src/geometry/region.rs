@@ -2,7 +2,7 @@
 //! point is drivable when it is inside an odd number of rings (exteriors and holes alike).
 
 use super::intersect::ring_contains;
-use crate::scene::model::{Point, Polygon};
+use crate::geometry::planar::{Point, Polygon};
 
 /// Rings shorter than this (after dropping repeated points) or of smaller area are dropped.
 pub const MIN_RING_AREA: f64 = 1e-6;

@@ -24,7 +24,7 @@ pub fn obb_overlap(a: &Obb, b: &Obb) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scene::model::Pose;
+    use crate::geometry::planar::Pose;
 
     #[test]
     fn separated_touching_and_rotated_boxes() {

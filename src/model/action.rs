@@ -4,7 +4,7 @@
 //! GMM clusters, what MeanFlow transports, and what Pareto-ReinFlow's Gaussian perturbs (the 16
 //! xy coordinates).
 
-use crate::scene::model::{PLAN_STEPS, Pose};
+use crate::scene::sample::{PLAN_STEPS, Pose};
 
 /// Numbers per step: dx, dy, heading.
 pub const PER_STEP: usize = 3;

@@ -12,7 +12,7 @@ use super::action::ACTION_DIM;
 use crate::eval::PlanScore;
 use crate::feasibility::NUM_CLASSES;
 use crate::nn::{Activation, Mlp, MlpOptions, ParamLayout, Tape, Var, Weights};
-use crate::scene::model::PLAN_STEPS;
+use crate::scene::sample::PLAN_STEPS;
 use crate::util::Rng;
 
 /// What the outcome ranker predicts and the exact evaluator labels: the base safety gate

@@ -19,7 +19,7 @@ use crate::feasibility::labeler::Labeler;
 use crate::nn::Nn;
 use crate::nn::tape::gpu::{GpuTape, Mode};
 use crate::scene::Sample;
-use crate::scene::model::{PLAN_STEPS, Pose};
+use crate::scene::sample::{PLAN_STEPS, Pose};
 use crate::util::Rng;
 
 /// Salt of the evaluation's support draws.

@@ -5,7 +5,7 @@
 use super::plan::FieldDecoder;
 use super::runtime::Model;
 use crate::nn::{Nn, NnError};
-use crate::scene::model::{PLAN_STEPS, Pose};
+use crate::scene::sample::{PLAN_STEPS, Pose};
 
 /// Poses decoded per submission (all steps together): ~64 MB per hidden activation at a
 /// decoder width of 64.

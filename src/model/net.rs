@@ -28,7 +28,7 @@ use crate::nn::ops::embed::Embedding;
 use crate::nn::ops::norm::LayerNorm;
 use crate::nn::ops::policy::{GaussianBounds, PPO_EPS};
 use crate::nn::{Activation, Mlp, MlpOptions, ParamId, ParamLayout, SetEncoder, Tape, Var, Weights};
-use crate::scene::model::PLAN_STEPS;
+use crate::scene::sample::PLAN_STEPS;
 use crate::util::Rng;
 
 /// phi(q) = [x / 32, y / 32, sin psi, cos psi].

@@ -16,7 +16,7 @@
 //! drivable region and agent boxes at t = 0, never later.
 
 use crate::geometry::{Obb, Region};
-use crate::scene::model::{AgentClass, DrivingCommand, HISTORY_FRAMES, Point, Sample, T0};
+use crate::scene::sample::{AgentClass, DrivingCommand, HISTORY_FRAMES, Point, Sample, T0};
 use crate::util::Rng;
 
 use super::config::ObsConfig;
@@ -328,7 +328,7 @@ mod tests {
 
     #[test]
     fn the_route_ahead_starts_at_the_nearest_point_and_runs_on_past_its_end() {
-        use crate::scene::model::{Lane, Map};
+        use crate::scene::sample::{Lane, Map};
         let lane = |id, pts: Vec<Point>| Lane {
             id,
             centerline: pts,

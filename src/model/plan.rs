@@ -11,7 +11,7 @@ use super::runtime::Model;
 use super::tails::softmax5;
 use crate::nn::tape::gpu::{GpuTape, Mode};
 use crate::nn::{Nn, NnError, Var};
-use crate::scene::model::{PLAN_STEPS, Pose};
+use crate::scene::sample::{PLAN_STEPS, Pose};
 use crate::util::Rng;
 
 /// Salt of the extra field sources of `Planning::run_averaged`.

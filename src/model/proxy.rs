@@ -6,7 +6,7 @@
 
 use super::action::{ACTION_DIM, PER_STEP};
 use crate::nn::{Tape, Var};
-use crate::scene::model::PLAN_STEPS;
+use crate::scene::sample::PLAN_STEPS;
 use crate::util::Rng;
 
 /// The perturbed coordinates: dx, dy of each of the 8 steps.

@@ -98,7 +98,7 @@ pub struct Planned {
 
 impl Planned {
     /// The selected plan of scene i.
-    pub fn plan(&self, i: usize) -> [crate::scene::model::Pose; crate::scene::model::PLAN_STEPS] {
+    pub fn plan(&self, i: usize) -> [crate::scene::sample::Pose; crate::scene::sample::PLAN_STEPS] {
         self.candidates[i].plans[self.picks.chosen[i]]
     }
 }

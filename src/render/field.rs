@@ -7,7 +7,7 @@ use super::canvas::{Canvas, Rgb};
 use crate::feasibility::class_of;
 use crate::feasibility::gpu::Window;
 use crate::geometry::{Obb, ego_footprint};
-use crate::scene::model::{PLAN_STEPS, Pose};
+use crate::scene::sample::{PLAN_STEPS, Pose};
 use crate::scene::{Sample, frame_of_step};
 
 /// Class 0 (contact or off-road) .. 4 (more than 2 m clear).

@@ -6,7 +6,7 @@
 
 use serde::Serialize;
 
-use super::model::{AgentClass, PLAN_STEPS, Point, Pose, Sample, SignalState, T0, ego};
+use super::sample::{AgentClass, PLAN_STEPS, Point, Pose, Sample, SignalState, T0, ego};
 use crate::geometry::ego_footprint;
 
 pub const SCENE_UPDATE_SCHEMA: &str = include_str!("../../assets/schemas/foxglove.SceneUpdate.json");

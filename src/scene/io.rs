@@ -9,7 +9,7 @@ use std::io::{BufReader, Write};
 use std::path::{Path, PathBuf};
 
 use super::foxglove;
-use super::model::Sample;
+use super::sample::Sample;
 use crate::util::AtomicFile;
 
 pub const SAMPLE_TOPIC: &str = "/feasibleflow/sample";

@@ -3,9 +3,9 @@
 pub mod commonroad;
 pub mod foxglove;
 pub mod io;
-pub mod model;
 pub mod overlay;
+pub mod sample;
 pub mod synth;
 
 pub use io::{SceneIoError, SceneReader, SceneWriter};
-pub use model::*;
+pub use sample::*;

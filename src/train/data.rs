@@ -19,7 +19,7 @@ use crate::model::plan::{Candidates, OutcomePredictor, PlanOptions, Planning, po
 use crate::model::runtime::Model;
 use crate::nn::Nn;
 use crate::scene::Sample;
-use crate::scene::model::{PLAN_STEPS, Pose};
+use crate::scene::sample::{PLAN_STEPS, Pose};
 use crate::util::Rng;
 
 /// Salts of the per-purpose random streams (each stream is `Rng::stream(seed ^ salt, index)`).

@@ -41,7 +41,7 @@ use crate::nn::ops::policy::{GaussianBounds, PPO_EPS, reference};
 use crate::nn::tape::gpu::{GpuTape, Mode};
 use crate::nn::{AdamWConfig, GroupSetting, Nn, NnError, OptimConfig, Trainer};
 use crate::scene::Sample;
-use crate::scene::model::{PLAN_STEPS, Pose};
+use crate::scene::sample::{PLAN_STEPS, Pose};
 use crate::util::Rng;
 
 /// Salts of post-training's random streams.

@@ -20,7 +20,7 @@ use crate::model::runtime::Model;
 use crate::nn::tape::gpu::{GpuTape, Mode};
 use crate::nn::{AdamWConfig, GroupSetting, Nn, NnError, OptimConfig, Trainer, lr_schedule};
 use crate::scene::Sample;
-use crate::scene::model::PLAN_STEPS;
+use crate::scene::sample::PLAN_STEPS;
 use crate::util::Rng;
 
 fn optim(cfg: &Config) -> OptimConfig {

@@ -22,7 +22,7 @@ use std::sync::{Arc, Mutex, OnceLock};
 use super::savgol::{SavGol, phase_unwrap, round8};
 use crate::eval::tracker::SimState;
 use crate::eval::{DT, NUM_STATES};
-use crate::scene::model::ego;
+use crate::scene::sample::ego;
 
 pub const MIN_LON_ACCEL: f64 = -4.05;
 pub const MAX_LON_ACCEL: f64 = 2.40;

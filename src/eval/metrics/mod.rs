@@ -15,7 +15,7 @@ pub mod traffic_light;
 pub mod ttc;
 
 use crate::geometry::Obb;
-use crate::scene::model::{Point, Pose};
+use crate::scene::sample::{Point, Pose};
 
 /// Speed at or below which the ego or a track counts as stopped in collision typing.
 pub const STOPPED_SPEED: f64 = 5e-2;

@@ -11,7 +11,7 @@ use crate::eval::scene::{Detection, EvalScene};
 use crate::eval::{DT, interpolate::wrap_angle};
 use crate::geometry::polygon::obb_within_ring;
 use crate::geometry::{Obb, ego_footprint, obb_overlap};
-use crate::scene::model::AgentClass;
+use crate::scene::sample::AgentClass;
 
 /// Objects farther than this from the ego centre are not observed, m (`map_radius`).
 pub const MAP_RADIUS: f64 = 100.0;

@@ -23,7 +23,7 @@ use crate::eval::observation::Observation;
 use crate::eval::path::Path;
 use crate::geometry::polygon::{obb_distance, obb_ring_distance, ring_centroid, ring_meets_square_buffer};
 use crate::geometry::{Obb, ego_footprint};
-use crate::scene::model::{Point, Pose, ego};
+use crate::scene::sample::{Point, Pose, ego};
 
 pub const MIN_GAP: f64 = 1.0;
 pub const HEADWAY: f64 = 1.5;

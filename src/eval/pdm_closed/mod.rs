@@ -18,7 +18,7 @@ use super::path::Path;
 use super::scene::EvalScene;
 use super::score::{Metrics, PlanScore, evaluate, evaluate_against, finish, simulate_plan};
 use super::tracker::{SimState, simulate_with};
-use crate::scene::model::{FRAMES_PER_STEP, PLAN_STEPS, Pose};
+use crate::scene::sample::{FRAMES_PER_STEP, PLAN_STEPS, Pose};
 
 /// Lateral offsets of the proposal paths, m (left positive); the centreline first.
 pub const LATERAL_OFFSETS: [f64; 3] = [0.0, -1.0, 1.0];

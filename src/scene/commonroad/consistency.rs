@@ -14,7 +14,7 @@
 //! A check with too few pairs to measure passes as not measured.
 
 use super::document::{Document, Role};
-use crate::scene::model::AgentClass;
+use crate::scene::sample::AgentClass;
 
 /// A pair of consecutive states counts when its recorded speed is at least this, m/s: slower,
 /// video-tracking noise dominates the displacement.

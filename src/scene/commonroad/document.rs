@@ -3,7 +3,7 @@
 //! World frame of the file, metres, radians; every time is in seconds from the scenario start
 //! (the parser converts time steps). Obstacle poses are the centre of their bounding rectangle.
 
-use crate::scene::model::{AgentClass, LaneLink, Point};
+use crate::scene::sample::{AgentClass, LaneLink, Point};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Version {

@@ -17,7 +17,7 @@ use i_overlay::mesh::float::style::{LineJoin, OutlineStyle};
 
 use crate::geometry::Region;
 use crate::geometry::region::signed_area;
-use crate::scene::model::{Point, Polygon};
+use crate::scene::sample::{Point, Polygon};
 
 /// Half the widest gap between lanelets that is welded shut, m. Lanelet bounds in the files
 /// agree to the centimetre where they are meant to meet; 5 cm also closes a real 10 cm gap,

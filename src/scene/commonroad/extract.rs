@@ -14,7 +14,7 @@ use super::document::{Color, Document};
 use super::drivable;
 use super::lanes::{LaneMap, length};
 use super::track::{Track, TrackState, wrap_angle};
-use crate::scene::model::{
+use crate::scene::sample::{
     AGENT_FRAMES, Agent, AgentClass, AgentState, DrivingCommand, EgoState, FUTURE_FRAMES, HISTORY_FRAMES, HZ, LogTime,
     Map, NUM_FRAMES, Point, Polygon, Pose, Sample, Signal, SignalState, T0, ego,
 };
@@ -251,13 +251,13 @@ impl Cut {
         let region = crate::geometry::Region::new(&map.drivable);
         let mut off = 0;
         for &(k0, i) in &self.starts {
-            for step in 1..=crate::scene::model::PLAN_STEPS {
-                let k = k0 + (crate::scene::model::frame_of_step(step) - T0) as i64;
+            for step in 1..=crate::scene::sample::PLAN_STEPS {
+                let k = k0 + (crate::scene::sample::frame_of_step(step) - T0) as i64;
                 let s = self.tracks[i].get(k).expect("covered");
                 off += usize::from(!region.contains([s.x, s.y]));
             }
         }
-        (off, self.starts.len() * crate::scene::model::PLAN_STEPS)
+        (off, self.starts.len() * crate::scene::sample::PLAN_STEPS)
     }
 
     /// Builds the samples, handing each to `emit` in (start time, vehicle) order.
@@ -299,14 +299,14 @@ fn build(doc: &Document, map: &LaneMap, tracks: &[Track], i: usize, k0: i64) -> 
     let reach = half * std::f64::consts::SQRT_2;
     let near = |p: Point| (p[0] - f.origin[0]).abs() <= reach && (p[1] - f.origin[1]).abs() <= reach;
 
-    let lanes: Vec<crate::scene::model::Lane> = map
+    let lanes: Vec<crate::scene::sample::Lane> = map
         .lanes
         .iter()
         .zip(&map.bounds)
         .filter(|(_, (lo, hi))| near([lo[0].max(f.origin[0]).min(hi[0]), lo[1].max(f.origin[1]).min(hi[1])]))
         .map(|(l, _)| {
             let mv = |p: &Vec<[f64; 2]>| p.iter().map(|q| f.point(*q).map(round)).collect();
-            crate::scene::model::Lane {
+            crate::scene::sample::Lane {
                 centerline: mv(&l.centerline),
                 left_boundary: mv(&l.left_boundary),
                 right_boundary: mv(&l.right_boundary),

@@ -7,7 +7,7 @@ use std::collections::HashMap;
 use super::document::{Document, Intersection};
 use super::drivable;
 use super::track::wrap_angle;
-use crate::scene::model::{Lane, Point, Polygon};
+use crate::scene::sample::{Lane, Point, Polygon};
 
 /// Centreline point spacing, m (about NAVSIM's map resolution).
 pub const CENTERLINE_SPACING: f64 = 1.0;

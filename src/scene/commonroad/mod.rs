@@ -18,7 +18,7 @@ pub use document::Document;
 pub use extract::{Options, Summary};
 pub use parse::{ParseError, parse, parse_with};
 
-use crate::scene::model::Sample;
+use crate::scene::sample::Sample;
 
 /// What importing one file gave: its summary, the parser's warnings and the consistency checks.
 #[derive(Clone, Debug, Default)]

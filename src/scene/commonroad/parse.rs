@@ -17,7 +17,7 @@ use super::document::{
     Color, Directions, Document, Incoming, Intersection, Lanelet, Obstacle, Role, State, TrafficLight, Version,
     class_of,
 };
-use crate::scene::model::{LaneLink, Point};
+use crate::scene::sample::{LaneLink, Point};
 
 /// What is wrong and where: `line` is the element's line in the file (0: the file as a whole).
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -244,7 +244,7 @@ fn obstacle(n: Node, role: Role, warnings: &mut Vec<String>) -> Result<Obstacle,
     let kind = req(n, "type")?.text().unwrap_or("").trim().to_owned();
     let class = class_of(role, &kind).unwrap_or_else(|| {
         warnings.push(format!("{}: unknown type '{kind}', treated as a vehicle", name(n)));
-        crate::scene::model::AgentClass::Vehicle
+        crate::scene::sample::AgentClass::Vehicle
     });
     let fp = footprint(req(n, "shape")?, warnings)?;
     let mut states = Vec::new();

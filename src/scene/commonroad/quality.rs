@@ -3,7 +3,7 @@
 //! OpenStreetMap lanelets line up with the video-tracked positions, and the tracking noise.
 
 use crate::geometry::{Obb, Region, ego_footprint};
-use crate::scene::model::{PLAN_STEPS, Point, Sample, frame_of_step};
+use crate::scene::sample::{PLAN_STEPS, Point, Sample, frame_of_step};
 
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Quality {
@@ -87,7 +87,7 @@ pub fn check(sample: &Sample) -> Quality {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scene::model::Pose;
+    use crate::scene::sample::Pose;
 
     #[test]
     fn boxes_overlap_only_when_no_axis_separates_them() {

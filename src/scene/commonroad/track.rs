@@ -6,7 +6,7 @@
 //! finite differences of the recorded states.
 
 use super::document::{Obstacle, Role, State};
-use crate::scene::model::HZ;
+use crate::scene::sample::HZ;
 
 /// Neighbouring states further apart than this many time steps leave a gap.
 pub const MAX_GAP_STEPS: f64 = 1.5;
@@ -173,7 +173,7 @@ impl Track {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scene::model::AgentClass;
+    use crate::scene::sample::AgentClass;
 
     fn ob(states: Vec<State>) -> Obstacle {
         let kind = "car".to_owned();

@@ -6,7 +6,7 @@ use super::scenario::{Layout, Scene};
 use super::traffic::Logged;
 use crate::geometry::polygon::ring_intersects_obb;
 use crate::geometry::{Obb, Region, ego_footprint, obb_overlap};
-use crate::scene::model::*;
+use crate::scene::sample::*;
 
 /// Positions are stored to the micrometre: exact JSON round trips, shorter files.
 fn q(x: f64) -> f64 {

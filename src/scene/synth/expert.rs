@@ -4,7 +4,7 @@
 //! per route at junctions. Speed choice varies per scene; acceleration is jerk-limited.
 
 use super::traffic::{DT, Idm, Role, Topology, Vehicle, World, road_coords};
-use crate::scene::model::AgentClass;
+use crate::scene::sample::AgentClass;
 use crate::util::Rng;
 
 /// The ego's lateral safety band beyond its body when deciding whom to follow (m).

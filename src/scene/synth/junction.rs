@@ -7,7 +7,7 @@ use std::f64::consts::{FRAC_PI_2, PI};
 
 use super::path::Path;
 use super::road::{ARC_STEP, LINE_STEP};
-use crate::scene::model::{DrivingCommand, Lane, LaneLink, Point, Polygon, Pose};
+use crate::scene::sample::{DrivingCommand, Lane, LaneLink, Point, Polygon, Pose};
 
 /// Share of a left turn's natural radius driven straight before and after its arc.
 const LEFT_LEAD: f64 = 0.35;

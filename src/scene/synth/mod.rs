@@ -19,7 +19,7 @@ pub mod traffic;
 
 pub use scenario::Kind;
 
-use crate::scene::model::{AGENT_FRAMES, Sample};
+use crate::scene::sample::{AGENT_FRAMES, Sample};
 use crate::util::Rng;
 
 /// The generator's name in scene-set metadata.
@@ -151,7 +151,7 @@ mod tests {
 #[cfg(test)]
 mod signal_tests {
     use super::*;
-    use crate::scene::model::{AGENT_FRAMES, NUM_FRAMES, SignalState, T0};
+    use crate::scene::sample::{AGENT_FRAMES, NUM_FRAMES, SignalState, T0};
 
     #[test]
     fn red_light_scenes_start_red_for_the_ego_and_junctions_carry_signals_and_areas() {
@@ -183,7 +183,7 @@ mod signal_tests {
 #[cfg(test)]
 mod log_tests {
     use super::*;
-    use crate::scene::model::{AgentClass, T0};
+    use crate::scene::sample::{AgentClass, T0};
 
     /// Logged speed against pose displacement over one 0.1 s frame: the chord of a curved
     /// path and the explicit step along a lateral move differ from the arc by millimetres.
@@ -201,7 +201,7 @@ mod log_tests {
     }
 
     /// True when no two non-adjacent edges of the closed ring meet.
-    fn simple(r: &[crate::scene::model::Point]) -> bool {
+    fn simple(r: &[crate::scene::sample::Point]) -> bool {
         let n = r.len();
         let cross =
             |o: [f64; 2], a: [f64; 2], b: [f64; 2]| (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]);
@@ -221,7 +221,7 @@ mod log_tests {
         assert!(simple(&[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]));
         for i in 0..37 {
             let s = generate(2, i);
-            assert_eq!(s.ego[T0].pose, crate::scene::model::Pose::default(), "{}", s.token);
+            assert_eq!(s.ego[T0].pose, crate::scene::sample::Pose::default(), "{}", s.token);
             for w in s.ego.windows(2) {
                 let (a, b) = (w[0], w[1]);
                 let dist = (b.pose.x - a.pose.x).hypot(b.pose.y - a.pose.y);
@@ -249,7 +249,7 @@ mod log_tests {
             for p in &s.map.drivable {
                 assert!(simple(&p.exterior), "{}: the drivable ring crosses itself", s.token);
             }
-            let ids: std::collections::BTreeMap<u64, &crate::scene::model::Lane> =
+            let ids: std::collections::BTreeMap<u64, &crate::scene::sample::Lane> =
                 s.map.lanes.iter().map(|l| (l.id, l)).collect();
             assert!(!s.map.route.is_empty());
             for r in s.map.route.windows(2) {
@@ -260,7 +260,7 @@ mod log_tests {
                     });
                 assert!(linked, "{}: route {} -> {} is not linked", s.token, r[0], r[1]);
             }
-            let turning = s.command != crate::scene::model::DrivingCommand::Straight;
+            let turning = s.command != crate::scene::sample::DrivingCommand::Straight;
             if turning {
                 assert!(s.map.route.iter().any(|r| ids[r].in_intersection), "{}: a turn crosses a junction", s.token);
             }

@@ -2,7 +2,7 @@
 //! offsets `d` (left positive). Lanes are offsets of a road's reference path, so a lane change is
 //! a change of `d` and every vehicle on a road shares one longitudinal coordinate.
 
-use crate::scene::model::{Point, Pose};
+use crate::scene::sample::{Point, Pose};
 
 /// Curvatures below this are straight lines (avoids dividing by ~0 in the arc formulas).
 const STRAIGHT: f64 = 1e-9;

@@ -2,7 +2,7 @@
 //! successors, neighbours and a route; the drivable region is the one strip between the edges.
 
 use super::path::Path;
-use crate::scene::model::{Lane, LaneLink, Point, Polygon};
+use crate::scene::sample::{Lane, LaneLink, Point, Polygon};
 
 /// Boundary sampling: curves every `ARC_STEP` metres (chord error under 1 cm for radii over
 /// 30 m), lines every `LINE_STEP`, which keeps a scene's boundary at a few hundred segments.
@@ -132,7 +132,7 @@ impl Road {
 mod tests {
     use super::*;
     use crate::geometry::region::{Region, signed_area};
-    use crate::scene::model::Pose;
+    use crate::scene::sample::Pose;
 
     #[test]
     fn two_way_curved_road_has_a_ccw_strip_and_linked_lanes() {

@@ -8,7 +8,7 @@ use super::junction::{Junction, Turn, rotate_pose as rotate};
 use super::path::Path;
 use super::road::Road;
 use super::traffic::{Cycle, Lat, Role, StopLine, Topology, Vehicle, World};
-use crate::scene::model::{AgentClass, DrivingCommand, Pose, SignalState, ego};
+use crate::scene::sample::{AgentClass, DrivingCommand, Pose, SignalState, ego};
 use crate::util::Rng;
 
 /// The kinds of scene, each a situation in which feasibility matters.

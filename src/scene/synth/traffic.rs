@@ -7,7 +7,7 @@
 //! whoever is on one's own lane sequence ahead (the lane graph).
 
 use super::path::Path;
-use crate::scene::model::{AgentClass, HISTORY_FRAMES, HZ, SignalState};
+use crate::scene::sample::{AgentClass, HISTORY_FRAMES, HZ, SignalState};
 
 /// Simulation steps per logged frame (20 Hz integration for 10 Hz logs).
 pub const SUBSTEPS: usize = 2;
@@ -428,7 +428,7 @@ impl World {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scene::model::Pose;
+    use crate::scene::sample::Pose;
 
     #[test]
     fn idm_stops_behind_a_standing_car_at_the_minimum_gap() {
