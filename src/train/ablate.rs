@@ -473,7 +473,8 @@ fn cell(x: &[f64], digits: usize) -> String {
         return "-".into();
     }
     let (m, sd) = mean_sd(x);
-    format!("{m:.digits$} ± {sd:.digits$}")
+    // One seed has no spread to give: the mean alone, not a "± 0.0" that reads as certainty.
+    if x.len() == 1 { format!("{m:.digits$}") } else { format!("{m:.digits$} ± {sd:.digits$}") }
 }
 
 /// The comparisons the paper's claims rest on: (name, a, b) for a − b paired by training seed.
