@@ -387,13 +387,18 @@ fn demo_trains_plans_and_prints_the_table_on_the_tiny_preset() {
         .map(|l| l.split('|').map(|c| c.trim().to_owned()).filter(|c| !c.is_empty()).collect())
         .collect();
     let names: Vec<&str> = rows.iter().map(|r| r[0].as_str()).collect();
-    assert_eq!(names, ["FeasibleFlow m1 (tiny preset)", "log replay", "constant velocity", "PDM-Closed"]);
+    assert_eq!(names.len(), 5, "{table}");
+    assert!(names[0].starts_with("FeasibleFlow ") && names[0].contains(", shipped (cpu preset, "), "{table}");
+    assert_eq!(names[1..], ["FeasibleFlow m1, trained here (tiny preset)", "log replay", "constant velocity", "PDM-Closed"]);
     for r in &rows {
         assert_eq!(r.len(), 7, "{r:?}");
         assert!(r[1..].iter().all(|v| v.parse::<f64>().is_ok_and(|x| (0.0..=100.0).contains(&x))), "{r:?}");
     }
-    assert!(table.contains("3 generated scenes (seed 7)") && table.contains("15 others (seed 8"), "{table}");
+    assert!(table.contains("3 generated scenes (seed 7)") && table.contains("15 other scenes (seed 8"), "{table}");
+    // The shipped planner is written out whole: the program's embedded bytes.
+    assert_eq!(std::fs::read(demo.join("planner.safetensors")).unwrap(), feasibleflow::model::shipped::BYTES);
     for f in [
+        "planner.safetensors",
         "scenes.mcap",
         "labels.csv",
         "model/checkpoint.safetensors",
@@ -413,7 +418,14 @@ fn demo_trains_plans_and_prints_the_table_on_the_tiny_preset() {
     let eval = String::from_utf8_lossy(&o.stdout);
     let numbers = |line: &str| line.split('|').filter_map(|c| c.trim().parse::<f64>().ok()).collect::<Vec<_>>();
     let eval_row = eval.lines().filter(|l| l.starts_with('|')).last().unwrap();
-    assert_eq!(numbers(eval_row), numbers(table.lines().find(|l| l.contains("FeasibleFlow")).unwrap()));
+    assert_eq!(numbers(eval_row), numbers(table.lines().find(|l| l.starts_with("| FeasibleFlow") && l.contains("trained here")).unwrap()));
+    // So is the shipped one, from the file the demo wrote (its variant's own selector).
+    let o = run(&["eval", "--model", s(&demo.join("planner.safetensors")), "--scenes", s(&demo.join("scenes.mcap")), "--seed", "7"]);
+    assert_ok(&o);
+    let eval = String::from_utf8_lossy(&o.stdout);
+    let eval_row = eval.lines().filter(|l| l.starts_with('|')).last().unwrap();
+    let shipped_row = table.lines().find(|l| l.starts_with("| FeasibleFlow") && l.contains(", shipped (")).unwrap();
+    assert_eq!(numbers(eval_row), numbers(shipped_row));
     // Too few training scenes for the preset, or an unknown preset: refused before any work.
     let before = listing(&d);
     for (preset, train, expect) in [("tiny", "2", "--train-scenes 2"), ("huge", "15", "--preset")] {

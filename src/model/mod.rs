@@ -16,6 +16,7 @@ pub mod plan;
 pub mod proxy;
 pub mod runtime;
 pub mod select;
+pub mod shipped;
 pub mod tails;
 
 pub use config::{Config, Variant};

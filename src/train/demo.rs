@@ -16,30 +16,36 @@ use crate::render::View;
 use crate::render::planned::{PlannedError, PlannedOptions, PlannedRenderer, render_planned};
 use crate::scene::Sample;
 
-/// The planner's rows beside the baselines on `samples` (one step from the sources of `seed`,
-/// imitation selection), as Markdown under `title`; `name` names the planner's row.
+/// The planners' rows (name, model) beside the baselines on `samples` (one step from the sources
+/// of `seed`, each with its variant's selector), as Markdown under `title`.
 pub fn table(
     nn: &Nn,
-    model: &Model,
+    planners: &[(&str, &Model)],
     samples: &[Sample],
     seed: u64,
-    name: &str,
     title: &str,
 ) -> Result<String, TrainError> {
-    let opts = SelectOptions {
-        plan: PlanOptions { steps: 1, source_mean: false, seed },
-        selector: Selector::Imitation,
-        batch: samples.len().min(64),
-        threads: 0,
-        field_draws: 1,
-    };
     let refs: Vec<&Sample> = samples.iter().collect();
-    let planned = Selection::new(nn, model, opts)?.run(nn, model, &refs, &mut |_| {})?;
-    // Per scene: the planner's pick, log replay, constant velocity, PDM-Closed.
+    let mut planned = Vec::with_capacity(planners.len());
+    for (_, model) in planners {
+        let opts = SelectOptions {
+            plan: PlanOptions { steps: 1, source_mean: false, seed },
+            selector: Selector::of(model.cfg().variant),
+            batch: samples.len().min(64),
+            threads: 0,
+            field_draws: 1,
+        };
+        planned.push(Selection::new(nn, model, opts)?.run(nn, model, &refs, &mut |_| {})?);
+    }
+    // Per scene: the planners' picks, log replay, constant velocity, PDM-Closed.
     let scores = score_slates_with(&refs, 0, |i, scorer| {
-        vec![planned.plan(i), refs[i].expert_plan(), constant_velocity_plan(&scorer.scene), scorer.reference.plan]
+        let mut plans: Vec<_> = planned.iter().map(|p| p.plan(i)).collect();
+        plans.extend([refs[i].expert_plan(), constant_velocity_plan(&scorer.scene), scorer.reference.plan]);
+        plans
     })?;
-    let rows: Vec<(&str, [f64; 6])> = [name, "log replay", "constant velocity", "PDM-Closed"]
+    let names: Vec<&str> =
+        planners.iter().map(|p| p.0).chain(["log replay", "constant velocity", "PDM-Closed"]).collect();
+    let rows: Vec<(&str, [f64; 6])> = names
         .iter()
         .enumerate()
         .map(|(k, n)| (*n, PlanScore::means(&scores.iter().map(|s| s[k]).collect::<Vec<_>>())))
