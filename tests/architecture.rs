@@ -1,9 +1,12 @@
 //! The crate's shape, read from its sources: the layers of the lib.rs crate map (no import
-//! from a lower layer to a higher one, so no circle between top-level modules) and no command
-//! importing another. Each failure names the file and line that breaks the rule.
+//! from a lower layer to a higher one, so no circle between top-level modules), no command
+//! importing another, and no function over 150 lines. Each failure names the file and line
+//! that breaks the rule.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
+
+const FUNCTION_LINES: usize = 150;
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -194,6 +197,59 @@ fn no_command_imports_another() {
         "commands importing commands (share code through the library or cli/mod.rs):\n{}",
         bad.join("\n")
     );
+}
+
+/// (line, name, length in lines) of every function in `text` (rustfmt layout: a body closes
+/// with a brace at the indentation of its `fn`).
+fn functions(text: &str) -> Vec<(usize, String, usize)> {
+    let lines: Vec<&str> = text.lines().collect();
+    let mut out = Vec::new();
+    for (i, line) in lines.iter().enumerate() {
+        let t = line.trim_start();
+        let t = t.strip_prefix("pub ").or_else(|| t.strip_prefix("pub(crate) ")).unwrap_or(t);
+        let t = t.strip_prefix("const ").unwrap_or(t);
+        let t = t.strip_prefix("unsafe ").unwrap_or(t);
+        let Some(sig) = t.strip_prefix("fn ") else { continue };
+        let name: String = sig.chars().take_while(|c| c.is_ascii_alphanumeric() || *c == '_').collect();
+        let indent = line.len() - line.trim_start().len();
+        // The signature ends at the first line ending in `{` (a body) or `;` (a declaration).
+        let Some(open) = (i..lines.len()).find(|&k| {
+            let c = code(lines[k]).trim_end();
+            c.ends_with('{') || c.ends_with(';') || c.ends_with('}')
+        }) else {
+            continue;
+        };
+        if !code(lines[open]).trim_end().ends_with('{') {
+            continue; // a declaration, or a body on one line
+        }
+        let close = format!("{}}}", " ".repeat(indent));
+        if let Some(end) = (open + 1..lines.len()).find(|&k| lines[k].trim_end() == close) {
+            out.push((i + 1, name, end - i + 1));
+        }
+    }
+    out
+}
+
+#[test]
+fn no_function_is_over_150_lines() {
+    let mut long = Vec::new();
+    for file in rust_files(&root().join("src")) {
+        let path = rel(&file);
+        for (line, name, len) in functions(&std::fs::read_to_string(&file).unwrap()) {
+            if len <= FUNCTION_LINES {
+                continue;
+            }
+            long.push(format!("{path}:{line}: fn {name} is {len} lines"));
+        }
+    }
+    assert!(long.is_empty(), "functions over {FUNCTION_LINES} lines:\n{}", long.join("\n"));
+}
+
+#[test]
+fn the_function_reader_measures_what_rustfmt_writes() {
+    let text = "fn a() {\n    let x = 1;\n}\n\nimpl B {\n    pub fn b(\n        x: u8,\n    ) -> u8 {\n        x\n    }\n    fn c(&self) -> u8 { 3 }\n    fn d(&self);\n}\n";
+    let f = functions(text);
+    assert_eq!(f, vec![(1, "a".into(), 3), (6, "b".into(), 5)]);
 }
 
 #[test]

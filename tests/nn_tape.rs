@@ -219,7 +219,15 @@ fn shape_errors_are_sticky_one_line_errors() {
 fn mean_set_encoder_pools_before_its_last_affine_layer() {
     let mut rng = Rng::new(31);
     let mut layout = ParamLayout::new();
-    let set = SetEncoder::new(&mut layout, "set", &[5, 18, 12], &[12, 7], MlpOptions::plain(Activation::Silu), false, &mut rng);
+    let set = SetEncoder::new(
+        &mut layout,
+        "set",
+        &[5, 18, 12],
+        &[12, 7],
+        MlpOptions::plain(Activation::Silu),
+        false,
+        &mut rng,
+    );
     for v in layout.values.iter_mut() {
         *v += rng.normal_f32() * 0.1;
     }

@@ -389,7 +389,10 @@ fn demo_trains_plans_and_prints_the_table_on_the_tiny_preset() {
     let names: Vec<&str> = rows.iter().map(|r| r[0].as_str()).collect();
     assert_eq!(names.len(), 5, "{table}");
     assert!(names[0].starts_with("FeasibleFlow ") && names[0].contains(", shipped (cpu preset, "), "{table}");
-    assert_eq!(names[1..], ["FeasibleFlow m1, trained here (tiny preset)", "log replay", "constant velocity", "PDM-Closed"]);
+    assert_eq!(
+        names[1..],
+        ["FeasibleFlow m1, trained here (tiny preset)", "log replay", "constant velocity", "PDM-Closed"]
+    );
     for r in &rows {
         assert_eq!(r.len(), 7, "{r:?}");
         assert!(r[1..].iter().all(|v| v.parse::<f64>().is_ok_and(|x| (0.0..=100.0).contains(&x))), "{r:?}");
@@ -418,9 +421,20 @@ fn demo_trains_plans_and_prints_the_table_on_the_tiny_preset() {
     let eval = String::from_utf8_lossy(&o.stdout);
     let numbers = |line: &str| line.split('|').filter_map(|c| c.trim().parse::<f64>().ok()).collect::<Vec<_>>();
     let eval_row = eval.lines().filter(|l| l.starts_with('|')).last().unwrap();
-    assert_eq!(numbers(eval_row), numbers(table.lines().find(|l| l.starts_with("| FeasibleFlow") && l.contains("trained here")).unwrap()));
+    assert_eq!(
+        numbers(eval_row),
+        numbers(table.lines().find(|l| l.starts_with("| FeasibleFlow") && l.contains("trained here")).unwrap())
+    );
     // So is the shipped one, from the file the demo wrote (its variant's own selector).
-    let o = run(&["eval", "--model", s(&demo.join("planner.safetensors")), "--scenes", s(&demo.join("scenes.mcap")), "--seed", "7"]);
+    let o = run(&[
+        "eval",
+        "--model",
+        s(&demo.join("planner.safetensors")),
+        "--scenes",
+        s(&demo.join("scenes.mcap")),
+        "--seed",
+        "7",
+    ]);
     assert_ok(&o);
     let eval = String::from_utf8_lossy(&o.stdout);
     let eval_row = eval.lines().filter(|l| l.starts_with('|')).last().unwrap();

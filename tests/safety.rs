@@ -383,13 +383,21 @@ fn d13_plan_and_eval_select_with_the_variants_own_selector_and_say_which() {
     assert_eq!(std::fs::read(&own).unwrap(), std::fs::read(&arr).unwrap());
     let o = run(&args!["eval", "--model", model, "--scenes", set]);
     assert!(o.status.success(), "{}", stderr(&o));
-    assert!(String::from_utf8_lossy(&o.stdout).contains("(m2, ARR selection"), "{}", String::from_utf8_lossy(&o.stdout));
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("(m2, ARR selection"),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
     // An m0 run keeps imitation.
     let m0 = d.join("m0");
     let o = run(&args!["train", "--scenes", set, "--out", m0, "--preset", "tiny", "--variant", "m0"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let o = run(&args!["eval", "--model", m0, "--scenes", set]);
-    assert!(String::from_utf8_lossy(&o.stdout).contains("(m0, imitation selection"), "{}", String::from_utf8_lossy(&o.stdout));
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("(m0, imitation selection"),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
     std::fs::remove_dir_all(&d).unwrap();
 }
 

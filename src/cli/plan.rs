@@ -167,7 +167,10 @@ pub fn run(a: &Args) -> CliResult {
     let (nn, model, samples) = load(&a.plan)?;
     let (p, seconds) = plan_all(&nn, &model, &samples, &a.plan)?;
     if let Some(i) = p.candidates.iter().position(|c| c.plans.iter().flatten().any(|q| !q.is_finite())) {
-        return Err(fail!("scene {i} ('{}'): the planner gave a non-finite plan; nothing is written", samples[i].token));
+        return Err(fail!(
+            "scene {i} ('{}'): the planner gave a non-finite plan; nothing is written",
+            samples[i].token
+        ));
     }
     write_file(&a.out, |f| write_plans(f, (0..samples.len()).map(|i| p.plan(i))))?;
     if let Some(path) = &a.candidates {

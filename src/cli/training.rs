@@ -25,10 +25,8 @@ pub fn open_run(
     if samples.is_empty() {
         return Err(fail!("{} holds no scenes", scenes.display()));
     }
-    let digest = crate::util::shard::JobId::new("scenes")
-        .input(scenes)
-        .map_err(|e| fail!("{}: {e}", scenes.display()))?
-        .hex();
+    let digest =
+        crate::util::shard::JobId::new("scenes").input(scenes).map_err(|e| fail!("{}: {e}", scenes.display()))?.hex();
     if resume {
         run.check_scenes(&digest, scenes)?;
     }
@@ -77,9 +75,7 @@ pub fn events<'a>(
                 let epochs = total_steps / steps_per_epoch.max(1);
                 match first_step >= total_steps {
                     true => eprintln!("resuming: the run is complete ({epoch} of {epochs} epochs); nothing to train"),
-                    false => eprintln!(
-                        "resuming after epoch {epoch} of {epochs} (step {first_step} of {total_steps})"
-                    ),
+                    false => eprintln!("resuming after epoch {epoch} of {epochs} (step {first_step} of {total_steps})"),
                 }
             }
         }

@@ -196,6 +196,71 @@ impl PackedScenes {
         index
     }
 
+    /// Appends the scene's boxes and, per cell, the table of each step's boxes whose bounding
+    /// disc comes within reach; the cells' table offsets (0: the shared empty table).
+    fn push_box_tables(&mut self, geom: &SceneGeometry, grid: &Grid, reach: f64) -> Vec<u32> {
+        // Boxes: each step's list holds the boxes whose bounding disc comes within reach.
+        let n = grid.nx * grid.ny;
+        let nx = grid.nx;
+        let mut box_counts = std::mem::take(&mut self.scratch.box_counts);
+        box_counts.clear();
+        box_counts.resize(n, [0; LABEL_STEPS]);
+        let box_range = |b: &crate::geometry::Obb| {
+            let r = reach + b.radius();
+            grid.range([b.cx - r, b.cy - r], [b.cx + r, b.cy + r])
+        };
+        for (step, boxes) in geom.boxes.iter().enumerate() {
+            for b in boxes {
+                let Some((c0, c1)) = box_range(b) else { continue };
+                for cy in c0[1]..=c1[1] {
+                    for cx in c0[0]..=c1[0] {
+                        box_counts[cy * nx + cx][step] += 1;
+                    }
+                }
+            }
+        }
+        // Table offsets per cell (0: the shared empty table), then the indices.
+        let mut tables: Vec<u32> = Vec::with_capacity(n);
+        for bc in box_counts.iter() {
+            if bc.iter().all(|&c| c == 0) {
+                tables.push(0);
+                continue;
+            }
+            tables.push(self.box_tables.len() as u32);
+            let mut sum = 0;
+            self.box_tables.push(0);
+            for c in bc {
+                sum += c;
+                self.box_tables.push(sum);
+            }
+            self.box_tables.resize(self.box_tables.len() + sum as usize, u32::MAX);
+        }
+        for (step, boxes) in geom.boxes.iter().enumerate() {
+            for b in boxes {
+                let global = self.boxes.len() as u32;
+                let (s, c) = b.heading.sin_cos();
+                self.boxes.push(GpuBox {
+                    centre: [b.cx as f32, b.cy as f32, 0.0, 0.0],
+                    frame: [c as f32, s as f32, b.half_length as f32, b.half_width as f32],
+                });
+                let Some((c0, c1)) = box_range(b) else { continue };
+                for cy in c0[1]..=c1[1] {
+                    for cx in c0[0]..=c1[0] {
+                        let i = cy * nx + cx;
+                        let t = tables[i] as usize;
+                        // Fill each step's list from its end: box_counts counts down to 0.
+                        box_counts[i][step] -= 1;
+                        let slot =
+                            t + BOX_TABLE_HEADER + self.box_tables[t + step] as usize + box_counts[i][step] as usize;
+                        self.box_tables[slot] = global;
+                    }
+                }
+            }
+        }
+        self.scratch.box_counts = box_counts;
+        tables
+    }
+
     fn push_grid(&mut self, geom: &SceneGeometry, lo: Point, hi: Point) -> SceneHeader {
         let (w, h) = (hi[0] - lo[0], hi[1] - lo[1]);
         let cell = CELL_SIZE.max(((w + CELL_SIZE) * (h + CELL_SIZE) / MAX_CELLS).sqrt());
@@ -226,8 +291,9 @@ impl PackedScenes {
             (cx < t.0[0] || cx > t.1[0] || cy < t.0[1] || cy > t.1[1]) as usize
         };
 
+        let tables = self.push_box_tables(geom, &grid, reach);
         // Two passes over (segment, cell) pairs: count, then fill in place.
-        let Scratch { counts, fill, box_counts } = &mut self.scratch;
+        let Scratch { counts, fill, .. } = &mut self.scratch;
         counts.clear();
         counts.resize(n, [0, 0]);
         for ((c0, c1), t) in ranges.iter().flatten() {
@@ -292,62 +358,6 @@ impl PackedScenes {
             }
         }
         let inside = geom.region.contains_many(&points);
-
-        // Boxes: each step's list holds the boxes whose bounding disc comes within reach.
-        box_counts.clear();
-        box_counts.resize(n, [0; LABEL_STEPS]);
-        let box_range = |b: &crate::geometry::Obb| {
-            let r = reach + b.radius();
-            grid.range([b.cx - r, b.cy - r], [b.cx + r, b.cy + r])
-        };
-        for (step, boxes) in geom.boxes.iter().enumerate() {
-            for b in boxes {
-                let Some((c0, c1)) = box_range(b) else { continue };
-                for cy in c0[1]..=c1[1] {
-                    for cx in c0[0]..=c1[0] {
-                        box_counts[cy * nx + cx][step] += 1;
-                    }
-                }
-            }
-        }
-        // Table offsets per cell (0: the shared empty table), then the indices.
-        let mut tables: Vec<u32> = Vec::with_capacity(n);
-        for bc in box_counts.iter() {
-            if bc.iter().all(|&c| c == 0) {
-                tables.push(0);
-                continue;
-            }
-            tables.push(self.box_tables.len() as u32);
-            let mut sum = 0;
-            self.box_tables.push(0);
-            for c in bc {
-                sum += c;
-                self.box_tables.push(sum);
-            }
-            self.box_tables.resize(self.box_tables.len() + sum as usize, u32::MAX);
-        }
-        for (step, boxes) in geom.boxes.iter().enumerate() {
-            for b in boxes {
-                let global = self.boxes.len() as u32;
-                let (s, c) = b.heading.sin_cos();
-                self.boxes.push(GpuBox {
-                    centre: [b.cx as f32, b.cy as f32, 0.0, 0.0],
-                    frame: [c as f32, s as f32, b.half_length as f32, b.half_width as f32],
-                });
-                let Some((c0, c1)) = box_range(b) else { continue };
-                for cy in c0[1]..=c1[1] {
-                    for cx in c0[0]..=c1[0] {
-                        let i = cy * nx + cx;
-                        let t = tables[i] as usize;
-                        // Fill each step's list from its end: box_counts counts down to 0.
-                        box_counts[i][step] -= 1;
-                        let slot =
-                            t + BOX_TABLE_HEADER + self.box_tables[t + step] as usize + box_counts[i][step] as usize;
-                        self.box_tables[slot] = global;
-                    }
-                }
-            }
-        }
 
         for i in 0..n {
             let c = counts[i];

@@ -34,16 +34,8 @@ pub enum Variant {
 }
 
 impl Variant {
-    pub const ALL: [Variant; 8] = [
-        Variant::M0,
-        Variant::Static,
-        Variant::M1,
-        Variant::M1e,
-        Variant::M2,
-        Variant::M2e,
-        Variant::M3,
-        Variant::M3e,
-    ];
+    pub const ALL: [Variant; 8] =
+        [Variant::M0, Variant::Static, Variant::M1, Variant::M1e, Variant::M2, Variant::M2e, Variant::M3, Variant::M3e];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -552,7 +544,8 @@ impl Config {
             || o.boundary_spacing <= 0.0
         {
             return range(
-                "train.ema_ranker and train.ema_generator in [0, 1), obs.radius and obs.boundary_spacing positive".into(),
+                "train.ema_ranker and train.ema_generator in [0, 1), obs.radius and obs.boundary_spacing positive"
+                    .into(),
             );
         }
         let p = &self.post;

@@ -211,7 +211,9 @@ impl Planning {
         g.write(nn, v.mode, &mode_onehots(r, k))?;
         // Padding rows repeat the last scene's sources.
         let pad = |src: &[f32], per: usize| -> Vec<f32> {
-            (0..r).flat_map(|i| src[i.min(n_scenes - 1) * per..(i.min(n_scenes - 1) + 1) * per].iter().copied()).collect()
+            (0..r)
+                .flat_map(|i| src[i.min(n_scenes - 1) * per..(i.min(n_scenes - 1) + 1) * per].iter().copied())
+                .collect()
         };
         let mut action = pad(action, k * ACTION_DIM);
         let mut field = if v.field.is_some() {

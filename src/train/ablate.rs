@@ -93,7 +93,8 @@ impl Study<'_> {
     }
 
     fn config_of(&self, v: Variant) -> Config {
-        let mut cfg = self.configs.get(&v).cloned().unwrap_or_else(|| self.configs.values().next().cloned().unwrap_or_default());
+        let mut cfg =
+            self.configs.get(&v).cloned().unwrap_or_else(|| self.configs.values().next().cloned().unwrap_or_default());
         cfg.variant = v;
         cfg
     }
@@ -139,8 +140,12 @@ impl Study<'_> {
                 let s = self.train_one(nn, &run, v, seed, resume, say)?;
                 write_atomic(
                     &run.timing(),
-                    format!("seconds,load_start,load_end\n{:.1},{load0},{}\n", t.elapsed().as_secs_f64(), load_average())
-                        .as_bytes(),
+                    format!(
+                        "seconds,load_start,load_end\n{:.1},{load0},{}\n",
+                        t.elapsed().as_secs_f64(),
+                        load_average()
+                    )
+                    .as_bytes(),
                 )?;
                 s
             };
@@ -308,7 +313,12 @@ fn write_eval(path: &Path, rows: &[[f64; 6]]) -> Result<(), TrainError> {
 }
 
 /// The rows of a CSV table of numbers after a header and `skip` leading text columns.
-fn read_numbers(path: &Path, what: &'static str, skip: usize, width: usize) -> Result<Vec<(Vec<String>, Vec<f64>)>, TrainError> {
+fn read_numbers(
+    path: &Path,
+    what: &'static str,
+    skip: usize,
+    width: usize,
+) -> Result<Vec<(Vec<String>, Vec<f64>)>, TrainError> {
     let text = std::fs::read_to_string(path).map_err(TrainError::io(path))?;
     let bad = || TrainError::NotATable { path: path.to_path_buf(), what };
     let rows: Vec<(Vec<String>, Vec<f64>)> = text
@@ -619,9 +629,7 @@ impl Study<'_> {
             if runs.is_empty() {
                 continue;
             }
-            let col = |name: &str| {
-                cell(&runs.iter().filter_map(|r| r.get(name).map(|e| e[5])).collect::<Vec<_>>(), 1)
-            };
+            let col = |name: &str| cell(&runs.iter().filter_map(|r| r.get(name).map(|e| e[5])).collect::<Vec<_>>(), 1);
             rows += &format!(
                 "| {} | {} | {} | {} | {} | {} |\n",
                 v.name(),
@@ -715,8 +723,12 @@ impl Study<'_> {
                 let Ok(text) = std::fs::read_to_string(&path) else { continue };
                 let header: Vec<&str> = text.lines().next().unwrap_or("").split(',').collect();
                 let col = |n: &str| header.iter().position(|h| *h == n);
-                let train: Vec<Vec<&str>> =
-                    text.lines().skip(1).map(|l| l.split(',').collect::<Vec<_>>()).filter(|f| f[0] == "train").collect();
+                let train: Vec<Vec<&str>> = text
+                    .lines()
+                    .skip(1)
+                    .map(|l| l.split(',').collect::<Vec<_>>())
+                    .filter(|f| f[0] == "train")
+                    .collect();
                 let Some(last_epoch) = train.last().map(|f| f[2].to_owned()) else { continue };
                 let mean = |name: &str| -> String {
                     let Some(c) = col(name) else { return "-".into() };

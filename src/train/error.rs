@@ -32,7 +32,9 @@ pub enum TrainError {
     RunConfig { path: PathBuf, source: ConfigError },
     #[error("{}: {source}", path.display())]
     Io { path: PathBuf, source: std::io::Error },
-    #[error("variant {variant} is {from} post-trained: train --variant {from}, then `feasibleflow posttrain --model RUN`")]
+    #[error(
+        "variant {variant} is {from} post-trained: train --variant {from}, then `feasibleflow posttrain --model RUN`"
+    )]
     PostTrainedByTrain { variant: &'static str, from: &'static str },
     #[error("posttrain writes variant m3 (or m3e)")]
     PostNotM3,

@@ -239,7 +239,8 @@ impl<'a> Post<'a> {
         // each scene (its field state and the first source of every mode, one behaviour step).
         let obs: Vec<&Observation> = batch.iter().map(|&i| &self.items[i].obs).collect();
         let per_scene = s * k * ACTION_DIM;
-        let first_field: Vec<f32> = (0..batch.len()).flat_map(|j| field[j * s * fd..j * s * fd + fd].to_vec()).collect();
+        let first_field: Vec<f32> =
+            (0..batch.len()).flat_map(|j| field[j * s * fd..j * s * fd + fd].to_vec()).collect();
         let first_action: Vec<f32> =
             (0..batch.len()).flat_map(|j| action[j * per_scene..j * per_scene + k * ACTION_DIM].to_vec()).collect();
         let slate = b.selection.planning().run_from(nn, &b.model, &obs, &first_field, &first_action, 1)?;

@@ -87,7 +87,8 @@ impl RunDir {
     /// Records `digest` (of the scene file `scenes`) as the run's training set, with the file's
     /// name (not its folder, so the record does not depend on where the run was made).
     pub fn record_scenes(&self, digest: &str, scenes: &Path) -> Result<(), TrainError> {
-        let name = scenes.file_name().map_or_else(|| scenes.display().to_string(), |n| n.to_string_lossy().into_owned());
+        let name =
+            scenes.file_name().map_or_else(|| scenes.display().to_string(), |n| n.to_string_lossy().into_owned());
         write_atomic(&self.scenes_digest(), format!("{digest}  {name}\n").as_bytes())
     }
 

@@ -405,8 +405,12 @@ pub fn cross_term(nn: &Nn, model: Model, samples: &[Sample], batches: usize) -> 
         s.write(nn, &batch, &mut rng())?;
         s.trainer.tape.submit(nn, 0);
         let g = &s.trainer.tape;
-        let (jw, h, a1, a0) =
-            (g.read(nn, s.vars.j_action)?, g.read(nn, s.vars.h)?, g.read(nn, s.vars.source)?, g.read(nn, s.vars.action)?);
+        let (jw, h, a1, a0) = (
+            g.read(nn, s.vars.j_action)?,
+            g.read(nn, s.vars.h)?,
+            g.read(nn, s.vars.source)?,
+            g.read(nn, s.vars.action)?,
+        );
         s.write_to(nn, &without, &vars, &batch, &mut rng())?;
         without.submit(nn, 0);
         let jo = without.read(nn, vars.j_action)?;

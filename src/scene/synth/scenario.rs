@@ -208,18 +208,9 @@ fn road(kind: Kind, rng: &mut Rng) -> Scene {
     let forward_lanes: Vec<usize> = (0..forward).collect();
     let mut ego_lane = pick(rng, &forward_lanes);
     let mut change = None;
-    let adjacent = |k: usize, rng: &mut Rng| -> usize {
-        if k == 0 {
-            1
-        } else if k + 1 == forward || rng.chance(0.5) {
-            k - 1
-        } else {
-            k + 1
-        }
-    };
     let mut side_lane = None;
     if matches!(kind, Kind::CutIn | Kind::LaneChange) {
-        let other = adjacent(ego_lane, rng);
+        let other = adjacent(ego_lane, forward, rng);
         side_lane = Some(other);
         if kind == Kind::LaneChange {
             change = Some((rng.range(0.5, 3.0), road.lanes[other].d));
@@ -240,10 +231,6 @@ fn road(kind: Kind, rng: &mut Rng) -> Scene {
         v.id = next_id;
         next_id += 1;
         vs.push(v);
-    };
-    let place = |lane: usize, s_ref: f64| -> (usize, f64, f64) {
-        let l = road.lanes[lane];
-        if l.dir > 0.0 { (0, s_ref, l.d) } else { (1, length - s_ref, -l.d) }
     };
     match kind {
         Kind::Parked => {
@@ -302,6 +289,72 @@ fn road(kind: Kind, rng: &mut Rng) -> Scene {
         }
         _ => {}
     }
+    traffic(kind, &road, limit, s_ego, &keep_out, &mut vs, &mut next_id, rng);
+    let plan = RoadPlan {
+        left_edge: road.left_edge,
+        right_edge: road.right_edge,
+        lanes: forward_offsets(&road),
+        lane: ego_d,
+        change,
+    };
+    let world =
+        World { paths: vec![road.reference.clone(), road.reference.reversed()], topology: Topology::Road { length } };
+    for v in vs.iter_mut().filter(|v| v.moves()) {
+        let (a_lat, b) = if v.role == Role::Expert { (style.a_lat, 1.5) } else { (2.5, 2.0) };
+        let horizon = v.v0 * WINDOW * 1.3 + 80.0;
+        v.plan_curve_speed(&world.paths[v.path], a_lat, b, horizon);
+    }
+    Scene {
+        layout: Layout::Road(road),
+        world,
+        vehicles: vs,
+        expert: Expert::new(style, Some(plan)),
+        command: DrivingCommand::Straight,
+    }
+}
+
+/// A lane next to lane `k` of `forward` (the inner one at an edge, else either, by a coin).
+fn adjacent(k: usize, forward: usize, rng: &mut Rng) -> usize {
+    if k == 0 {
+        1
+    } else if k + 1 == forward || rng.chance(0.5) {
+        k - 1
+    } else {
+        k + 1
+    }
+}
+
+/// The lateral offsets of the road's forward lanes, right to left.
+fn forward_offsets(road: &Road) -> Vec<f64> {
+    let mut l: Vec<f64> = road.lanes.iter().filter(|l| l.dir > 0.0).map(|l| l.d).collect();
+    l.sort_by(f64::total_cmp);
+    l
+}
+
+/// The road scene's other traffic: filler vehicles lane by lane outside the `keep_out`
+/// stretches (nearest the ego first when capping the count), then pedestrians on the
+/// sidewalks; ids from `next_id` on.
+#[allow(clippy::too_many_arguments)]
+fn traffic(
+    kind: Kind,
+    road: &Road,
+    limit: f64,
+    s_ego: f64,
+    keep_out: &[(usize, f64, f64)],
+    vs: &mut Vec<Vehicle>,
+    next_id: &mut u64,
+    rng: &mut Rng,
+) {
+    let length = road.length();
+    let mut add = |vs: &mut Vec<Vehicle>, mut v: Vehicle| {
+        v.id = *next_id;
+        *next_id += 1;
+        vs.push(v);
+    };
+    let place = |lane: usize, s_ref: f64| -> (usize, f64, f64) {
+        let l = road.lanes[lane];
+        if l.dir > 0.0 { (0, s_ref, l.d) } else { (1, length - s_ref, -l.d) }
+    };
     // Filler traffic lane by lane, nearest the ego first when capping the count.
     let density = rng.range(0.3, 1.0);
     let mut filler: Vec<(f64, Vehicle)> = Vec::new();
@@ -328,7 +381,7 @@ fn road(kind: Kind, rng: &mut Rng) -> Scene {
     let cap = MAX_AGENTS.min(rng.range(8.0, MAX_AGENTS as f64 + 1.0) as usize);
     let room = cap.saturating_sub(vs.len() - 1);
     for (_, a) in filler.into_iter().take(room) {
-        add(&mut vs, a);
+        add(vs, a);
     }
     // Pedestrians on the sidewalks, one direction and speed per sidewalk strip.
     let slots = [road.left_edge + 1.0, road.left_edge + 2.2, road.right_edge - 1.0, road.right_edge - 2.2];
@@ -343,27 +396,7 @@ fn road(kind: Kind, rng: &mut Rng) -> Scene {
         let (path, so, dd) = if back { (1, length - s, -d) } else { (0, s, d) };
         let mut p = Vehicle::new(0, AgentClass::Pedestrian, Role::Walker, 0.6, 0.6, path, so, v);
         p.lat = Lat::fixed(dd);
-        add(&mut vs, p);
-    }
-    let lanes: Vec<f64> = {
-        let mut l: Vec<f64> = road.lanes.iter().filter(|l| l.dir > 0.0).map(|l| l.d).collect();
-        l.sort_by(f64::total_cmp);
-        l
-    };
-    let plan = RoadPlan { left_edge: road.left_edge, right_edge: road.right_edge, lanes, lane: ego_d, change };
-    let world =
-        World { paths: vec![road.reference.clone(), road.reference.reversed()], topology: Topology::Road { length } };
-    for v in vs.iter_mut().filter(|v| v.moves()) {
-        let (a_lat, b) = if v.role == Role::Expert { (style.a_lat, 1.5) } else { (2.5, 2.0) };
-        let horizon = v.v0 * WINDOW * 1.3 + 80.0;
-        v.plan_curve_speed(&world.paths[v.path], a_lat, b, horizon);
-    }
-    Scene {
-        layout: Layout::Road(road),
-        world,
-        vehicles: vs,
-        expert: Expert::new(style, Some(plan)),
-        command: DrivingCommand::Straight,
+        add(vs, p);
     }
 }
 
