@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use super::training::{events, open_run, training_bar};
+use super::training::{events, finish, open_run, training_bar};
 use super::{CliResult, GpuArgs};
 use crate::fail;
 use crate::model::Model;
@@ -67,8 +67,7 @@ pub fn run(a: &Args) -> CliResult {
     if a.out.canonicalize().ok().is_some_and(|o| source.canonicalize().ok().is_some_and(|s| s.starts_with(&o))) {
         return Err(fail!("--out {} holds the source checkpoint; post-train into another directory", a.out.display()));
     }
-    let created = !a.out.exists();
-    let (samples, nn) = open_run(&a.scenes, &a.gpu, &run, a.resume, &cfg)?;
+    let (samples, nn, created) = open_run(&a.scenes, &a.gpu, &run, a.resume, &cfg)?;
     let bar = training_bar("posttrain");
     let what = |train: usize, val: usize, steps: u64| {
         format!(
@@ -82,18 +81,5 @@ pub fn run(a: &Args) -> CliResult {
     let mut on = events(&bar, "m3", what, "updates", ", ARR selection");
     let summary = post::run(&nn, &samples, &source, &cfg, &a.out, a.resume, a.stop_after, &mut on);
     bar.finish_and_clear();
-    if summary.is_err() && !a.resume {
-        run.discard_unstarted(created);
-    }
-    let summary = summary?;
-    if summary.steps > summary.first {
-        eprintln!(
-            "post-trained {} updates in {:.1} s; last validation PDMS {:.1}; checkpoint {}",
-            summary.steps - summary.first,
-            summary.seconds,
-            summary.last.pdms,
-            run.checkpoint().display()
-        );
-    }
-    Ok(())
+    finish(&run, a.resume, created, summary, "post-trained", "updates")
 }

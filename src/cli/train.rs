@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use super::training::{events, open_run, training_bar};
+use super::training::{events, finish, open_run, training_bar};
 use super::{CliResult, GpuArgs};
 use crate::fail;
 use crate::model::config::{Config, PRESETS, Variant};
@@ -86,8 +86,7 @@ pub fn run(a: &Args) -> CliResult {
         run.check_new()?;
         cfg
     };
-    let created = !a.out.exists();
-    let (samples, nn) = open_run(&a.scenes, &a.gpu, &run, a.resume, &cfg)?;
+    let (samples, nn, created) = open_run(&a.scenes, &a.gpu, &run, a.resume, &cfg)?;
     let bar = training_bar("train");
     let prefix = cfg.variant.name();
     let what = |train: usize, val: usize, steps: u64| {
@@ -99,18 +98,5 @@ pub fn run(a: &Args) -> CliResult {
     let mut on = events(&bar, prefix, what, "steps", "");
     let summary = train::run(&nn, &samples, &cfg, &a.out, a.resume, a.stop_after, &mut on);
     bar.finish_and_clear();
-    if summary.is_err() && !a.resume {
-        run.discard_unstarted(created);
-    }
-    let summary = summary?;
-    if summary.steps > summary.first {
-        eprintln!(
-            "trained {} steps in {:.1} s; last validation PDMS {:.1}; checkpoint {}",
-            summary.steps - summary.first,
-            summary.seconds,
-            summary.last.pdms,
-            run.checkpoint().display()
-        );
-    }
-    Ok(())
+    finish(&run, a.resume, created, summary, "trained", "steps")
 }

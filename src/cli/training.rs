@@ -3,12 +3,12 @@
 
 use std::path::Path;
 
-use super::{Fail, GpuArgs};
+use super::{CliResult, Fail, GpuArgs};
 use crate::fail;
 use crate::model::config::Config;
 use crate::nn::Nn;
 use crate::scene::Sample;
-use crate::train::{Event, RunDir};
+use crate::train::{Event, RunDir, Summary, TrainError};
 
 /// The scenes, the device, and (for a new run) the run directory with its config.toml and the
 /// scene set's digest (checked on `--resume`): what a training command does once its options
@@ -20,7 +20,7 @@ pub fn open_run(
     run: &RunDir,
     resume: bool,
     cfg: &Config,
-) -> Result<(Vec<Sample>, Nn), Fail> {
+) -> Result<(Vec<Sample>, Nn, bool), Fail> {
     let samples = crate::scene::io::read_all(scenes).map_err(|e| fail!("{}: {e}", scenes.display()))?;
     if samples.is_empty() {
         return Err(fail!("{} holds no scenes", scenes.display()));
@@ -31,14 +31,41 @@ pub fn open_run(
         run.check_scenes(&digest, scenes)?;
     }
     let nn = Nn::new(gpu.context()?);
+    let created = !resume && !run.path().exists();
     if !resume {
-        let created = !run.path().exists();
         if let Err(e) = run.create(cfg).and_then(|()| run.record_scenes(&digest, scenes)) {
             run.discard_unstarted(created);
             return Err(e.into());
         }
     }
-    Ok((samples, nn))
+    Ok((samples, nn, created))
+}
+
+/// The end of a training command: a new run that failed is removed again (when it has no
+/// checkpoint; `created`: open_run made its directory), a run that trained says what it did
+/// (`done` and `unit`: "trained", "steps"), one that was already complete says nothing more.
+pub fn finish(
+    run: &RunDir,
+    resume: bool,
+    created: bool,
+    summary: Result<Summary, TrainError>,
+    done: &str,
+    unit: &str,
+) -> CliResult {
+    if summary.is_err() && !resume {
+        run.discard_unstarted(created);
+    }
+    let summary = summary?;
+    if summary.steps > summary.first {
+        eprintln!(
+            "{done} {} {unit} in {:.1} s; last validation PDMS {:.1}; checkpoint {}",
+            summary.steps - summary.first,
+            summary.seconds,
+            summary.last.pdms,
+            run.checkpoint().display()
+        );
+    }
+    Ok(())
 }
 
 /// The progress bar of a training command.
