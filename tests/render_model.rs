@@ -19,6 +19,7 @@ use feasibleflow::model::tails::tails;
 use feasibleflow::model::{Config, Model, Variant};
 use feasibleflow::nn::Nn;
 use feasibleflow::render::View;
+use feasibleflow::render::bulk::RenderOptions;
 use feasibleflow::render::field::{expected_class, lane_headings};
 use feasibleflow::render::planned::{CANDIDATES_TOPIC, EXACT_TOPIC, PREDICTED_TOPIC, PlannedOptions, PlannedRenderer};
 use feasibleflow::scene::SceneReader;
@@ -86,18 +87,20 @@ fn predicted_field_pixels_are_the_field_decoders_output_at_their_poses() {
     // An odd resolution (289 pixels: chunks end short), steps out of order with gaps, and poses
     // heading along the lanes.
     let opts = PlannedOptions {
-        steps: vec![7, 2, 8],
-        view: View::new(17, 40.0),
-        lane_heading: true,
-        strip: false,
-        out_dir: d.clone(),
-        first_index: 10,
+        render: RenderOptions {
+            steps: vec![7, 2, 8],
+            view: View::new(17, 40.0),
+            lane_heading: true,
+            strip: false,
+            out_dir: d.clone(),
+            first_index: 10,
+        },
         plan: PlanOptions { steps: 1, source_mean: false, seed: 5 },
     };
     let renderer = PlannedRenderer::new(&nn, &model, &opts).unwrap();
-    let planned = renderer.plan(&samples, opts.first_index).unwrap();
+    let planned = renderer.plan(&samples, opts.render.first_index).unwrap();
     let (res, dim) = (17usize, model.planner.d());
-    let w = opts.view.window;
+    let w = opts.render.view.window;
     let single = Planning::new(&nn, &model, 1).unwrap();
     let picks = [0usize, 16, 17, 144, 271, 288];
     let decoder = FieldDecoder::new(&nn, &model, 1, picks.len()).unwrap();
@@ -109,8 +112,8 @@ fn predicted_field_pixels_are_the_field_decoders_output_at_their_poses() {
         assert_eq!(alone.field, p.candidates.field, "scene {k}");
         assert_eq!(alone.plans, p.candidates.plans);
         assert_eq!(p.chosen, alone.imitation_choice());
-        assert_eq!(p.predicted.len(), opts.steps.len() * res * res);
-        let headings = lane_headings(sample, &opts.view);
+        assert_eq!(p.predicted.len(), opts.render.steps.len() * res * res);
+        let headings = lane_headings(sample, &opts.render.view);
         // The poses rebuilt from the window, as the clearance kernel places its pixels.
         let poses: Vec<Pose> = picks
             .iter()
@@ -121,7 +124,7 @@ fn predicted_field_pixels_are_the_field_decoders_output_at_their_poses() {
                 Pose::new(x, y, headings[i] as f64)
             })
             .collect();
-        for (j, &step) in opts.steps.iter().enumerate() {
+        for (j, &step) in opts.render.steps.iter().enumerate() {
             let slice = &p.candidates.field[(step as usize - 1) * dim..step as usize * dim];
             let want = decoder.probabilities(&nn, slice, &poses).unwrap();
             for (n, &i) in picks.iter().enumerate() {
@@ -244,16 +247,18 @@ fn render_model_draws_both_fields_and_writes_a_foxglove_mcap_that_reads_back() {
     let (model, _) = Model::load(&nn, &run_dir.join("checkpoint.safetensors"), None).unwrap();
     let samples = feasibleflow::scene::io::read_all(&set).unwrap();
     let opts = PlannedOptions {
-        steps: vec![1, 4, 8],
-        view: View::new(16, 64.0),
-        lane_heading: false,
-        strip: false,
-        out_dir: d.clone(),
-        first_index: 1,
+        render: RenderOptions {
+            steps: vec![1, 4, 8],
+            view: View::new(16, 64.0),
+            lane_heading: false,
+            strip: false,
+            out_dir: d.clone(),
+            first_index: 1,
+        },
         plan: PlanOptions::default(),
     };
     let planned = PlannedRenderer::new(&nn, &model, &opts).unwrap().plan(&samples[1..4], 1).unwrap();
-    let w = opts.view.window;
+    let w = opts.render.view.window;
     let res = 16usize;
     let grids: Vec<&serde_json::Value> = msgs.iter().filter(|m| m.0 == PREDICTED_TOPIC).map(|m| &m.2).collect();
     let exact: Vec<&serde_json::Value> = msgs.iter().filter(|m| m.0 == EXACT_TOPIC).map(|m| &m.2).collect();
@@ -280,7 +285,7 @@ fn render_model_draws_both_fields_and_writes_a_foxglove_mcap_that_reads_back() {
             }
         }
         let centre = |v: f64, n: usize| v + (n as f64 + 0.5) * w.pixel_size as f64;
-        let pose = opts.view.pixel_center(3, (res - 1 - 5) as u32);
+        let pose = opts.render.view.pixel_center(3, (res - 1 - 5) as u32);
         assert!((centre(w.x0 as f64, 3) - pose[0]).abs() < 1e-4 && (centre(w.y0 as f64, 5) - pose[1]).abs() < 1e-4);
     }
     let cands = msgs.iter().find(|m| m.0 == CANDIDATES_TOPIC).unwrap();

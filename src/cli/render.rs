@@ -96,6 +96,20 @@ pub struct Args {
     pub gpu: GpuArgs,
 }
 
+impl Args {
+    /// The images these options ask for, of `steps`, into `out_dir`, from set index `first_index`.
+    fn render_options(&self, steps: Vec<u8>, out_dir: &Path, first_index: usize) -> RenderOptions {
+        RenderOptions {
+            steps,
+            view: View::new(self.resolution, self.extent),
+            lane_heading: self.heading == HeadingMode::Lane,
+            strip: self.strip,
+            out_dir: out_dir.to_path_buf(),
+            first_index,
+        }
+    }
+}
+
 /// A shard's render directory records its job (`util::shard`) in the first line of its index,
 /// for `merge`; the whole run's index is left as it is.
 pub fn stamp_shard(a: &Args, dir: &Path) -> CliResult {
@@ -159,14 +173,7 @@ pub fn run(args: &Args) -> CliResult {
     let ctx = args.gpu.context()?;
     let dir = OutputDir::create(&args.out, &[&args.scenes], args.force, is_output_name)?;
     let kernel = ClearanceKernel::new(&ctx);
-    let opts = RenderOptions {
-        steps,
-        view: View::new(args.resolution, args.extent),
-        lane_heading: args.heading == HeadingMode::Lane,
-        strip: args.strip,
-        out_dir: dir.path().to_path_buf(),
-        first_index: range.start,
-    };
+    let opts = args.render_options(steps, dir.path(), range.start);
     reader.skip_samples(range.start)?;
     let bar = progress(range.len() as u64, "scenes");
     let t = Instant::now();
@@ -223,12 +230,7 @@ fn run_model(a: &Args, model: &Path, steps: Vec<u8>, range: Range<usize>, mut re
         );
     }
     let opts = PlannedOptions {
-        steps,
-        view: View::new(a.resolution, a.extent),
-        lane_heading: a.heading == HeadingMode::Lane,
-        strip: a.strip,
-        out_dir: dir.path().to_path_buf(),
-        first_index: range.start,
+        render: a.render_options(steps, dir.path(), range.start),
         plan: PlanOptions { steps: 1, source_mean: a.source_mean, seed: a.seed },
     };
     let mut overlay = match &a.mcap {

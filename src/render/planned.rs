@@ -10,9 +10,9 @@
 use std::path::PathBuf;
 use std::sync::mpsc;
 
+use super::Canvas;
 use super::bulk::{PIXELS_PER_BATCH, RENDER_CAP, RenderStats, file_name, write_index};
 use super::field::{self, Field, draw_planned, expected_class, lane_headings, pixel_poses};
-use super::{Canvas, View};
 use crate::feasibility::SceneGeometry;
 use crate::feasibility::gpu::ClearanceKernel;
 use crate::feasibility::grid::PackedScenes;
@@ -25,6 +25,7 @@ use crate::model::plan::{Candidates, PlanOptions};
 use crate::model::select::{SelectOptions, Selection, Selector};
 use crate::model::tails::tails;
 use crate::nn::{Nn, NnError};
+use crate::render::bulk::RenderOptions;
 use crate::scene::io::{SAMPLE_SPACING_NS, SceneIoError};
 use crate::scene::overlay::{ExtraTopic, OverlayWriter};
 use crate::scene::{Sample, foxglove};
@@ -77,20 +78,12 @@ pub fn extra_topics(has_field: bool) -> Vec<ExtraTopic> {
     t
 }
 
-/// What `render_planned` draws and writes.
+/// What `render_planned` draws and writes: the exact field's images (the steps, the view, the
+/// folder and the set index of the first sample streamed: file names and the planner's source
+/// streams use set indices, so a scene gets the candidates `plan` gives it) and the planning.
 #[derive(Clone, Debug)]
 pub struct PlannedOptions {
-    /// Plan steps to draw (1..=8).
-    pub steps: Vec<u8>,
-    pub view: View,
-    pub lane_heading: bool,
-    /// One image per scene: the exact fields of the steps side by side, the predicted ones
-    /// under them (instead of one exact | predicted pair per step).
-    pub strip: bool,
-    pub out_dir: PathBuf,
-    /// Set index of the first sample streamed (file names and the planner's source streams
-    /// use set indices, so a scene gets the candidates `plan` gives it).
-    pub first_index: usize,
+    pub render: RenderOptions,
     pub plan: PlanOptions,
 }
 
@@ -123,15 +116,18 @@ pub struct PlannedRenderer<'a> {
 impl<'a> PlannedRenderer<'a> {
     /// Scenes per batch for `opts` (about `PIXELS_PER_BATCH` pixels per batch).
     pub fn scenes_per_batch(opts: &PlannedOptions) -> usize {
-        let per_scene = (opts.view.window.resolution as usize).pow(2) * opts.steps.len();
+        let per_scene = (opts.render.view.window.resolution as usize).pow(2) * opts.render.steps.len();
         (PIXELS_PER_BATCH / per_scene.max(1)).clamp(1, MAX_SCENES_PER_BATCH)
     }
 
     pub fn new(nn: &'a Nn, model: &'a Model, opts: &'a PlannedOptions) -> Result<Self, PlannedError> {
-        assert!(!opts.steps.is_empty() && opts.steps.iter().all(|s| (1..=8).contains(s)), "plan steps 1..=8");
-        let pixels = (opts.view.window.resolution as usize).pow(2);
+        assert!(
+            !opts.render.steps.is_empty() && opts.render.steps.iter().all(|s| (1..=8).contains(s)),
+            "plan steps 1..=8"
+        );
+        let pixels = (opts.render.view.window.resolution as usize).pow(2);
         let grid = match model.cfg().variant.has_field() {
-            true => Some(FieldGrid::new(nn, model, opts.steps.len(), pixels)?),
+            true => Some(FieldGrid::new(nn, model, opts.render.steps.len(), pixels)?),
             false => None,
         };
         Ok(Self {
@@ -165,13 +161,13 @@ impl<'a> PlannedRenderer<'a> {
         let candidates = sel.slate(nn, model, &scenes, self.opts.plan, &mut |_| {})?;
         let refs: Vec<&Sample> = samples.iter().collect();
         let picks = sel.choose(nn, model, sel.opts.selector, &candidates, &refs)?;
-        let view = &self.opts.view;
+        let view = &self.opts.render.view;
         let mut out = Vec::with_capacity(samples.len());
         for ((s, c), chosen) in samples.iter().zip(candidates).zip(picks.chosen) {
             let predicted = match &self.grid {
                 Some(g) => {
-                    let headings = self.opts.lane_heading.then(|| lane_headings(s, view));
-                    g.decode(self.nn, &c.field, &self.opts.steps, &pixel_poses(view, headings.as_deref()))?
+                    let headings = self.opts.render.lane_heading.then(|| lane_headings(s, view));
+                    g.decode(self.nn, &c.field, &self.opts.render.steps, &pixel_poses(view, headings.as_deref()))?
                 }
                 None => Vec::new(),
             };
@@ -187,39 +183,40 @@ impl<'a> PlannedRenderer<'a> {
         let (mut images, mut headings) = (Vec::new(), Vec::new());
         for s in samples {
             let k = self.packed.push(&SceneGeometry::new(s));
-            images.extend(opts.steps.iter().map(|&st| (k, st)));
-            if opts.lane_heading {
-                headings.extend(lane_headings(s, &opts.view));
+            images.extend(opts.render.steps.iter().map(|&st| (k, st)));
+            if opts.render.lane_heading {
+                headings.extend(lane_headings(s, &opts.render.view));
             }
         }
-        let h = opts.lane_heading.then_some(&headings[..]);
-        Ok(self.kernel.fields(&self.nn.ctx, &self.packed, &images, opts.view.window, h, RENDER_CAP)?)
+        let h = opts.render.lane_heading.then_some(&headings[..]);
+        Ok(self.kernel.fields(&self.nn.ctx, &self.packed, &images, opts.render.view.window, h, RENDER_CAP)?)
     }
 }
 
 /// The images of one scene: per step the exact panel and, for a model with a field, the
 /// predicted one beside it; or one strip (exact over predicted).
 fn draw_scene(sample: &Sample, clearance: &[f32], p: &Planned, opts: &PlannedOptions) -> Vec<(String, Canvas)> {
-    let res = opts.view.window.resolution as usize;
+    let res = opts.render.view.window.resolution as usize;
     let per = res * res;
     let cands = field::Candidates { plans: &p.candidates.plans, chosen: p.chosen };
     let rows = if p.predicted.is_empty() { 1 } else { 2 };
     let panels: Vec<Vec<Canvas>> = opts
+        .render
         .steps
         .iter()
         .enumerate()
         .map(|(j, &step)| {
             let step = step as usize;
             let exact = Field::Exact(&clearance[j * per..(j + 1) * per]);
-            let mut v = vec![draw_planned(sample, step, exact, &opts.view, cands, "exact")];
+            let mut v = vec![draw_planned(sample, step, exact, &opts.render.view, cands, "exact")];
             if rows == 2 {
                 let pred = Field::Predicted(&p.predicted[j * per..(j + 1) * per]);
-                v.push(draw_planned(sample, step, pred, &opts.view, cands, "predicted"));
+                v.push(draw_planned(sample, step, pred, &opts.render.view, cands, "predicted"));
             }
             v
         })
         .collect();
-    if opts.strip {
+    if opts.render.strip {
         let mut c = Canvas::new(res * panels.len(), res * rows, [0, 0, 0]);
         for (j, v) in panels.iter().enumerate() {
             for (r, img) in v.iter().enumerate() {
@@ -230,7 +227,7 @@ fn draw_scene(sample: &Sample, clearance: &[f32], p: &Planned, opts: &PlannedOpt
     } else {
         panels
             .iter()
-            .zip(&opts.steps)
+            .zip(&opts.render.steps)
             .map(|(v, step)| {
                 let mut c = Canvas::new(res * rows, res, [0, 0, 0]);
                 for (r, img) in v.iter().enumerate() {
@@ -266,15 +263,15 @@ fn write_mcap(
     let c = &p.candidates;
     let update = foxglove::candidates_update(&sample.token, t, &c.plans, p.chosen, &c.scores);
     o.write(CANDIDATES_TOPIC, t, &serde_json::to_vec(&update).expect("scene updates serialize"))?;
-    let w = opts.view.window;
+    let w = opts.render.view.window;
     let res = w.resolution as usize;
     let per = res * res;
-    let n = opts.steps.len() as u64;
+    let n = opts.render.steps.len() as u64;
     let grid = |t, z, names: &[&'static str], cells: &[f32]| {
         let g = foxglove::grid(t, w.x0 as f64, w.y0 as f64, z, w.pixel_size as f64, w.resolution, names, cells);
         serde_json::to_vec(&g).expect("grids serialize")
     };
-    for j in 0..opts.steps.len() {
+    for j in 0..opts.render.steps.len() {
         // The steps share the second up to the next sample, in order.
         let tj = t + j as u64 * SAMPLE_SPACING_NS / n;
         let exact = &clearance[j * per..(j + 1) * per];
@@ -291,7 +288,7 @@ fn write_mcap(
     Ok(())
 }
 
-/// Renders every sample of `samples` with the planner into `opts.out_dir` (and `overlay`, when
+/// Renders every sample of `samples` with the planner into `opts.render.out_dir` (and `overlay`, when
 /// given; the caller finishes it); `on_batch` hears how many scenes each batch held.
 pub fn render_planned<E: std::fmt::Display>(
     renderer: &mut PlannedRenderer,
@@ -309,10 +306,10 @@ pub fn render_planned<E: std::fmt::Display>(
             for b in rx {
                 for (k, (s, p)) in b.samples.iter().zip(&b.planned).enumerate() {
                     let index = b.first_index + k;
-                    let per_scene = opts.steps.len() * (opts.view.window.resolution as usize).pow(2);
+                    let per_scene = opts.render.steps.len() * (opts.render.view.window.resolution as usize).pow(2);
                     let clearance = &b.clearance[k * per_scene..(k + 1) * per_scene];
                     for (what, img) in draw_scene(s, clearance, p, opts) {
-                        let path = file_name(&opts.out_dir, index, &s.token, &what);
+                        let path = file_name(&opts.render.out_dir, index, &s.token, &what);
                         img.save_png(&path).map_err(|source| PlannedError::Io { path: path.clone(), source })?;
                         n += 1;
                     }
@@ -323,7 +320,7 @@ pub fn render_planned<E: std::fmt::Display>(
             }
             Ok(n)
         });
-        let mut first_index = opts.first_index;
+        let mut first_index = opts.render.first_index;
         let mut pending: Vec<Sample> = Vec::with_capacity(per_batch);
         let mut samples = samples.peekable();
         while samples.peek().is_some() {
@@ -346,6 +343,6 @@ pub fn render_planned<E: std::fmt::Display>(
         drop(tx);
         writer.join().map_err(|_| PlannedError::WriterPanicked)?
     })?;
-    write_index(&opts.out_dir, opts.first_index, &tokens).map_err(PlannedError::Input)?;
+    write_index(&opts.render.out_dir, opts.render.first_index, &tokens).map_err(PlannedError::Input)?;
     Ok(RenderStats { scenes: tokens.len(), images })
 }

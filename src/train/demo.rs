@@ -13,6 +13,7 @@ use crate::model::plan::PlanOptions;
 use crate::model::select::{SelectOptions, Selection, Selector};
 use crate::nn::Nn;
 use crate::render::View;
+use crate::render::bulk::RenderOptions;
 use crate::render::planned::{PlannedError, PlannedOptions, PlannedRenderer, render_planned};
 use crate::scene::Sample;
 
@@ -67,12 +68,14 @@ pub fn table(
 /// of `samples` into `dir` (sources of `seed`); the images written.
 pub fn planned_strips(nn: &Nn, model: &Model, samples: &[Sample], seed: u64, dir: &Path) -> Result<usize, TrainError> {
     let opts = PlannedOptions {
-        steps: (1..=8).collect(),
-        view: View::new(256, 64.0),
-        lane_heading: false,
-        strip: true,
-        out_dir: dir.to_path_buf(),
-        first_index: 0,
+        render: RenderOptions {
+            steps: (1..=8).collect(),
+            view: View::new(256, 64.0),
+            lane_heading: false,
+            strip: true,
+            out_dir: dir.to_path_buf(),
+            first_index: 0,
+        },
         plan: PlanOptions { steps: 1, source_mean: false, seed },
     };
     let mut renderer = PlannedRenderer::new(nn, model, &opts)?;
