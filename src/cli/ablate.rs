@@ -4,9 +4,9 @@ use std::path::PathBuf;
 
 use super::{CliResult, GpuArgs};
 use crate::fail;
-use crate::model::config::{Config, Variant};
+use crate::model::config::Variant;
 use crate::nn::Nn;
-use crate::train::ablate::Study;
+use crate::train::ablate::{Study, variant_configs};
 
 /// Run every variant with every seed and tabulate.
 ///
@@ -55,24 +55,7 @@ pub fn run(a: &Args) -> CliResult {
     if a.source_seeds.is_empty() {
         return Err(fail!("--source-seeds needs at least one seed"));
     }
-    // Per variant: the shared settings, then its own.
-    let mut shared = Vec::new();
-    let mut own: Vec<(Variant, String)> = Vec::new();
-    for s in &a.sets {
-        match s.split_once(':') {
-            Some((v, kv)) if !v.contains('=') => own.push((v.parse::<Variant>()?, kv.to_owned())),
-            _ => shared.push(s.clone()),
-        }
-    }
-    if let Some((v, _)) = own.iter().find(|(v, _)| !a.variants.contains(v)) {
-        return Err(fail!("--set {}: variant {} is not in --variants", v.name(), v.name()));
-    }
-    let mut configs = std::collections::BTreeMap::new();
-    for &v in &a.variants {
-        let mut sets = shared.clone();
-        sets.extend(own.iter().filter(|(w, _)| *w == v).map(|(_, kv)| kv.clone()));
-        configs.insert(v, Config::from_options(Some(&a.preset), a.config.as_deref(), &sets, Some(v), None)?);
-    }
+    let configs = variant_configs(&a.preset, a.config.as_deref(), &a.sets, &a.variants)?;
     if a.out.is_file() {
         return Err(fail!("--out {} is a file, not a directory", a.out.display()));
     }

@@ -5,31 +5,21 @@
 //! PDM-Closed (the paper's table), and draw the shipped planner's predicted fields under the
 //! exact ones for a few scenes.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use super::{CliResult, Fail, GpuArgs, progress};
-use crate::feasibility::gpu::ClearanceKernel;
-use crate::feasibility::labeler::Labeler;
-use crate::feasibility::{NUM_CLASSES, class_of};
 use crate::gpu::GpuContext;
-use crate::model::Model;
 use crate::model::config::Config;
 use crate::model::shipped;
 use crate::nn::Nn;
-use crate::render::View;
-use crate::render::bulk::{RenderOptions, render_set};
-use crate::scene::{Sample, SceneReader, SceneWriter, synth};
-use crate::train::run_dir::write_atomic;
-use crate::train::{self, Event, RunDir, demo};
-use crate::util::AtomicFile;
+use crate::scene::Sample;
+use crate::train::demo::{self, Planners};
+use crate::train::{Event, RunDir};
 use crate::util::output::OutputDir;
 
 /// What a demo directory holds.
 const OUTPUTS: [&str; 7] = ["scenes.mcap", "labels.csv", "fields", "model", "planned", "table.md", shipped::FILE];
-/// Scenes drawn with the planner's predicted field.
-const PLANNED_PICTURES: usize = 4;
 
 /// Generate a synthetic scene set, label the nine-pose queries around each expert pose
 /// (the decoder's supervision), and render every scene's feasibility field as a strip of the
@@ -78,60 +68,14 @@ pub fn run(args: &Args) -> CliResult {
         return Err(crate::fail!("--scenes must be at least 1"));
     }
     let cfg = if args.train_scenes > 0 { Some(training_config(args)?) } else { None };
-    let given = args.model.as_ref().map(|m| RunDir::checkpoint_of(m));
-    if let Some(m) = &given {
-        if !m.is_file() {
-            return Err(crate::fail!("--model {}: no planner checkpoint or weights file there", m.display()));
-        }
-        Model::read_config(m)?;
-    }
+    // The planner file checked before anything is written.
+    let given = args.model.as_deref().map(RunDir::planner).transpose()?.map(|(ckpt, _)| ckpt);
     let t = Instant::now();
     // The adapter first: without one, nothing is written.
     let ctx = args.gpu.context()?;
     let dir = OutputDir::create(&args.out, &[], args.force, |n| OUTPUTS.contains(&n))?;
-    let fields = dir.path().join("fields");
-    std::fs::create_dir(&fields).map_err(|e| crate::fail!("cannot create {}: {e}", fields.display()))?;
-    let set = dir.path().join("scenes.mcap");
-    let meta = [("generator", "feasibleflow demo"), ("seed", &args.seed.to_string())]
-        .into_iter()
-        .map(|(k, v)| (k.to_owned(), v.to_owned()))
-        .collect();
-    let mut w = SceneWriter::create(&set, &meta)?;
-    let bar = progress(args.scenes, "generated");
-    for i in 0..args.scenes {
-        w.write(&synth::generate(args.seed, i))?;
-        bar.inc(1);
-    }
-    w.finish()?;
-    bar.finish_and_clear();
-    eprintln!("generated {} scenes", args.scenes);
-
-    let samples: Vec<Sample> = SceneReader::open(&set)?.collect::<Result<_, _>>()?;
-    let labels = Labeler::gpu(&ctx).expert_neighbourhoods(&samples)?;
-    let mut hist = [0usize; NUM_CLASSES];
-    let mut f = AtomicFile::create(dir.path().join("labels.csv"))?;
-    writeln!(f, "scene,step,x,y,heading,clearance,class")?;
-    for (q, d) in &labels {
-        hist[class_of(*d) as usize] += 1;
-        writeln!(f, "{},{},{},{},{},{:.6},{}", q.scene, q.step, q.x, q.y, q.heading, d, class_of(*d))?;
-    }
-    f.commit()?;
-    eprintln!("labelled {} expert-neighbourhood queries; classes 0..4: {hist:?}", labels.len());
-
-    let kernel = ClearanceKernel::new(&ctx);
-    let opts = RenderOptions {
-        steps: (1..=8).collect(),
-        view: View::new(256, 64.0),
-        lane_heading: false,
-        strip: true,
-        out_dir: fields,
-        first_index: 0,
-    };
-    let bar = progress(args.scenes, "rendered");
-    let stats =
-        render_set(&ctx, &kernel, SceneReader::open(&set)?, &opts, |n| bar.inc(n as u64)).map_err(super::Fail)?;
-    bar.finish_and_clear();
-    eprintln!("rendered {} field strips", stats.images);
+    let say = &mut |line: String| eprintln!("{line}");
+    let samples = demo::exact_part(&ctx, dir.path(), args.scenes, args.seed, say)?;
     let mut written: Vec<&str> = vec!["scenes.mcap", "labels.csv", "fields/"];
     if given.is_none() {
         written.push(shipped::FILE);
@@ -139,7 +83,7 @@ pub fn run(args: &Args) -> CliResult {
     if cfg.is_some() {
         written.push("model/");
     }
-    planners(args, cfg.as_ref(), given.as_deref(), ctx, dir.path(), samples)?;
+    planners(args, cfg.as_ref(), given.as_deref(), ctx, dir.path(), &samples)?;
     written.extend(["planned/", "table.md"]);
     dir.commit()?;
     eprintln!(
@@ -166,92 +110,27 @@ fn training_config(args: &Args) -> Result<Config, Fail> {
     Ok(cfg)
 }
 
-/// Plans the demo's set `samples` with the shipped planner (or `given`) and, with `cfg`, a small
-/// planner trained here on generated scenes of seed + 1; prints and writes the table, and draws
-/// the first scenes' predicted fields of the shipped planner.
+/// The planner part (`train::demo::planners`): the shipped (or given) planner and, with `cfg`,
+/// the small planner trained here; prints the table.
 fn planners(
     args: &Args,
     cfg: Option<&Config>,
     given: Option<&Path>,
     ctx: GpuContext,
     dir: &Path,
-    samples: Vec<Sample>,
-) -> Result<(), Fail> {
-    let started = Instant::now();
+    samples: &[Sample],
+) -> CliResult {
     let nn = Nn::new(ctx);
-    let path = match given {
-        Some(p) => p.to_path_buf(),
-        None => {
-            let p = dir.join(shipped::FILE);
-            write_atomic(&p, shipped::BYTES)?;
-            p
-        }
-    };
-    let (main, at) = Model::load(&nn, &path, None)?;
-    let c = main.cfg();
-    let main_name = match given {
-        Some(_) => format!("FeasibleFlow {} (--model, {} preset, {} steps)", c.variant.name(), c.preset, at.step),
-        None => format!("FeasibleFlow {}, shipped ({} preset, {} steps)", c.variant.name(), c.preset, at.step),
-    };
-    let mut title = format!(
-        "PDM score on {} generated scenes (seed {}); NAVSIM v1.1, x100. {main_name}: {}",
-        samples.len(),
-        args.seed,
-        match given {
-            Some(p) => p.display().to_string(),
-            None => "trained on `gen --scenes 2000 --seed 1` (assets/planner/README.md)".into(),
-        }
-    );
-    let trained = match cfg {
-        Some(cfg) => {
-            let (model, steps) = train_small(args, cfg, &nn, dir)?;
-            title += &format!(
-                "; the small planner trained here on {} other scenes (seed {}, {} preset, {steps} steps)",
-                args.train_scenes,
-                args.seed.wrapping_add(1),
-                cfg.preset
-            );
-            let name = format!("FeasibleFlow {}, trained here ({} preset)", cfg.variant.name(), cfg.preset);
-            Some((name, model))
-        }
-        None => None,
-    };
-    let mut rows: Vec<(&str, &Model)> = vec![(main_name.as_str(), &main)];
-    if let Some((name, model)) = &trained {
-        rows.push((name.as_str(), model));
-    }
-    let table = demo::table(&nn, &rows, &samples, args.seed, &title)?;
-    print!("{table}");
-    write_atomic(&dir.join("table.md"), table.as_bytes())?;
-    eprintln!("planned and scored {} scenes", samples.len());
-    let pictures = dir.join("planned");
-    std::fs::create_dir(&pictures).map_err(|e| crate::fail!("cannot create {}: {e}", pictures.display()))?;
-    let first = &samples[..samples.len().min(PLANNED_PICTURES)];
-    let images = demo::planned_strips(&nn, &main, first, args.seed, &pictures)?;
-    eprintln!(
-        "rendered {images} planned strips (the {} planner's predicted field under the exact one); planner part {:.1} s",
-        if given.is_some() { "given" } else { "shipped" },
-        started.elapsed().as_secs_f64()
-    );
-    Ok(())
-}
-
-/// Trains the small planner on generated scenes of seed + 1 into `dir/model`; it and its steps.
-fn train_small(args: &Args, cfg: &Config, nn: &Nn, dir: &Path) -> Result<(Model, u64), Fail> {
-    let train_seed = args.seed.wrapping_add(1);
-    let train_set: Vec<Sample> = (0..args.train_scenes).map(|i| synth::generate(train_seed, i)).collect();
-    eprintln!("generated {} training scenes (seed {train_seed})", train_set.len());
-    let run = RunDir::new(dir.join("model"));
     let bar = progress(1, "train");
     let mut on = |e: Event| match e {
         Event::Start { train, val, steps_per_epoch, total_steps, .. } => {
             bar.set_length(total_steps);
-            eprintln!(
-                "training {} ({} preset) on {train} scenes ({val} held out), {} epochs x {steps_per_epoch} steps",
-                cfg.variant.name(),
-                cfg.preset,
-                cfg.train.epochs
-            );
+            if let Some(c) = cfg {
+                let (v, preset, epochs) = (c.variant.name(), &c.preset, c.train.epochs);
+                eprintln!(
+                    "training {v} ({preset} preset) on {train} scenes ({val} held out), {epochs} epochs x {steps_per_epoch} steps"
+                );
+            }
         }
         Event::Step { step, .. } => bar.set_position(step),
         Event::Epoch { epoch, validation: v } => {
@@ -259,10 +138,9 @@ fn train_small(args: &Args, cfg: &Config, nn: &Nn, dir: &Path) -> Result<(Model,
         }
         Event::Phase(_) => {}
     };
-    run.create(cfg)?;
-    let summary = train::run(nn, &train_set, cfg, run.path(), false, None, &mut on)?;
+    let p = Planners { given, small: cfg.map(|c| (c, args.train_scenes)), seed: args.seed };
+    let table = demo::planners(&nn, &p, samples, dir, &mut |line| bar.suspend(|| eprintln!("{line}")), &mut on)?;
     bar.finish_and_clear();
-    eprintln!("trained {} steps in {:.1} s", summary.steps, summary.seconds);
-    let (model, _) = Model::load(nn, &run.checkpoint(), Some(cfg))?;
-    Ok((model, summary.steps))
+    print!("{table}");
+    Ok(())
 }

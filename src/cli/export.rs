@@ -31,10 +31,7 @@ pub struct Args {
 }
 
 pub fn run(a: &Args) -> CliResult {
-    let ckpt = crate::train::RunDir::checkpoint_of(&a.model);
-    if !ckpt.exists() {
-        return Err(fail!("{}: no planner checkpoint there", ckpt.display()));
-    }
+    let (ckpt, _) = crate::train::RunDir::planner(&a.model)?;
     crate::util::output::check_file(&a.out, &[&ckpt]).map_err(|e| fail!("{e}"))?;
     let notes = a
         .notes
@@ -46,7 +43,6 @@ pub fn run(a: &Args) -> CliResult {
                 .ok_or_else(|| fail!("--note {n}: expected KEY=VALUE"))
         })
         .collect::<Result<Vec<_>, Fail>>()?;
-    Model::read_config(&ckpt)?;
     let nn = Nn::new(a.gpu.context()?);
     let (model, progress) = Model::load(&nn, &ckpt, None)?;
     model.export(&nn, progress, &notes, &a.out)?;

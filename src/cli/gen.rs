@@ -1,15 +1,14 @@
 //! `feasibleflow gen`: writes a synthetic scene set (the embedded default data).
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::Instant;
 
 use super::CliResult;
 use crate::fail;
 use crate::scene::SceneWriter;
-use crate::scene::io::{JOB_KEY, SHARD_KEY};
-use crate::scene::synth::{self, Kind};
-use crate::util::shard::JobId;
+use crate::scene::io::stamp_shard;
+use crate::scene::synth::{self, Tally};
 use crate::util::{count, output};
 
 /// Generate a synthetic scene set as an MCAP file.
@@ -54,36 +53,28 @@ pub fn run(args: &Args) -> CliResult {
         ("seed".to_owned(), args.seed.to_string()),
         ("scenes".to_owned(), args.scenes.to_string()),
     ]);
-    if !shard.is_whole() {
-        let job = meta.iter().fold(JobId::new("gen"), |id, (k, v)| id.option(k, v));
-        meta.insert(SHARD_KEY.to_owned(), shard.to_string());
-        meta.insert(JOB_KEY.to_owned(), job.hex());
-    }
+    stamp_shard(&mut meta, "gen", shard, &[])?;
     output::check_file(&args.out, &[])?;
     let mut writer = SceneWriter::create(&args.out, &meta)?;
     let start = Instant::now();
     let bar = super::progress(n - first, "scenes");
-    let mut kinds: HashMap<Kind, u64> = HashMap::new();
-    let (mut rejected, mut fallbacks) = (0u64, 0u64);
+    let mut tally = Tally::default();
     synth::generate_in_order(args.seed, first..n, threads, |g| -> CliResult {
         writer.write(&g.sample)?;
-        *kinds.entry(g.kind).or_default() += 1;
-        rejected += g.rejected;
-        fallbacks += g.fallback as u64;
+        tally.add(&g);
         bar.inc(1);
         Ok(())
     })?;
     bar.finish_and_clear();
     let written = writer.finish()?;
-    let mix: Vec<String> =
-        Kind::MIX.iter().map(|(k, _)| format!("{}={}", k.name(), kinds.get(k).copied().unwrap_or(0))).collect();
     eprintln!(
-        "wrote {} to {} in {:.1} s ({} rejected attempts, {fallbacks} fallbacks); mix: {}",
+        "wrote {} to {} in {:.1} s ({} rejected attempts, {} fallbacks); mix: {}",
         count(written, "scene", "scenes"),
         args.out.display(),
         start.elapsed().as_secs_f64(),
-        rejected,
-        mix.join(" ")
+        tally.rejected,
+        tally.fallbacks,
+        tally.mix()
     );
     Ok(())
 }

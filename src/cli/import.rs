@@ -1,15 +1,13 @@
 //! `feasibleflow import commonroad PATH... --out set.mcap`: recorded traffic as a scene set.
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use super::CliResult;
 use crate::fail;
 use crate::scene::SceneWriter;
-use crate::scene::commonroad::{self, Options, consistency, quality};
-use crate::scene::io::{JOB_KEY, SHARD_KEY};
-use crate::util::shard::JobId;
+use crate::scene::commonroad::{self, Options, quality};
+use crate::scene::io::stamp_shard;
 use crate::util::{count, output};
 
 #[derive(clap::Args, Debug)]
@@ -52,27 +50,6 @@ pub struct CommonRoadArgs {
     pub shard: super::ShardArgs,
 }
 
-fn collect(path: &Path, out: &mut Vec<PathBuf>) -> Result<(), super::Fail> {
-    if path.is_dir() {
-        let mut entries: Vec<PathBuf> = std::fs::read_dir(path)
-            .map_err(|e| fail!("{}: {e}", path.display()))?
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .collect();
-        entries.sort();
-        for e in entries {
-            if e.is_dir() || e.extension().is_some_and(|x| x.eq_ignore_ascii_case("xml")) {
-                collect(&e, out)?;
-            }
-        }
-        Ok(())
-    } else if path.is_file() {
-        out.push(path.to_path_buf());
-        Ok(())
-    } else {
-        Err(fail!("{}: no such file or folder", path.display()))
-    }
-}
-
 fn pct(n: usize, of: usize) -> String {
     format!("{:.1}%", 100.0 * quality::Quality::share(n, of))
 }
@@ -94,36 +71,15 @@ pub fn run(args: &Args) -> CliResult {
         ));
     }
     let shard = a.shard.get()?;
-    let mut all = Vec::new();
-    for p in &a.paths {
-        collect(p, &mut all)?;
-    }
+    let all = commonroad::scenario_files(&a.paths)?;
     if all.is_empty() {
         return Err(fail!("no .xml files under {:?}", a.paths));
     }
     let inputs: Vec<&Path> = all.iter().map(PathBuf::as_path).collect();
     output::check_file(&a.out, &inputs)?;
     let opts = Options { history: a.history, stride: a.stride, time_step: a.time_step, lenient: a.lenient };
-    let mut meta = BTreeMap::from([
-        ("generator".to_owned(), "commonroad-import".to_owned()),
-        ("history_s".to_owned(), a.history.to_string()),
-        ("stride_s".to_owned(), a.stride.to_string()),
-        ("files".to_owned(), all.len().to_string()),
-    ]);
-    if let Some(t) = a.time_step {
-        meta.insert("time_step_s".to_owned(), t.to_string());
-    }
-    if a.lenient {
-        meta.insert("lenient".to_owned(), "true".to_owned());
-    }
-    if !shard.is_whole() {
-        let mut job = meta.iter().fold(JobId::new("import commonroad"), |id, (k, v)| id.option(k, v));
-        for f in &all {
-            job = job.input(f)?;
-        }
-        meta.insert(SHARD_KEY.to_owned(), shard.to_string());
-        meta.insert(JOB_KEY.to_owned(), job.hex());
-    }
+    let mut meta = commonroad::set_metadata(&opts, all.len());
+    stamp_shard(&mut meta, "import commonroad", shard, &all)?;
     let files = &all[shard.range(all.len())];
     let started = Instant::now();
     let mut writer = SceneWriter::create(&a.out, &meta)?;
@@ -135,20 +91,8 @@ pub fn run(args: &Args) -> CliResult {
             q.add(&quality::check(&s));
             writer.write(&s)
         })?;
-        let s = &r.summary;
-        let skipped: Vec<String> = s.skipped.iter().map(|(why, n)| format!("{n} {why}")).collect();
         let name = path.file_stem().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-        pb.suspend(|| eprintln!(
-            "{name}: {} from {}; skipped: {}; no route: {}; expert poses off drivable {}, overlapping an agent {}; checks: {}{}",
-            count(s.samples, "sample", "samples"),
-            count(s.egos, "vehicle", "vehicles"),
-            if skipped.is_empty() { "none".to_owned() } else { skipped.join(", ") },
-            s.no_route,
-            pct(q.off_drivable, q.poses),
-            pct(q.overlaps_agent, q.poses),
-            consistency::summary(&r.checks),
-            if r.warnings.is_empty() { String::new() } else { format!("; {} warnings, first: {}", r.warnings.len(), r.warnings[0]) },
-        ));
+        pb.suspend(|| eprintln!("{}", r.report(&name, &q)));
         total.add(&q);
         pb.inc(1);
     }

@@ -4,8 +4,8 @@ use std::io::Write;
 use std::path::PathBuf;
 
 use super::{CliResult, GpuArgs, progress};
+use crate::feasibility::class_of;
 use crate::feasibility::labeler::{Backend, Labeler};
-use crate::feasibility::{Query, class_of};
 use crate::scene::SceneReader;
 use crate::util::csv::read_pose_rows;
 use crate::util::shard::{JobId, table_line};
@@ -54,36 +54,12 @@ pub fn run(args: &Args) -> CliResult {
     };
     let ctx = if args.cpu { None } else { Some(args.gpu.context()?) };
     let mut f = AtomicFile::create(&args.out)?;
-    // Queries grouped by scene, in scene order, so the set streams once.
-    let mut order: Vec<usize> = (0..rows.len()).collect();
-    order.sort_by_key(|&i| rows[i].scene);
     let mut labeler = match &ctx {
         Some(ctx) => Labeler::gpu(ctx),
         None => Labeler::new(Backend::Cpu),
     };
-    let mut out = vec![0.0f32; rows.len()];
-    let (mut next, mut read, mut scenes) = (0, 0usize, 0usize);
     let bar = progress(rows.len() as u64, "labelled");
-    while next < order.len() {
-        let scene = rows[order[next]].scene as usize;
-        // Scenes without queries are passed over undecoded.
-        reader.skip_samples(scene - read)?;
-        let sample =
-            reader.next().ok_or_else(|| crate::fail!("{}: ended before scene {scene}", args.scenes.display()))??;
-        read = scene + 1;
-        scenes += 1;
-        let start = next;
-        while next < order.len() && rows[order[next]].scene as usize == scene {
-            next += 1;
-        }
-        let qs = order[start..next].iter().map(|&i| {
-            let r = &rows[i];
-            (i, Query { scene: 0, step: r.step, x: r.x as f32, y: r.y as f32, heading: r.heading as f32 })
-        });
-        labeler.push(&sample, qs, &mut out)?;
-        bar.set_position(next as u64);
-    }
-    labeler.flush(&mut out)?;
+    let (out, scenes) = labeler.label_rows(&mut reader, &rows, |n| bar.set_position(n as u64))?;
     bar.finish_and_clear();
     let write = |f: &mut AtomicFile| -> std::io::Result<()> {
         if let Some(job) = &job {

@@ -18,6 +18,8 @@ pub mod training;
 
 use std::fmt;
 
+pub use crate::util::progress::{plain_interval, progress, training_bar};
+
 /// A command's failure: printed as one line, exit status 1.
 #[derive(Debug)]
 pub struct Fail(pub String);
@@ -58,68 +60,6 @@ impl GpuArgs {
     }
 }
 
-/// A progress bar on stderr. Without a terminal (Slurm, CI, a pipe) the bar is hidden and a
-/// plain line `progress: WHAT POS/LEN (P%), R/s, T s` goes out every `plain_interval()`
-/// instead, from a thread that ends with the bar (work shorter than the interval prints none).
-pub fn progress(len: u64, what: &str) -> indicatif::ProgressBar {
-    let pb = bar(len, what);
-    if pb.is_hidden() {
-        plain_lines(&pb);
-    }
-    pb
-}
-
-/// The bar alone, for a caller that prints its own lines without a terminal (training).
-pub fn bar(len: u64, what: &str) -> indicatif::ProgressBar {
-    let pb = indicatif::ProgressBar::new(len);
-    pb.set_style(
-        indicatif::ProgressStyle::with_template("{msg:>10} [{bar:40}] {pos}/{len} {per_sec} eta {eta}")
-            .expect("valid template")
-            .progress_chars("=> "),
-    );
-    pb.set_message(what.to_owned());
-    pb
-}
-
-/// Seconds between plain progress lines: `FEASIBLEFLOW_PROGRESS_SECONDS`, else 5.
-pub fn plain_interval() -> std::time::Duration {
-    let secs = std::env::var("FEASIBLEFLOW_PROGRESS_SECONDS").ok().and_then(|s| s.parse::<f64>().ok());
-    std::time::Duration::from_secs_f64(secs.filter(|s| s.is_finite() && *s > 0.0).unwrap_or(5.0))
-}
-
-fn plain_lines(pb: &indicatif::ProgressBar) {
-    let weak = pb.downgrade();
-    let every = plain_interval();
-    let started = std::time::Instant::now();
-    // Detached; a thread that cannot start only makes the run quieter.
-    let _ = std::thread::Builder::new().name("progress".into()).spawn(move || {
-        let mut next = every;
-        loop {
-            std::thread::sleep(every.min(std::time::Duration::from_millis(200)));
-            let Some(pb) = weak.upgrade() else { return };
-            if pb.is_finished() {
-                return;
-            }
-            let t = started.elapsed();
-            if t < next {
-                continue;
-            }
-            next = t + every;
-            let (pos, len) = (pb.position(), pb.length().unwrap_or(0));
-            let pct = if len > 0 { format!(" ({:.0}%)", 100.0 * pos as f64 / len as f64) } else { String::new() };
-            let what = match pb.message() {
-                m if m.is_empty() => pb.prefix(),
-                m => m,
-            };
-            eprintln!(
-                "progress: {what} {pos}/{len}{pct}, {:.1}/s, {:.0} s",
-                pos as f64 / t.as_secs_f64(),
-                t.as_secs_f64()
-            );
-        }
-    });
-}
-
 /// `--shard I/N` on the bulk commands (parsed by `util::shard`, one line on error).
 #[derive(clap::Args, Clone, Debug, Default)]
 pub struct ShardArgs {
@@ -147,24 +87,5 @@ impl ThreadsArgs {
     /// The number of workers to start.
     pub fn count(&self) -> usize {
         crate::eval::batch::worker_count(self.threads)
-    }
-}
-
-/// `--metric` of `score` and `bench score`: which score.
-#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ScoreMetric {
-    /// NAVSIM v1.1's PDM score: NC · DAC · (5 TTC + 5 EP + 2 Comf) / 12.
-    Pdms,
-    /// NAVSIM v2's extended PDM score: NC · DAC · DDC · TLC · (5 EP + 5 TTC + 2 LK + 2 HC +
-    /// 2 EC) / 16, EC only where the set holds the sample's frame 0.5 s earlier (same log).
-    Epdms,
-}
-
-impl From<ScoreMetric> for crate::eval::Metric {
-    fn from(m: ScoreMetric) -> Self {
-        match m {
-            ScoreMetric::Pdms => crate::eval::Metric::Pdms,
-            ScoreMetric::Epdms => crate::eval::Metric::Epdms,
-        }
     }
 }

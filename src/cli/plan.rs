@@ -5,9 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use super::{CliResult, Fail, GpuArgs};
-use crate::eval::PlanScore;
 use crate::eval::csv::{write_candidates, write_plans, write_scores};
-use crate::eval::slate::score_slates;
 use crate::eval::table::pdms_table;
 use crate::fail;
 use crate::model::Model;
@@ -91,12 +89,8 @@ pub struct EvalArgs {
 }
 
 pub fn load(a: &PlanArgs) -> Result<(Nn, Model, Vec<Sample>), Fail> {
-    let ckpt = RunDir::checkpoint_of(&a.model);
-    if !ckpt.exists() {
-        return Err(fail!("{}: no planner checkpoint there (train one with `feasibleflow train`)", ckpt.display()));
-    }
     // Check the file before touching the device.
-    let cfg = Model::read_config(&ckpt)?;
+    let (ckpt, cfg) = RunDir::planner(&a.model)?;
     if a.select == Some(Selector::Arr) && !cfg.variant.has_outcome_ranker() {
         return Err(fail!(
             "--select arr: {} is variant {}, which has no outcome ranker (train with --variant m2)",
@@ -166,7 +160,7 @@ pub fn run(a: &Args) -> CliResult {
     }
     let (nn, model, samples) = load(&a.plan)?;
     let (p, seconds) = plan_all(&nn, &model, &samples, &a.plan)?;
-    if let Some(i) = p.candidates.iter().position(|c| c.plans.iter().flatten().any(|q| !q.is_finite())) {
+    if let Some(i) = p.non_finite() {
         return Err(fail!(
             "scene {i} ('{}'): the planner gave a non-finite plan; nothing is written",
             samples[i].token
@@ -192,18 +186,13 @@ pub fn run(a: &Args) -> CliResult {
 
 pub fn eval(a: &EvalArgs) -> CliResult {
     check_outputs(&a.out, &a.plan)?;
-    if a.field
-        && crate::model::Model::read_config(&RunDir::checkpoint_of(&a.plan.model))?.variant == crate::model::Variant::M0
-    {
+    if a.field && RunDir::planner(&a.plan.model)?.1.variant == crate::model::Variant::M0 {
         return Err(fail!("--field: variant m0 has no field"));
     }
     let (nn, model, samples) = load(&a.plan)?;
     let (p, _) = plan_all(&nn, &model, &samples, &a.plan)?;
     let refs: Vec<&Sample> = samples.iter().collect();
-    let scores: Vec<PlanScore> = match &p.picks.exact {
-        Some(exact) => exact.iter().zip(&p.picks.chosen).map(|(s, &c)| s[c]).collect(),
-        None => score_slates(&refs, a.plan.threads, |i| vec![p.plan(i)])?.into_iter().map(|s| s[0]).collect(),
-    };
+    let scores = p.scores(&refs, a.plan.threads)?;
     println!(
         "PDM score of {} ({}, {} selection, {} step{}) on {} (NAVSIM v1.1, x100)",
         RunDir::checkpoint_of(&a.plan.model).display(),
@@ -219,15 +208,7 @@ pub fn eval(a: &EvalArgs) -> CliResult {
     }
     if let Some(n) = a.cross_term {
         let (m, _) = Model::load(&nn, &RunDir::checkpoint_of(&a.plan.model), None)?;
-        let c = crate::train::cross_term(&nn, m, &samples, n)?;
-        println!(
-            "Cross term on {} batches (rows with t > r: {:.0} %): |(t - r) C| / |V_A| = {:.4}, |C| / |J_A without it| = {:.3}, share of the JVP's part of the target = {:.3}",
-            c.batches,
-            100.0 * c.rows_share,
-            c.target_ratio,
-            c.jvp_ratio,
-            c.target_jvp_share
-        );
+        println!("{}", crate::train::cross_term(&nn, m, &samples, n)?);
     }
     if let Some(out) = &a.out {
         let rows = samples.iter().enumerate().zip(&scores).map(|((i, s), sc)| (i, s.token.as_str(), sc));

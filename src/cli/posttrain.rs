@@ -2,8 +2,8 @@
 
 use std::path::PathBuf;
 
-use super::training::{events, finish, open_run, training_bar};
-use super::{CliResult, GpuArgs};
+use super::training::{events, finish, open_run};
+use super::{CliResult, GpuArgs, training_bar};
 use crate::fail;
 use crate::model::Model;
 use crate::train::{RunDir, post};

@@ -1,7 +1,6 @@
 //! `feasibleflow render`: PNG images of the exact feasibility field of every scene of a set
 //! (and, with `--model`, a planner's predicted field beside it: `render::planned`).
 
-use std::io::Write;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -13,14 +12,13 @@ use crate::model::Model;
 use crate::model::plan::PlanOptions;
 use crate::nn::Nn;
 use crate::render::View;
-use crate::render::bulk::{INDEX_FILE, RenderOptions, is_output_name, parse_steps, render_set};
+use crate::render::bulk::{RenderOptions, is_output_name, parse_steps, render_set};
 use crate::render::planned::{PlannedOptions, PlannedRenderer, extra_topics, render_planned};
 use crate::scene::SceneReader;
 use crate::scene::overlay::OverlayWriter;
 use crate::train::RunDir;
-use crate::util::AtomicFile;
 use crate::util::output::{OutputDir, check_file};
-use crate::util::shard::{JobId, table_line};
+use crate::util::shard::JobId;
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum HeadingMode {
@@ -131,23 +129,12 @@ pub fn stamp_shard(a: &Args, dir: &Path) -> CliResult {
     if let Some(m) = &a.model {
         id = id.input(&RunDir::checkpoint_of(m))?;
     }
-    let index = dir.join(INDEX_FILE);
-    let body = std::fs::read(&index).map_err(|e| crate::fail!("{}: {e}", index.display()))?;
-    let mut f = AtomicFile::create(&index)?;
-    writeln!(f, "{}", table_line(shard, &id.hex()))
-        .and_then(|()| f.write_all(&body))
-        .map_err(|e| crate::fail!("{}: {}", index.display(), crate::util::error_chain(&e)))?;
-    f.commit()?;
+    crate::render::bulk::stamp_index(dir, shard, &id.hex())?;
     Ok(())
 }
 
 pub fn run(args: &Args) -> CliResult {
-    if !(args.extent.is_finite() && args.extent > 0.0) {
-        return Err(crate::fail!("--extent must be a positive number of metres, got {}", args.extent));
-    }
-    if !(16..=2048).contains(&args.resolution) {
-        return Err(crate::fail!("--resolution must be in 16..=2048, got {}", args.resolution));
-    }
+    View::checked(args.resolution, args.extent).map_err(super::Fail)?;
     if args.limit == Some(0) {
         return Err(crate::fail!("--limit must be at least 1"));
     }
@@ -201,12 +188,8 @@ fn run_model(a: &Args, model: &Path, steps: Vec<u8>, range: Range<usize>, mut re
     if a.mcap.is_some() && a.shard.shard.is_some() {
         return Err(fail!("--mcap cannot be sharded: `merge` joins scene sets, not their field topics"));
     }
-    let ckpt = RunDir::checkpoint_of(model);
-    if !ckpt.exists() {
-        return Err(fail!("{}: no planner checkpoint there (train one with `feasibleflow train`)", ckpt.display()));
-    }
     // The file checked before the device is touched.
-    Model::read_config(&ckpt)?;
+    let (ckpt, _) = RunDir::planner(model)?;
     if let Some(m) = &a.mcap {
         let abs = |p: &Path| std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
         if abs(m).starts_with(abs(&a.out)) {

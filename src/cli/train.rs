@@ -2,10 +2,10 @@
 
 use std::path::PathBuf;
 
-use super::training::{events, finish, open_run, training_bar};
-use super::{CliResult, GpuArgs};
+use super::training::{events, finish, open_run};
+use super::{CliResult, GpuArgs, training_bar};
 use crate::fail;
-use crate::model::config::{Config, PRESETS, Variant};
+use crate::model::config::{PRESETS, Variant};
 use crate::train::{self, RunDir};
 
 /// Train the FeasibleFlow planner (supervised: field codec, joint MeanFlow, imitation ranker).
@@ -64,28 +64,7 @@ pub fn run(a: &Args) -> CliResult {
         }
     }
     let run = RunDir::new(&a.out);
-    let cfg = if a.resume {
-        let asked =
-            a.preset.is_some() || a.config.is_some() || !a.sets.is_empty() || a.variant.is_some() || a.seed.is_some();
-        let asked = match asked {
-            true => {
-                let own = run.own_config()?;
-                Some(Config::from_options(
-                    a.preset.as_deref().or(Some(&own.preset)),
-                    a.config.as_deref(),
-                    &a.sets,
-                    a.variant,
-                    a.seed,
-                )?)
-            }
-            false => None,
-        };
-        run.resume_config(asked.as_ref(), "the options given would change it")?
-    } else {
-        let cfg = Config::from_options(a.preset.as_deref(), a.config.as_deref(), &a.sets, a.variant, a.seed)?;
-        run.check_new()?;
-        cfg
-    };
+    let cfg = run.train_config(a.resume, a.preset.as_deref(), a.config.as_deref(), &a.sets, a.variant, a.seed)?;
     let (samples, nn, created) = open_run(&a.scenes, &a.gpu, &run, a.resume, &cfg)?;
     let bar = training_bar("train");
     let prefix = cfg.variant.name();

@@ -4,7 +4,6 @@
 use std::path::Path;
 
 use super::{CliResult, Fail, GpuArgs};
-use crate::fail;
 use crate::model::config::Config;
 use crate::nn::Nn;
 use crate::scene::Sample;
@@ -12,8 +11,7 @@ use crate::train::{Event, RunDir, Summary, TrainError};
 
 /// The scenes, the device, and (for a new run) the run directory with its config.toml and the
 /// scene set's digest (checked on `--resume`): what a training command does once its options
-/// are checked. A new run that fails before its first checkpoint is removed again
-/// ([`RunDir::discard_unstarted`]).
+/// are checked; whether it made the run's directory.
 pub fn open_run(
     scenes: &Path,
     gpu: &GpuArgs,
@@ -21,23 +19,10 @@ pub fn open_run(
     resume: bool,
     cfg: &Config,
 ) -> Result<(Vec<Sample>, Nn, bool), Fail> {
-    let samples = crate::scene::io::read_all(scenes).map_err(|e| fail!("{}: {e}", scenes.display()))?;
-    if samples.is_empty() {
-        return Err(fail!("{} holds no scenes", scenes.display()));
-    }
-    let digest =
-        crate::util::shard::JobId::new("scenes").input(scenes).map_err(|e| fail!("{}: {e}", scenes.display()))?.hex();
-    if resume {
-        run.check_scenes(&digest, scenes)?;
-    }
+    let (samples, digest) = run.scenes(scenes, resume)?;
+    // The device before the run is made: without one, nothing is written.
     let nn = Nn::new(gpu.context()?);
-    let created = !resume && !run.path().exists();
-    if !resume {
-        if let Err(e) = run.create(cfg).and_then(|()| run.record_scenes(&digest, scenes)) {
-            run.discard_unstarted(created);
-            return Err(e.into());
-        }
-    }
+    let created = if resume { false } else { run.start(cfg, &digest, scenes)? };
     Ok((samples, nn, created))
 }
 
@@ -66,17 +51,6 @@ pub fn finish(
         );
     }
     Ok(())
-}
-
-/// The progress bar of a training command.
-pub fn training_bar(name: &str) -> indicatif::ProgressBar {
-    let bar = super::bar(1, name);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg}")
-            .expect("valid template")
-            .progress_chars("=> "),
-    );
-    bar
 }
 
 /// The handler of a training run's events on `bar`: `what` (train scenes, held out, steps per

@@ -64,8 +64,8 @@ impl SceneScorer {
     }
 }
 
-/// Which plan to score on a scene.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// Which plan to score on a scene (also `score --planner`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum PlanSource {
     /// The logged ego at steps 1..=8.
     Log,

@@ -31,6 +31,7 @@ pub mod pdm_closed;
 pub mod profile;
 pub mod scene;
 pub mod score;
+pub mod set;
 pub mod slate;
 pub mod table;
 pub mod tracker;

@@ -20,10 +20,12 @@ pub const JERK_PENALTY: f64 = 1e-4;
 /// +1 superdiagonal, so all but its last row are -a_j alone: the penalty it applies is
 /// Σ_{j=0}^{N-4} a_j² + (a_{N-2} - a_{N-3})², acceleration size. The benchmark is defined by
 /// that code, so `Navsim` (the default) reproduces it; `Jerk` is the penalty it intended.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, clap::ValueEnum)]
 pub enum SpeedFit {
+    /// NAVSIM's difference matrix (the benchmark): it penalises acceleration size.
     #[default]
     Navsim,
+    /// The jerk penalty NAVSIM intended.
     Jerk,
 }
 /// Weight on curvature rates in the curvature fit.

@@ -7,6 +7,19 @@ use super::grid::PackedScenes;
 use super::{CLEARANCE_CAP, Query, SceneGeometry};
 use crate::gpu::{GpuContext, GpuError};
 use crate::scene::Sample;
+use crate::scene::io::{SceneIoError, SceneReader};
+use crate::util::csv::PoseRow;
+
+/// A failure of `Labeler::label_rows`.
+#[derive(Debug, thiserror::Error)]
+pub enum LabelError {
+    #[error(transparent)]
+    Read(#[from] SceneIoError),
+    #[error(transparent)]
+    Gpu(#[from] GpuError),
+    #[error("{}: ended before scene {scene}", path.display())]
+    Ended { path: std::path::PathBuf, scene: usize },
+}
 
 /// Scenes per GPU batch at most (fewer when their buffers pass `grid::BATCH_BYTES`): large
 /// enough to amortise a submit, small enough to bound memory.
@@ -83,6 +96,42 @@ impl<'a> Labeler<'a> {
         }
         self.flush(&mut out)?;
         Ok(rows.into_iter().zip(out).collect())
+    }
+
+    /// Labels the query table `rows` (each a set index into `reader`'s set, a step and a pose),
+    /// streaming the set once: rows are taken scene by scene in scene order, and scenes without
+    /// rows pass undecoded. The clearance of each row, in row order, and the scenes read;
+    /// `on_progress(n)` after each scene, n rows done.
+    pub fn label_rows(
+        &mut self,
+        reader: &mut SceneReader,
+        rows: &[PoseRow],
+        mut on_progress: impl FnMut(usize),
+    ) -> Result<(Vec<f32>, usize), LabelError> {
+        let mut order: Vec<usize> = (0..rows.len()).collect();
+        order.sort_by_key(|&i| rows[i].scene);
+        let mut out = vec![0.0f32; rows.len()];
+        let (mut next, mut read, mut scenes) = (0, 0usize, 0usize);
+        while next < order.len() {
+            let scene = rows[order[next]].scene as usize;
+            reader.skip_samples(scene - read)?;
+            let path = reader.path().to_path_buf();
+            let sample = reader.next().ok_or(LabelError::Ended { path, scene })??;
+            read = scene + 1;
+            scenes += 1;
+            let start = next;
+            while next < order.len() && rows[order[next]].scene as usize == scene {
+                next += 1;
+            }
+            let qs = order[start..next].iter().map(|&i| {
+                let r = &rows[i];
+                (i, Query { scene: 0, step: r.step, x: r.x as f32, y: r.y as f32, heading: r.heading as f32 })
+            });
+            self.push(&sample, qs, &mut out)?;
+            on_progress(next);
+        }
+        self.flush(&mut out)?;
+        Ok((out, scenes))
     }
 
     /// Labels everything pending into `out`.

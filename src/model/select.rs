@@ -101,6 +101,27 @@ impl Planned {
     pub fn plan(&self, i: usize) -> [crate::scene::sample::Pose; crate::scene::sample::PLAN_STEPS] {
         self.candidates[i].plans[self.picks.chosen[i]]
     }
+
+    /// The first scene with a non-finite candidate, if any.
+    pub fn non_finite(&self) -> Option<usize> {
+        self.candidates.iter().position(|c| c.plans.iter().flatten().any(|q| !q.is_finite()))
+    }
+
+    /// The exact score of every scene's selected plan (`samples`: the planned scenes), from the
+    /// oracle's scores where it scored every candidate, else scored on `threads` workers.
+    pub fn scores(
+        &self,
+        samples: &[&crate::scene::Sample],
+        threads: usize,
+    ) -> Result<Vec<crate::eval::PlanScore>, crate::eval::scene::SceneError> {
+        Ok(match &self.picks.exact {
+            Some(exact) => exact.iter().zip(&self.picks.chosen).map(|(s, &c)| s[c]).collect(),
+            None => crate::eval::slate::score_slates(samples, threads, |i| vec![self.plan(i)])?
+                .into_iter()
+                .map(|s| s[0])
+                .collect(),
+        })
+    }
 }
 
 /// The tapes a selection runs, compiled once for batches of `opts.batch` scenes: the planning

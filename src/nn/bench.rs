@@ -442,3 +442,35 @@ pub fn json_lines(engines: &[Engine], rows: &[Row], adapter: &str, threads: &[Op
     }
     lines
 }
+
+/// `bench mlp --profile`'s JSON lines: every dispatch of each engine's training step on each
+/// network of `nets` (width, batch), timed alone, with its share of the step.
+pub fn profile_lines(
+    engines: &[Engine],
+    nets: &[(usize, usize)],
+    depth: usize,
+    reps: usize,
+    adapter: &str,
+) -> Result<Vec<String>, NnError> {
+    let mut lines = Vec::new();
+    for e in engines {
+        for &(w, b) in nets {
+            let list = MlpBench::new(&e.nn, w, b, depth)?.profile(&e.nn, reps)?;
+            let total: f64 = list.iter().map(|d| d.ms).sum();
+            for (i, d) in list.iter().enumerate() {
+                lines.push(format!(
+                    "{{\"bench\":\"mlp_dispatch\",{},\"width\":{w},\"batch\":{b},\"index\":{i},\"kernel\":\"{}\",\
+                     \"groups\":[{},{},{}],\"ms\":{:.4},\"share\":{:.3}}}",
+                    engine_tag(e, adapter),
+                    d.kernel,
+                    d.groups.0,
+                    d.groups.1,
+                    d.groups.2,
+                    d.ms,
+                    d.ms / total
+                ));
+            }
+        }
+    }
+    Ok(lines)
+}

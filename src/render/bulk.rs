@@ -210,3 +210,116 @@ pub fn write_index(dir: &Path, first_index: usize, tokens: &[String]) -> Result<
     write().map_err(|e| e.to_string())?;
     index.commit().map_err(|e| e.to_string())
 }
+
+/// Writes `shard`'s identity (job `job`, `util::shard::table_line`) as the first line of the
+/// index in `dir`, for `merge`.
+pub fn stamp_index(dir: &Path, shard: crate::util::shard::Shard, job: &str) -> std::io::Result<()> {
+    let index = dir.join(INDEX_FILE);
+    let at =
+        |e: std::io::Error| std::io::Error::other(format!("{}: {}", index.display(), crate::util::error_chain(&e)));
+    let body = std::fs::read(&index).map_err(|e| std::io::Error::other(format!("{}: {e}", index.display())))?;
+    let mut f = AtomicFile::create(&index)?;
+    writeln!(f, "{}", crate::util::shard::table_line(shard, job)).and_then(|()| f.write_all(&body)).map_err(at)?;
+    f.commit()
+}
+
+/// What `merge_renders` joined.
+#[derive(Clone, Copy, Debug)]
+pub struct Merged {
+    pub images: usize,
+    pub scenes: usize,
+}
+
+/// Joins the render directories `inputs` (the shards of one job, in order: `util::shard`) into
+/// `out`, replaced as a whole (`util::output::OutputDir`; `force`: even when it holds files that
+/// are not a render's): the images copied, the indices concatenated.
+pub fn merge_renders(inputs: &[&Path], out: &Path, force: bool) -> std::io::Result<Merged> {
+    use crate::util::merge::{concat_tables, header_and_rows, write_whole};
+    let refuse = |msg: String| std::io::Error::other(msg);
+    let mut images: Vec<(PathBuf, std::ffi::OsString)> = Vec::new();
+    let mut last: Option<(u64, &Path)> = None;
+    let mut indexes = Vec::new();
+    for dir in inputs {
+        let at = |e: std::io::Error| refuse(format!("{}: {e}", dir.display()));
+        for e in std::fs::read_dir(dir).map_err(at)? {
+            let e = e.map_err(at)?;
+            let name = e.file_name();
+            let text = name.to_string_lossy();
+            if !is_output_name(&text) || !e.path().is_file() {
+                return Err(refuse(format!(
+                    "{}: '{text}' is not a render output file; merge the directories `render` wrote",
+                    dir.display()
+                )));
+            }
+            if text != INDEX_FILE {
+                images.push((e.path(), name));
+            }
+        }
+        let index = dir.join(INDEX_FILE);
+        if !index.is_file() {
+            return Err(refuse(format!("{}: no {INDEX_FILE}: not a render output", dir.display())));
+        }
+        // Set indices must grow from one input to the next, as the shards' slices do.
+        let (_, _, body) = header_and_rows(&index)?;
+        for (k, row) in body.lines().enumerate() {
+            let i: u64 = row.split(',').next().and_then(|v| v.parse().ok()).ok_or_else(|| {
+                refuse(format!("{}:{}: expected 'index,token', found '{row}'", index.display(), k + 2))
+            })?;
+            if let Some((prev, prev_dir)) = last.filter(|(p, _)| *p >= i) {
+                return Err(refuse(format!(
+                    "{}: scene {i} comes after scene {prev} of {}; give the shards in order, 0/N first",
+                    dir.display(),
+                    prev_dir.display()
+                )));
+            }
+            last = Some((i, dir));
+        }
+        indexes.push(index);
+    }
+    let index_refs: Vec<&Path> = indexes.iter().map(PathBuf::as_path).collect();
+    let (merged, scenes) = concat_tables(&index_refs)?;
+    let staged = crate::util::output::OutputDir::create(out, inputs, force, is_output_name)?;
+    for (path, name) in &images {
+        let to = staged.path().join(name);
+        if to.exists() {
+            return Err(refuse(format!("{}: {} is in two inputs", path.display(), name.to_string_lossy())));
+        }
+        std::fs::copy(path, &to)
+            .map_err(|e| refuse(format!("cannot copy {} to {}: {e}", path.display(), to.display())))?;
+    }
+    write_whole(&staged.path().join(INDEX_FILE), merged.as_bytes())?;
+    staged.commit()?;
+    Ok(Merged { images: images.len(), scenes })
+}
+
+/// `bench render`'s figures: the exact fields of plan steps 1..8 of `samples` drawn in `view`
+/// into `dir`, with images per second and the process's peak memory, as one JSON line.
+pub fn bench<E: std::fmt::Display>(
+    ctx: &GpuContext,
+    samples: impl Iterator<Item = Result<Sample, E>>,
+    view: View,
+    dir: &Path,
+) -> Result<serde_json::Value, String> {
+    let kernel = ClearanceKernel::new(ctx);
+    let opts = RenderOptions {
+        steps: (1..=8).collect(),
+        view,
+        lane_heading: false,
+        strip: false,
+        out_dir: dir.to_path_buf(),
+        first_index: 0,
+    };
+    let t = std::time::Instant::now();
+    let stats = render_set(ctx, &kernel, samples, &opts, |_| {})?;
+    let secs = t.elapsed().as_secs_f64();
+    Ok(serde_json::json!({
+        "bench": "render",
+        "adapter": ctx.adapter.name,
+        "scenes": stats.scenes,
+        "images": stats.images,
+        "resolution": view.window.resolution,
+        "seconds": secs,
+        "images_per_s": stats.images as f64 / secs,
+        "peak_rss_mib": crate::util::process::peak_rss_mib(),
+    }))
+}

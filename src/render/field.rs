@@ -28,6 +28,18 @@ pub struct View {
 }
 
 impl View {
+    /// `View::new`, after checking the options `--resolution` (16..=2048 pixels) and `--extent`
+    /// (a positive number of metres).
+    pub fn checked(resolution: u32, extent: f64) -> Result<Self, String> {
+        if !(extent.is_finite() && extent > 0.0) {
+            return Err(format!("--extent must be a positive number of metres, got {extent}"));
+        }
+        if !(16..=2048).contains(&resolution) {
+            return Err(format!("--resolution must be in 16..=2048, got {resolution}"));
+        }
+        Ok(Self::new(resolution, extent))
+    }
+
     /// A window `extent` metres wide, a quarter behind the ego and centred laterally.
     pub fn new(resolution: u32, extent: f64) -> Self {
         let pixel_size = (extent / resolution as f64) as f32;

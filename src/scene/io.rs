@@ -37,6 +37,9 @@ pub enum SceneIoError {
     Sample { path: PathBuf, index: usize, msg: String },
     #[error("{path}: not a feasibleflow scene set: an MCAP file without the {SAMPLE_TOPIC} topic (topics: {topics})")]
     NotASceneSet { path: PathBuf, topics: String },
+    /// Inputs of `merge_sets` that are not the shards of one job in order.
+    #[error("{0}")]
+    NotShards(String),
 }
 
 /// Writes a scene set; the file appears only when `finish` succeeds.
@@ -342,7 +345,94 @@ impl Iterator for SceneReader {
     }
 }
 
+/// Adds shard `shard`'s identity to a set's metadata `meta` (`SHARD_KEY`, and `JOB_KEY`: the
+/// job of `command` with `meta` as its options and `inputs`' bytes), for `merge`; a whole run's
+/// metadata is left as it is.
+pub fn stamp_shard(
+    meta: &mut BTreeMap<String, String>,
+    command: &str,
+    shard: crate::util::shard::Shard,
+    inputs: &[PathBuf],
+) -> std::io::Result<()> {
+    if shard.is_whole() {
+        return Ok(());
+    }
+    let mut job = meta.iter().fold(crate::util::shard::JobId::new(command), |id, (k, v)| id.option(k, v));
+    for f in inputs {
+        job = job.input(f)?;
+    }
+    meta.insert(SHARD_KEY.to_owned(), shard.to_string());
+    meta.insert(JOB_KEY.to_owned(), job.hex());
+    Ok(())
+}
+
 /// Reads a whole set (for commands that need random access to a modest set).
 pub fn read_all(path: impl AsRef<Path>) -> Result<Vec<Sample>, SceneIoError> {
     SceneReader::open(path)?.collect()
+}
+
+/// The merged set's metadata: the shards' common metadata without the shard identity, after
+/// checking that input k is shard k/N of one job.
+fn merged_metadata(readers: &[SceneReader]) -> Result<BTreeMap<String, String>, SceneIoError> {
+    use crate::util::merge::check_shards;
+    use crate::util::shard::Shard;
+    let refuse = |e: std::io::Error| SceneIoError::NotShards(crate::util::error_chain(&e));
+    let first = &readers[0];
+    let strip = |r: &SceneReader| {
+        let mut m = r.metadata().clone();
+        m.remove(SHARD_KEY);
+        m.remove(JOB_KEY);
+        m
+    };
+    let mut ids = Vec::new();
+    for r in readers {
+        let shard = match r.metadata().get(SHARD_KEY) {
+            None => None,
+            Some(spec) => Some(spec.parse::<Shard>().map_err(|e| SceneIoError::Io {
+                path: r.path().to_path_buf(),
+                msg: format!("metadata 'shard': {e}"),
+            })?),
+        };
+        ids.push((r.path(), shard, None));
+    }
+    check_shards(&ids).map_err(refuse)?;
+    let job = strip(first);
+    for r in &readers[1..] {
+        let m = strip(r);
+        if let Some(key) = job.keys().chain(m.keys()).find(|key| job.get(*key) != m.get(*key)) {
+            return Err(SceneIoError::NotShards(format!(
+                "{}: not a shard of the same job as {} (their '{key}' differs)",
+                r.path().display(),
+                first.path().display()
+            )));
+        }
+    }
+    let jobs: Vec<_> = readers.iter().map(|r| (r.path(), r.metadata().get(JOB_KEY).map(String::as_str))).collect();
+    let ids: Vec<_> = ids.iter().zip(&jobs).map(|((p, s, _), (_, j))| (*p, *s, *j)).collect();
+    check_shards(&ids).map_err(refuse)?;
+    Ok(job)
+}
+
+/// Joins the scene sets `inputs` (the shards of one job, in order: `util::shard`) into `out`,
+/// exactly the single run's set, written whole or not at all and never over an input; the
+/// number of samples. `on_sample(written, total)` follows the copying.
+pub fn merge_sets(
+    inputs: &[&Path],
+    out: &Path,
+    mut on_sample: impl FnMut(usize, usize),
+) -> Result<usize, SceneIoError> {
+    crate::util::output::check_file(out, inputs).map_err(|e| SceneIoError::NotShards(crate::util::error_chain(&e)))?;
+    let readers: Vec<SceneReader> = inputs.iter().map(SceneReader::open).collect::<Result<_, _>>()?;
+    let meta = merged_metadata(&readers)?;
+    let total: usize = readers.iter().map(SceneReader::len).sum();
+    let mut writer = SceneWriter::create(out, &meta)?;
+    let mut written = 0;
+    for reader in readers {
+        for sample in reader {
+            writer.write(&sample?)?;
+            written += 1;
+            on_sample(written, total);
+        }
+    }
+    writer.finish()
 }

@@ -30,6 +30,35 @@ use crate::nn::Nn;
 use crate::scene::Sample;
 use crate::util::AtomicFile;
 
+/// Every variant's configuration for the study: `preset`, then the TOML `config`, then each
+/// `--set`: `KEY=VALUE` for every variant, `VARIANT:KEY=VALUE` for that variant only (after the
+/// shared ones). A variant prefix must name one of `variants`.
+pub fn variant_configs(
+    preset: &str,
+    config: Option<&Path>,
+    sets: &[String],
+    variants: &[Variant],
+) -> Result<BTreeMap<Variant, Config>, TrainError> {
+    let mut shared = Vec::new();
+    let mut own: Vec<(Variant, String)> = Vec::new();
+    for s in sets {
+        match s.split_once(':') {
+            Some((v, kv)) if !v.contains('=') => own.push((v.parse::<Variant>()?, kv.to_owned())),
+            _ => shared.push(s.clone()),
+        }
+    }
+    if let Some((v, _)) = own.iter().find(|(v, _)| !variants.contains(v)) {
+        return Err(TrainError::SetForOtherVariant(v.name()));
+    }
+    let mut configs = BTreeMap::new();
+    for &v in variants {
+        let mut sets = shared.clone();
+        sets.extend(own.iter().filter(|(w, _)| *w == v).map(|(_, kv)| kv.clone()));
+        configs.insert(v, Config::from_options(Some(preset), config, &sets, Some(v), None)?);
+    }
+    Ok(configs)
+}
+
 /// What the study trains and tests.
 pub struct Study<'a> {
     /// One run directory per variant and seed (`m1-s0/` ...), results.md and pdms.png.

@@ -78,6 +78,13 @@ pub enum TrainError {
         run.display()
     )]
     OtherScenes { run: PathBuf, given: PathBuf, recorded: String },
+    #[error("{} holds no scenes", .0.display())]
+    NoScenes(PathBuf),
+    /// Rendering a set's exact fields failed (`render::bulk::render_set`'s one line).
+    #[error("{0}")]
+    RenderSet(String),
+    #[error("{}: no planner checkpoint there (train one with `feasibleflow train`)", .0.display())]
+    NoPlanner(PathBuf),
     #[error("--resume: {} has no checkpoint yet", .0.display())]
     NoCheckpointYet(PathBuf),
     #[error("--resume: {}: {source}", path.display())]
@@ -100,6 +107,8 @@ pub enum TrainError {
     /// A table of the ablation study that is not what the study writes.
     #[error("{}: not {what}", path.display())]
     NotATable { path: PathBuf, what: &'static str },
+    #[error("--set {0}: variant {0} is not in --variants")]
+    SetForOtherVariant(&'static str),
     #[error("--variants: {variant} is {from} post-trained, so {from} must come before it")]
     PostBeforeSource { variant: &'static str, from: &'static str },
 }

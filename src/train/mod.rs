@@ -7,6 +7,7 @@
 //! (seed, epoch or step)).
 
 pub mod ablate;
+pub mod bench;
 pub mod data;
 pub mod demo;
 pub mod epochs;

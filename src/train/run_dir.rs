@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use super::error::TrainError;
-use crate::model::config::Config;
+use crate::model::config::{Config, Variant};
 
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct RunDir {
@@ -31,6 +31,43 @@ impl RunDir {
     /// The checkpoint a `--model` argument names: a run directory's, or the file itself.
     pub fn checkpoint_of(model: &Path) -> PathBuf {
         if model.is_dir() { Self::new(model).checkpoint() } else { model.to_path_buf() }
+    }
+
+    /// The training set `scenes` of a run here and its digest (`util::shard::JobId` of its
+    /// bytes); on `resume`, checked against the set the run recorded.
+    pub fn scenes(&self, scenes: &Path, resume: bool) -> Result<(Vec<crate::scene::Sample>, String), TrainError> {
+        let samples = crate::scene::io::read_all(scenes)?;
+        if samples.is_empty() {
+            return Err(TrainError::NoScenes(scenes.to_path_buf()));
+        }
+        let digest = crate::util::shard::JobId::new("scenes").input(scenes).map_err(TrainError::io(scenes))?.hex();
+        if resume {
+            self.check_scenes(&digest, scenes)?;
+        }
+        Ok((samples, digest))
+    }
+
+    /// Starts a new run here: its directory, config.toml and the digest of its set `scenes`;
+    /// whether this made the directory. On failure what it wrote is removed again
+    /// ([`RunDir::discard_unstarted`]).
+    pub fn start(&self, cfg: &Config, digest: &str, scenes: &Path) -> Result<bool, TrainError> {
+        let created = !self.path().exists();
+        if let Err(e) = self.create(cfg).and_then(|()| self.record_scenes(digest, scenes)) {
+            self.discard_unstarted(created);
+            return Err(e);
+        }
+        Ok(created)
+    }
+
+    /// The planner file a `--model` argument names (`checkpoint_of`) and its configuration,
+    /// read without touching the device: what a planning command checks first.
+    pub fn planner(model: &Path) -> Result<(PathBuf, Config), TrainError> {
+        let ckpt = Self::checkpoint_of(model);
+        if !ckpt.exists() {
+            return Err(TrainError::NoPlanner(ckpt));
+        }
+        let cfg = crate::model::Model::read_config(&ckpt)?;
+        Ok((ckpt, cfg))
     }
 
     pub fn path(&self) -> &Path {
@@ -164,6 +201,33 @@ impl RunDir {
     pub fn create(&self, cfg: &Config) -> Result<(), TrainError> {
         std::fs::create_dir_all(&self.dir).map_err(TrainError::io(&self.dir))?;
         write_atomic(&self.config(), cfg.to_toml().as_bytes())
+    }
+    /// The configuration of a `train` run here: a new run's from the options (`preset`, the
+    /// TOML `config`, the `sets`, `variant`, `seed`; the directory must be new or empty), a
+    /// resumed run's own config.toml, refused when options are given that would change it.
+    pub fn train_config(
+        &self,
+        resume: bool,
+        preset: Option<&str>,
+        config: Option<&Path>,
+        sets: &[String],
+        variant: Option<Variant>,
+        seed: Option<u64>,
+    ) -> Result<Config, TrainError> {
+        if !resume {
+            let cfg = Config::from_options(preset, config, sets, variant, seed)?;
+            self.check_new()?;
+            return Ok(cfg);
+        }
+        let asked = preset.is_some() || config.is_some() || !sets.is_empty() || variant.is_some() || seed.is_some();
+        let asked = match asked {
+            true => {
+                let own = self.own_config()?;
+                Some(Config::from_options(preset.or(Some(&own.preset)), config, sets, variant, seed)?)
+            }
+            false => None,
+        };
+        self.resume_config(asked.as_ref(), "the options given would change it")
     }
 }
 

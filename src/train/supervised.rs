@@ -378,6 +378,20 @@ pub struct CrossTerm {
     pub target_jvp_share: f64,
 }
 
+impl std::fmt::Display for CrossTerm {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "Cross term on {} batches (rows with t > r: {:.0} %): |(t - r) C| / |V_A| = {:.4}, |C| / |J_A without it| = {:.3}, share of the JVP's part of the target = {:.3}",
+            self.batches,
+            100.0 * self.rows_share,
+            self.target_ratio,
+            self.jvp_ratio,
+            self.target_jvp_share
+        )
+    }
+}
+
 /// `CrossTerm` of `model` on the first `batches` batches of `samples` (their epoch-0 queries and
 /// candidates, the step streams of training).
 pub fn cross_term(nn: &Nn, model: Model, samples: &[Sample], batches: usize) -> Result<CrossTerm, TrainError> {

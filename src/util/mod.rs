@@ -3,8 +3,10 @@
 
 pub mod atomic;
 pub mod csv;
+pub mod merge;
 pub mod output;
 pub mod process;
+pub mod progress;
 pub mod rng;
 pub mod shard;
 

@@ -35,7 +35,7 @@ pub struct Args {
 
 pub fn run(a: &Args) -> CliResult {
     use crate::gpu::AdapterRequest;
-    use crate::nn::bench::{self, Engine, MlpBench};
+    use crate::nn::bench::{self, Engine};
     use crate::nn::ops::linear::{LinearConfig, LinearKernels};
     if a.depth == 0 || a.reps == 0 || a.widths.contains(&0) || a.batches.contains(&0) || a.threads.contains(&0) {
         return Err(crate::fail!("--depth, --reps, --widths, --batches and --threads must be positive"));
@@ -69,26 +69,9 @@ pub fn run(a: &Args) -> CliResult {
     for line in bench::json_lines(&engines, &rows, &adapter, &threads) {
         println!("{line}");
     }
-    let tag = |e: &Engine| bench::engine_tag(e, &adapter);
     if a.profile {
-        for e in &engines {
-            for &(w, b) in &nets {
-                let list = MlpBench::new(&e.nn, w, b, a.depth)?.profile(&e.nn, a.reps)?;
-                let total: f64 = list.iter().map(|d| d.ms).sum();
-                for (i, d) in list.iter().enumerate() {
-                    println!(
-                        "{{\"bench\":\"mlp_dispatch\",{},\"width\":{w},\"batch\":{b},\"index\":{i},\"kernel\":\"{}\",\
-                         \"groups\":[{},{},{}],\"ms\":{:.4},\"share\":{:.3}}}",
-                        tag(e),
-                        d.kernel,
-                        d.groups.0,
-                        d.groups.1,
-                        d.groups.2,
-                        d.ms,
-                        d.ms / total
-                    );
-                }
-            }
+        for line in bench::profile_lines(&engines, &nets, a.depth, a.reps, &adapter)? {
+            println!("{line}");
         }
     }
     Ok(())

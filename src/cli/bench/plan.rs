@@ -6,10 +6,8 @@ use std::path::PathBuf;
 use crate::cli::{CliResult, GpuArgs};
 use crate::fail;
 use crate::model::config::Variant;
-use crate::model::obs::Observation;
-use crate::model::select::{SelectOptions, Selection, Selector};
 use crate::nn::Nn;
-use crate::train::{self, supervised::fresh_model};
+use crate::train;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -48,41 +46,8 @@ pub fn run(a: &Args) -> CliResult {
         None => crate::scene::synth::generate_set(1, a.scenes_generated),
     };
     let nn = Nn::new(a.gpu.context()?);
-    let adapter = nn.ctx.adapter.name.replace('"', "'");
     for &variant in &a.variants {
-        let mut cfg = crate::model::Config::resolve(Some(&a.preset), None, &a.sets)?;
-        // m3 has m2's networks; its training is the post-training update.
-        cfg.variant = variant.post_source().unwrap_or(variant);
-        let (step, dispatches) = if variant.post_trained() {
-            (train::post::time_updates(&nn, &samples, &cfg, a.reps)?, None)
-        } else {
-            let (s, (fwd, bwd)) = train::time_steps(&nn, &samples, &cfg, a.reps)?;
-            (s, Some(fwd + bwd))
-        };
-        // Planning throughput with the same (untrained) networks: the cost does not depend on
-        // the weights.
-        let model = fresh_model(&nn, &samples, &cfg)?;
-        let rows = a.batch.min(samples.len());
-        let selection = Selection::new(&nn, &model, SelectOptions::of(cfg.variant, 0, rows))?;
-        let obs: Vec<Observation> = samples.iter().take(rows).map(|s| Observation::new(s, &cfg.obs)).collect();
-        let plan = selection.time(&nn, &model, &obs, a.reps)?;
-        let train = match dispatches {
-            Some(d) => format!(
-                "\"train_batch\":{},\"train_step_ms\":{:.2},\"train_dispatches\":{d}",
-                cfg.train.batch,
-                step * 1e3
-            ),
-            None => format!("\"post_batch\":{},\"post_update_ms\":{:.2}", cfg.post.batch, step * 1e3),
-        };
-        println!(
-            "{{\"bench\":\"plan\",\"adapter\":\"{adapter}\",\"preset\":\"{}\",\"variant\":\"{}\",{train},\
-             \"plan_batch\":{rows},\"modes\":{},\"selection\":\"{}\",\"plan_scenes_per_s\":{:.1}}}",
-            a.preset,
-            variant.name(),
-            cfg.model.modes,
-            if selection.opts.selector == Selector::Arr { "arr" } else { "imitation" },
-            rows as f64 / plan
-        );
+        println!("{}", train::bench::plan_line(&nn, &samples, &a.preset, &a.sets, variant, a.batch, a.reps)?);
     }
     Ok(())
 }

@@ -1,12 +1,10 @@
 //! `bench render`: bulk field rendering throughput and peak memory.
 
 use std::path::PathBuf;
-use std::time::Instant;
 
 use crate::cli::{CliResult, GpuArgs};
-use crate::feasibility::gpu::ClearanceKernel;
 use crate::render::View;
-use crate::render::bulk::{RenderOptions, is_output_name, render_set};
+use crate::render::bulk::{bench, is_output_name};
 use crate::scene::SceneReader;
 use crate::util::output::OutputDir;
 
@@ -35,37 +33,14 @@ pub struct Args {
 }
 
 pub fn run(args: &Args) -> CliResult {
-    if !(16..=2048).contains(&args.resolution) || !(args.extent.is_finite() && args.extent > 0.0) {
-        return Err(crate::fail!("--resolution must be in 16..=2048 and --extent positive"));
-    }
+    let view = View::checked(args.resolution, args.extent).map_err(crate::cli::Fail)?;
     let reader = SceneReader::open(&args.scenes)?;
     let ctx = args.gpu.context()?;
     let dir = OutputDir::create(&args.out, &[&args.scenes], false, is_output_name)?;
-    let kernel = ClearanceKernel::new(&ctx);
-    let opts = RenderOptions {
-        steps: (1..=8).collect(),
-        view: View::new(args.resolution, args.extent),
-        lane_heading: false,
-        strip: false,
-        out_dir: dir.path().to_path_buf(),
-        first_index: 0,
-    };
-    let t = Instant::now();
-    let stats = render_set(&ctx, &kernel, reader.take(args.num_scenes), &opts, |_| {}).map_err(crate::cli::Fail)?;
-    let secs = t.elapsed().as_secs_f64();
+    let line = bench(&ctx, reader.take(args.num_scenes), view, dir.path()).map_err(crate::cli::Fail)?;
     if args.keep {
         dir.commit()?;
     }
-    let line = serde_json::json!({
-        "bench": "render",
-        "adapter": ctx.adapter.name,
-        "scenes": stats.scenes,
-        "images": stats.images,
-        "resolution": args.resolution,
-        "seconds": secs,
-        "images_per_s": stats.images as f64 / secs,
-        "peak_rss_mib": crate::util::process::peak_rss_mib(),
-    });
     println!("{line}");
     Ok(())
 }

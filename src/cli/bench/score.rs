@@ -25,8 +25,8 @@ pub struct Args {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// The score the plans get (the EPDMS builds v2's reference too).
-    #[arg(long, value_enum, default_value_t = crate::cli::ScoreMetric::Pdms)]
-    pub metric: crate::cli::ScoreMetric,
+    #[arg(long, value_enum, default_value_t = crate::eval::Metric::Pdms)]
+    pub metric: crate::eval::Metric,
 }
 
 /// The built-in bench scenes: traffic ahead and beside at assorted gaps and speeds.
@@ -38,7 +38,7 @@ pub fn run(args: &Args) -> CliResult {
     if samples.is_empty() {
         return Err(fail!("bench score: no scenes"));
     }
-    let line = measure(&samples, args.plans, args.threads.count(), args.seed, args.metric.into())?;
+    let line = measure(&samples, args.plans, args.threads.count(), args.seed, args.metric)?;
     println!("{line}");
     Ok(())
 }

@@ -40,13 +40,15 @@ pub struct Reference {
     pub epdms: Option<EpdmsReference>,
 }
 
-/// Which references to build.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+/// Which score (and so which references to build); also `score --metric`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
 pub enum Metric {
-    /// NAVSIM v1.1's PDMS.
+    /// NAVSIM v1.1's PDM score: NC · DAC · (5 TTC + 5 EP + 2 Comf) / 12.
     #[default]
     Pdms,
-    /// PDMS and NAVSIM v2's EPDMS.
+    /// NAVSIM v2's extended PDM score: NC · DAC · DDC · TLC · (5 EP + 5 TTC + 2 LK + 2 HC +
+    /// 2 EC) / 16, EC only where the set holds the sample's frame 0.5 s earlier (same log);
+    /// the PDMS is computed beside it.
     Epdms,
 }
 

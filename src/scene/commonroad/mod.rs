@@ -12,7 +12,8 @@ pub mod parse;
 pub mod quality;
 pub mod track;
 
-use std::path::Path;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
 
 pub use document::Document;
 pub use extract::{Options, Summary};
@@ -78,4 +79,75 @@ pub fn import_file<E: std::fmt::Display>(
         })
         .map_err(|e| at(&e))?;
     Ok(FileImport { summary, warnings: doc.warnings, checks })
+}
+
+impl FileImport {
+    /// The import's one-line report of file `name`, with the expert poses' quality `q`.
+    pub fn report(&self, name: &str, q: &quality::Quality) -> String {
+        use crate::util::count;
+        let pct = |n, of| format!("{:.1}%", 100.0 * quality::Quality::share(n, of));
+        let s = &self.summary;
+        let skipped: Vec<String> = s.skipped.iter().map(|(why, n)| format!("{n} {why}")).collect();
+        format!(
+            "{name}: {} from {}; skipped: {}; no route: {}; expert poses off drivable {}, overlapping an agent {}; checks: {}{}",
+            count(s.samples, "sample", "samples"),
+            count(s.egos, "vehicle", "vehicles"),
+            if skipped.is_empty() { "none".to_owned() } else { skipped.join(", ") },
+            s.no_route,
+            pct(q.off_drivable, q.poses),
+            pct(q.overlaps_agent, q.poses),
+            consistency::summary(&self.checks),
+            match self.warnings.first() {
+                Some(first) => format!("; {} warnings, first: {first}", self.warnings.len()),
+                None => String::new(),
+            },
+        )
+    }
+}
+
+/// The scenario files of `paths`: files as given, folders searched recursively for `.xml`
+/// (sorted), in the order listed.
+pub fn scenario_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>, ImportError> {
+    fn collect(path: &Path, out: &mut Vec<PathBuf>) -> Result<(), ImportError> {
+        if path.is_dir() {
+            let mut entries: Vec<PathBuf> = std::fs::read_dir(path)
+                .map_err(|e| ImportError(format!("{}: {e}", path.display())))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .collect();
+            entries.sort();
+            for e in entries {
+                if e.is_dir() || e.extension().is_some_and(|x| x.eq_ignore_ascii_case("xml")) {
+                    collect(&e, out)?;
+                }
+            }
+            Ok(())
+        } else if path.is_file() {
+            out.push(path.to_path_buf());
+            Ok(())
+        } else {
+            Err(ImportError(format!("{}: no such file or folder", path.display())))
+        }
+    }
+    let mut all = Vec::new();
+    for p in paths {
+        collect(p, &mut all)?;
+    }
+    Ok(all)
+}
+
+/// An imported set's metadata: the importer, its options and the number of files.
+pub fn set_metadata(opts: &Options, files: usize) -> BTreeMap<String, String> {
+    let mut meta = BTreeMap::from([
+        ("generator".to_owned(), "commonroad-import".to_owned()),
+        ("history_s".to_owned(), opts.history.to_string()),
+        ("stride_s".to_owned(), opts.stride.to_string()),
+        ("files".to_owned(), files.to_string()),
+    ]);
+    if let Some(t) = opts.time_step {
+        meta.insert("time_step_s".to_owned(), t.to_string());
+    }
+    if opts.lenient {
+        meta.insert("lenient".to_owned(), "true".to_owned());
+    }
+    meta
 }

@@ -41,6 +41,28 @@ pub struct Generated {
     pub rejected: u64,
 }
 
+/// What generating a set drew: scenes per kind, rejected attempts and fallbacks.
+#[derive(Clone, Debug, Default)]
+pub struct Tally {
+    kinds: std::collections::HashMap<Kind, u64>,
+    pub rejected: u64,
+    pub fallbacks: u64,
+}
+
+impl Tally {
+    pub fn add(&mut self, g: &Generated) {
+        *self.kinds.entry(g.kind).or_default() += 1;
+        self.rejected += g.rejected;
+        self.fallbacks += g.fallback as u64;
+    }
+
+    /// The mix as `kind=count` for every kind, in `Kind::MIX` order.
+    pub fn mix(&self) -> String {
+        let counts = Kind::MIX.iter().map(|(k, _)| format!("{}={}", k.name(), self.kinds.get(k).copied().unwrap_or(0)));
+        counts.collect::<Vec<_>>().join(" ")
+    }
+}
+
 fn attempt(kind: Kind, rng: &mut Rng, token: &str) -> Result<Sample, String> {
     let mut scene = scenario::build(kind, rng);
     let mut expert = std::mem::replace(&mut scene.expert, expert::Expert::new(expert::Style::draw(rng), None));

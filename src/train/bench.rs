@@ -1,0 +1,54 @@
+//! `bench plan`'s figures for one variant: its training step (or, post-trained, one update)
+//! and one-step K-candidate planning throughput with its selection, as one JSON line.
+
+use super::error::TrainError;
+use super::supervised::{fresh_model, time_steps};
+use crate::model::config::{Config, Variant};
+use crate::model::obs::Observation;
+use crate::model::select::{SelectOptions, Selection, Selector};
+use crate::nn::Nn;
+use crate::scene::Sample;
+
+/// Times `variant` of `preset` (with the `sets` overrides) on `samples`: the median of `reps`
+/// training steps (m3: post-training updates) and of `reps` planning batches of `batch` scenes.
+pub fn plan_line(
+    nn: &Nn,
+    samples: &[Sample],
+    preset: &str,
+    sets: &[String],
+    variant: Variant,
+    batch: usize,
+    reps: usize,
+) -> Result<String, TrainError> {
+    let adapter = nn.ctx.adapter.name.replace('"', "'");
+    let mut cfg = Config::resolve(Some(preset), None, sets)?;
+    // m3 has m2's networks; its training is the post-training update.
+    cfg.variant = variant.post_source().unwrap_or(variant);
+    let (step, dispatches) = if variant.post_trained() {
+        (super::post::time_updates(nn, samples, &cfg, reps)?, None)
+    } else {
+        let (s, (fwd, bwd)) = time_steps(nn, samples, &cfg, reps)?;
+        (s, Some(fwd + bwd))
+    };
+    // Planning throughput with the same (untrained) networks: the cost does not depend on the
+    // weights.
+    let model = fresh_model(nn, samples, &cfg)?;
+    let rows = batch.min(samples.len());
+    let selection = Selection::new(nn, &model, SelectOptions::of(cfg.variant, 0, rows))?;
+    let obs: Vec<Observation> = samples.iter().take(rows).map(|s| Observation::new(s, &cfg.obs)).collect();
+    let plan = selection.time(nn, &model, &obs, reps)?;
+    let train = match dispatches {
+        Some(d) => {
+            format!("\"train_batch\":{},\"train_step_ms\":{:.2},\"train_dispatches\":{d}", cfg.train.batch, step * 1e3)
+        }
+        None => format!("\"post_batch\":{},\"post_update_ms\":{:.2}", cfg.post.batch, step * 1e3),
+    };
+    Ok(format!(
+        "{{\"bench\":\"plan\",\"adapter\":\"{adapter}\",\"preset\":\"{preset}\",\"variant\":\"{}\",{train},\
+         \"plan_batch\":{rows},\"modes\":{},\"selection\":\"{}\",\"plan_scenes_per_s\":{:.1}}}",
+        variant.name(),
+        cfg.model.modes,
+        if selection.opts.selector == Selector::Arr { "arr" } else { "imitation" },
+        rows as f64 / plan
+    ))
+}
