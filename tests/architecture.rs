@@ -1,11 +1,12 @@
 //! The crate's shape, read from its sources: the layers of the lib.rs crate map (no import
-//! from a lower layer to a higher one, so no circle between top-level modules), no command
-//! importing another, and no function over 150 lines. Each failure names the file and line
-//! that breaks the rule.
+//! from a lower layer to a higher one, so no circle between top-level modules), thin commands
+//! (`src/cli/` under 2,000 lines, no command importing another), and no function over 150
+//! lines. Each failure names the file and line that breaks the rule.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
+const CLI_LINES: usize = 2000;
 const FUNCTION_LINES: usize = 150;
 
 fn root() -> PathBuf {
@@ -160,6 +161,22 @@ fn no_import_goes_up_the_crate_map_or_round_a_circle() {
     }
     assert!(circles.is_empty(), "import circles between top-level modules:\n{}", circles.join("\n"));
     assert!(upward.is_empty(), "imports from a lower layer to a higher one:\n{}", upward.join("\n"));
+}
+
+#[test]
+fn commands_are_thin() {
+    let files = rust_files(&root().join("src/cli"));
+    assert!(files.len() >= 10, "{files:?}");
+    let mut sizes: Vec<(usize, String)> =
+        files.iter().map(|f| (std::fs::read_to_string(f).unwrap().lines().count(), rel(f))).collect();
+    let lines: usize = sizes.iter().map(|s| s.0).sum();
+    sizes.sort_unstable_by(|a, b| b.cmp(a));
+    let largest: Vec<String> = sizes.iter().take(5).map(|(n, f)| format!("{f} {n}")).collect();
+    assert!(
+        lines < CLI_LINES,
+        "src/cli/ holds {lines} lines (largest: {}); commands parse arguments and call the library (under {CLI_LINES})",
+        largest.join(", ")
+    );
 }
 
 #[test]
