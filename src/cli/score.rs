@@ -72,7 +72,7 @@ pub fn run(args: &Args) -> CliResult {
         Some(p) => Some((p.display().to_string(), read_trajectories(p, count)?)),
         None => None,
     };
-    let (source, metric) = (args.planner, args.metric);
+    let metric = args.metric;
     let options = EvalOptions { speed_fit: args.speed_fit };
     let range = shard.range(count);
     // An empty set has nothing to score; an empty shard (more shards than scenes) is a valid
@@ -97,10 +97,9 @@ pub fn run(args: &Args) -> CliResult {
     let mut file = args.out.as_ref().map(AtomicFile::create).transpose()?;
     reader.skip_samples(range.start)?;
     let pb = super::progress(range.len() as u64, "score");
-    let name = plans.as_ref().map(|(n, _)| n.as_str()).unwrap_or_default();
     let set = args.scenes.display().to_string();
-    let plans = match (&plans, source) {
-        (Some((_, plans)), _) => Plans::Table { name, set: &set, plans },
+    let plans = match (&plans, args.planner) {
+        (Some((name, plans)), _) => Plans::Table { name, set: &set, plans },
         (None, Some(src)) => Plans::Built(src),
         (None, None) => unreachable!("clap requires --trajectories or --planner"),
     };

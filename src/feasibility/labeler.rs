@@ -115,8 +115,10 @@ impl<'a> Labeler<'a> {
         while next < order.len() {
             let scene = rows[order[next]].scene as usize;
             reader.skip_samples(scene - read)?;
-            let path = reader.path().to_path_buf();
-            let sample = reader.next().ok_or(LabelError::Ended { path, scene })??;
+            let Some(sample) = reader.next() else {
+                return Err(LabelError::Ended { path: reader.path().to_path_buf(), scene });
+            };
+            let sample = sample?;
             read = scene + 1;
             scenes += 1;
             let start = next;

@@ -215,12 +215,9 @@ pub fn write_index(dir: &Path, first_index: usize, tokens: &[String]) -> Result<
 /// index in `dir`, for `merge`.
 pub fn stamp_index(dir: &Path, shard: crate::util::shard::Shard, job: &str) -> std::io::Result<()> {
     let index = dir.join(INDEX_FILE);
-    let at =
-        |e: std::io::Error| std::io::Error::other(format!("{}: {}", index.display(), crate::util::error_chain(&e)));
     let body = std::fs::read(&index).map_err(|e| std::io::Error::other(format!("{}: {e}", index.display())))?;
-    let mut f = AtomicFile::create(&index)?;
-    writeln!(f, "{}", crate::util::shard::table_line(shard, job)).and_then(|()| f.write_all(&body)).map_err(at)?;
-    f.commit()
+    let stamped = [format!("{}\n", crate::util::shard::table_line(shard, job)).into_bytes(), body].concat();
+    crate::util::merge::write_whole(&index, &stamped)
 }
 
 /// What `merge_renders` joined.

@@ -37,9 +37,10 @@ pub enum SceneIoError {
     Sample { path: PathBuf, index: usize, msg: String },
     #[error("{path}: not a feasibleflow scene set: an MCAP file without the {SAMPLE_TOPIC} topic (topics: {topics})")]
     NotASceneSet { path: PathBuf, topics: String },
-    /// Inputs of `merge_sets` that are not the shards of one job in order.
+    /// What `merge_sets` refuses: inputs that are not the shards of one job in order, or an
+    /// output that would overwrite an input.
     #[error("{0}")]
-    NotShards(String),
+    Merge(String),
 }
 
 /// Writes a scene set; the file appears only when `finish` succeeds.
@@ -376,7 +377,7 @@ pub fn read_all(path: impl AsRef<Path>) -> Result<Vec<Sample>, SceneIoError> {
 fn merged_metadata(readers: &[SceneReader]) -> Result<BTreeMap<String, String>, SceneIoError> {
     use crate::util::merge::check_shards;
     use crate::util::shard::Shard;
-    let refuse = |e: std::io::Error| SceneIoError::NotShards(crate::util::error_chain(&e));
+    let refuse = |e: std::io::Error| SceneIoError::Merge(crate::util::error_chain(&e));
     let first = &readers[0];
     let strip = |r: &SceneReader| {
         let mut m = r.metadata().clone();
@@ -400,7 +401,7 @@ fn merged_metadata(readers: &[SceneReader]) -> Result<BTreeMap<String, String>, 
     for r in &readers[1..] {
         let m = strip(r);
         if let Some(key) = job.keys().chain(m.keys()).find(|key| job.get(*key) != m.get(*key)) {
-            return Err(SceneIoError::NotShards(format!(
+            return Err(SceneIoError::Merge(format!(
                 "{}: not a shard of the same job as {} (their '{key}' differs)",
                 r.path().display(),
                 first.path().display()
@@ -421,7 +422,7 @@ pub fn merge_sets(
     out: &Path,
     mut on_sample: impl FnMut(usize, usize),
 ) -> Result<usize, SceneIoError> {
-    crate::util::output::check_file(out, inputs).map_err(|e| SceneIoError::NotShards(crate::util::error_chain(&e)))?;
+    crate::util::output::check_file(out, inputs).map_err(|e| SceneIoError::Merge(crate::util::error_chain(&e)))?;
     let readers: Vec<SceneReader> = inputs.iter().map(SceneReader::open).collect::<Result<_, _>>()?;
     let meta = merged_metadata(&readers)?;
     let total: usize = readers.iter().map(SceneReader::len).sum();

@@ -220,12 +220,11 @@ impl RunDir {
             return Ok(cfg);
         }
         let asked = preset.is_some() || config.is_some() || !sets.is_empty() || variant.is_some() || seed.is_some();
-        let asked = match asked {
-            true => {
-                let own = self.own_config()?;
-                Some(Config::from_options(preset.or(Some(&own.preset)), config, sets, variant, seed)?)
-            }
-            false => None,
+        let asked = if asked {
+            let own = self.own_config()?;
+            Some(Config::from_options(preset.or(Some(&own.preset)), config, sets, variant, seed)?)
+        } else {
+            None
         };
         self.resume_config(asked.as_ref(), "the options given would change it")
     }
@@ -233,8 +232,5 @@ impl RunDir {
 
 /// Writes `bytes` to `path` whole or not at all.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), TrainError> {
-    use std::io::Write;
-    let mut f = crate::util::AtomicFile::create(path).map_err(TrainError::io(path))?;
-    f.write_all(bytes).map_err(TrainError::io(path))?;
-    f.commit().map_err(TrainError::io(path))
+    crate::util::atomic::write_whole(path, bytes).map_err(TrainError::io(path))
 }

@@ -2,10 +2,9 @@
 //! that the inputs are the N shards of one job in order, and the concatenation of tables. Scene
 //! sets are joined by `scene::io::merge_sets`, render directories by `render::bulk::merge_renders`.
 
-use std::io::{self, Read, Write};
+use std::io::{self, Read};
 use std::path::Path;
 
-use super::AtomicFile;
 use super::csv::read_table;
 use super::shard::{Shard, parse_table_line};
 
@@ -137,11 +136,10 @@ pub fn concat_tables(inputs: &[&Path]) -> io::Result<(String, usize)> {
     Ok((merged, rows))
 }
 
-/// Writes `bytes` to `path` whole or not at all.
+/// `atomic::write_whole`, its failure naming `path`.
 pub fn write_whole(path: &Path, bytes: &[u8]) -> io::Result<()> {
-    let mut f = AtomicFile::create(path)?;
-    f.write_all(bytes).map_err(|e| refuse(format!("{}: {}", path.display(), super::error_chain(&e))))?;
-    f.commit()
+    super::atomic::write_whole(path, bytes)
+        .map_err(|e| refuse(format!("{}: {}", path.display(), super::error_chain(&e))))
 }
 
 /// Joins the tables `inputs` (the shards of one job, in order) into `out`, written whole or not
