@@ -250,20 +250,22 @@ fn residual_block_from_add_op_matches_fused_residual_layer() {
         let mut prog = Program::new();
         if composed {
             let out = ForwardOut { y: &f, z: &zz, ty: &tf };
-            record_linear_forward(&nn, &mut prog, out, &gx, Some(&gv), &store.params, &plain).unwrap();
+            record_linear_forward(&nn, &mut prog, out, &gx, Some(&gv), store.params.gpu(), &plain).unwrap();
             record_add_forward(&nn, &mut prog, &y, &ty, &gx, &f, Some((&gv, &tf))).unwrap();
             // The branch's output gradient is u itself (add passes dy through unchanged).
             let inp = BackwardIn { dy: &gu, x: &gx, z: &zz };
-            record_linear_backward(&nn, &mut prog, Some(&dx), &store.grads, &dz, inp, &store.params, &plain).unwrap();
+            record_linear_backward(&nn, &mut prog, Some(&dx), store.grads.gpu(), &dz, inp, store.params.gpu(), &plain)
+                .unwrap();
             record_add_backward(&nn, &mut prog, Some(&dx), None, &gu).unwrap();
         } else {
             let out = ForwardOut { y: &y, z: &zz, ty: &ty };
-            record_linear_forward(&nn, &mut prog, out, &gx, Some(&gv), &store.params, &fused).unwrap();
+            record_linear_forward(&nn, &mut prog, out, &gx, Some(&gv), store.params.gpu(), &fused).unwrap();
             let inp = BackwardIn { dy: &gu, x: &gx, z: &zz };
-            record_linear_backward(&nn, &mut prog, Some(&dx), &store.grads, &dz, inp, &store.params, &fused).unwrap();
+            record_linear_backward(&nn, &mut prog, Some(&dx), store.grads.gpu(), &dz, inp, store.params.gpu(), &fused)
+                .unwrap();
         }
         prog.submit(ctx);
-        outs.push([read(&nn, &y), read(&nn, &ty), read(&nn, &dx), read(&nn, &store.grads)]);
+        outs.push([read(&nn, &y), read(&nn, &ty), read(&nn, &dx), read(&nn, store.grads.gpu())]);
     }
     let p = to_f64(&layout.values);
     let (ry, _, rty) = ref_cpu::linear_forward(&fused, &p, &x, Some(&v), B);

@@ -193,9 +193,9 @@ fn check_layer(nn: &Nn, rng: &mut Rng, c: Case) {
     );
     let mut prog = Program::new();
     let out = ForwardOut { y: &y, z: &z, ty: &ty };
-    record_linear_forward(nn, &mut prog, out, &gx, tangent.then_some(&gtx), &store.params, &l).unwrap();
+    record_linear_forward(nn, &mut prog, out, &gx, tangent.then_some(&gtx), store.params.gpu(), &l).unwrap();
     let inp = BackwardIn { dy: &gdy, x: &gx, z: &z };
-    record_linear_backward(nn, &mut prog, Some(&dx), &store.grads, &dz, inp, &store.params, &l).unwrap();
+    record_linear_backward(nn, &mut prog, Some(&dx), store.grads.gpu(), &dz, inp, store.params.gpu(), &l).unwrap();
     // Run twice: every gradient accumulates (dx too), so the second run holds twice the first.
     prog.submit(ctx);
     prog.submit(ctx);
@@ -215,7 +215,7 @@ fn check_layer(nn: &Nn, rng: &mut Rng, c: Case) {
         close(&format!("{what} ty"), &read(nn, &ty), &rty, GPU_TOL);
     }
     close(&format!("{what} dx"), &read(nn, &dx), &twice(&rdx), GPU_TOL);
-    close(&format!("{what} grads"), &read(nn, &store.grads), &twice(&grads), GPU_TOL);
+    close(&format!("{what} grads"), &read(nn, store.grads.gpu()), &twice(&grads), GPU_TOL);
 }
 
 #[test]
@@ -230,14 +230,16 @@ fn gpu_forward_without_tangent_matches_and_rejects_wrong_shapes() {
     let gx = Tensor::from_host(ctx, "x", B, I, &f32v(&x)).unwrap();
     let (y, z, ty) = (Tensor::zeros(ctx, "y", B, O), Tensor::zeros(ctx, "z", B, O), Tensor::zeros(ctx, "ty", 1, 1));
     let mut prog = Program::new();
-    record_linear_forward(&nn, &mut prog, ForwardOut { y: &y, z: &z, ty: &ty }, &gx, None, &store.params, &l).unwrap();
+    record_linear_forward(&nn, &mut prog, ForwardOut { y: &y, z: &z, ty: &ty }, &gx, None, store.params.gpu(), &l)
+        .unwrap();
     prog.submit(ctx);
     let (ry, _, _) = ref_cpu::linear_forward(&l, &to_f64(&layout.values), &x, None, B);
     close("forward without tangent", &read(&nn, &y), &ry, GPU_TOL);
     let bad = Tensor::zeros(ctx, "bad", B, I + 1);
-    let e = record_linear_forward(&nn, &mut prog, ForwardOut { y: &y, z: &z, ty: &ty }, &bad, None, &store.params, &l)
-        .unwrap_err()
-        .to_string();
+    let e =
+        record_linear_forward(&nn, &mut prog, ForwardOut { y: &y, z: &z, ty: &ty }, &bad, None, store.params.gpu(), &l)
+            .unwrap_err()
+            .to_string();
     assert!(e.contains("shape mismatch in linear input") && e.contains("37x19"), "{e}");
 }
 

@@ -119,8 +119,8 @@ fn gpu_embedding_and_layernorm_match_cpu() {
     let dx0 = randn(&mut rng, rows * c);
     dx.write(ctx, &f32v(&dx0)).unwrap();
     let mut prog = Program::new();
-    record_layernorm_forward(&nn, &mut prog, &y, &ty, &st, &gx, Some(&gtx), &store.params, &ln).unwrap();
-    record_layernorm_backward(&nn, &mut prog, &dx, &store.grads, &gdy, &gx, &st, &store.params, &ln).unwrap();
+    record_layernorm_forward(&nn, &mut prog, &y, &ty, &st, &gx, Some(&gtx), store.params.gpu(), &ln).unwrap();
+    record_layernorm_backward(&nn, &mut prog, &dx, store.grads.gpu(), &gdy, &gx, &st, store.params.gpu(), &ln).unwrap();
     prog.submit(ctx);
     let (ry, rty, _) = ref_cpu::layernorm_forward(&x, Some(&tx), g, b, 1e-5);
     let (rdx, rdg, rdb) = ref_cpu::layernorm_backward(&dy, &x, g, 1e-5);
@@ -128,7 +128,7 @@ fn gpu_embedding_and_layernorm_match_cpu() {
     close("layernorm ty", &read(&nn, &ty), &rty, GPU_TOL);
     let rdx: Vec<f64> = rdx.iter().zip(&dx0).map(|(a, b)| a + b).collect();
     close("layernorm dx (accumulated)", &read(&nn, &dx), &rdx, GPU_TOL);
-    let grads = read(&nn, &store.grads);
+    let grads = read(&nn, store.grads.gpu());
     close("layernorm dg", &grads[ln.gain.offset..ln.gain.offset + c], &rdg, GPU_TOL);
     close("layernorm db", &grads[ln.bias.offset..ln.bias.offset + c], &rdb, GPU_TOL);
 }

@@ -2,10 +2,9 @@
 
 use std::path::PathBuf;
 
-use super::{CliResult, GpuArgs};
+use super::{CliResult, ExecutorArgs, GpuArgs};
 use crate::fail;
 use crate::model::config::Variant;
-use crate::nn::Nn;
 use crate::train::ablate::{Study, variant_configs};
 
 /// Run every variant with every seed and tabulate.
@@ -20,6 +19,8 @@ use crate::train::ablate::{Study, variant_configs};
 pub struct Args {
     #[command(flatten)]
     pub gpu: GpuArgs,
+    #[command(flatten)]
+    pub exec: ExecutorArgs,
     /// Training scene set (MCAP).
     #[arg(long, value_name = "FILE")]
     pub train: PathBuf,
@@ -82,7 +83,7 @@ pub fn run(a: &Args) -> CliResult {
         test_name: &a.test,
     };
     study.check()?;
-    let nn = Nn::new(a.gpu.context()?);
+    let nn = a.exec.engine(a.gpu.context()?)?;
     let table = study.run(&nn, &mut |line| eprintln!("{line}"))?;
     print!("{table}");
     Ok(())

@@ -8,11 +8,10 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use super::{CliResult, Fail, GpuArgs, progress};
+use super::{CliResult, ExecutorArgs, Fail, GpuArgs, progress};
 use crate::gpu::GpuContext;
 use crate::model::config::Config;
 use crate::model::shipped;
-use crate::nn::Nn;
 use crate::scene::Sample;
 use crate::train::demo::{self, Planners};
 use crate::train::{Event, RunDir};
@@ -61,6 +60,8 @@ pub struct Args {
     pub preset: String,
     #[command(flatten)]
     pub gpu: GpuArgs,
+    #[command(flatten)]
+    pub exec: ExecutorArgs,
 }
 
 pub fn run(args: &Args) -> CliResult {
@@ -120,7 +121,7 @@ fn planners(
     dir: &Path,
     samples: &[Sample],
 ) -> CliResult {
-    let nn = Nn::new(ctx);
+    let nn = args.exec.engine(ctx)?;
     let bar = progress(1, "train");
     let mut on = |e: Event| match e {
         Event::Start { train, val, steps_per_epoch, total_steps, .. } => {

@@ -4,10 +4,9 @@
 
 use std::path::PathBuf;
 
-use super::{CliResult, Fail, GpuArgs};
+use super::{CliResult, ExecutorArgs, Fail, GpuArgs};
 use crate::fail;
 use crate::model::Model;
-use crate::nn::Nn;
 
 /// Write a trained run's planning weights (EMA) as a weights-only file.
 ///
@@ -18,6 +17,8 @@ use crate::nn::Nn;
 pub struct Args {
     #[command(flatten)]
     pub gpu: GpuArgs,
+    #[command(flatten)]
+    pub exec: ExecutorArgs,
     /// The training (or post-training) run: its directory or checkpoint file.
     #[arg(long, value_name = "RUN")]
     pub model: PathBuf,
@@ -43,7 +44,7 @@ pub fn run(a: &Args) -> CliResult {
                 .ok_or_else(|| fail!("--note {n}: expected KEY=VALUE"))
         })
         .collect::<Result<Vec<_>, Fail>>()?;
-    let nn = Nn::new(a.gpu.context()?);
+    let nn = a.exec.engine(a.gpu.context()?)?;
     let (model, progress) = Model::load(&nn, &ckpt, None)?;
     model.export(&nn, progress, &notes, &a.out)?;
     let bytes = std::fs::metadata(&a.out).map(|m| m.len()).unwrap_or(0);

@@ -60,6 +60,32 @@ impl GpuArgs {
     }
 }
 
+/// `--executor` on every command that runs a network.
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct ExecutorArgs {
+    /// What runs the networks: auto (a hardware GPU when there is one, else the native CPU
+    /// executor), wgpu (the WGSL kernels on the adapter, a software one included) or cpu (the
+    /// native f32 executor). Labels, rendering and scoring use the adapter either way. Default:
+    /// FEASIBLEFLOW_EXECUTOR, else auto.
+    #[arg(long, value_enum, value_name = "auto|wgpu|cpu")]
+    pub executor: Option<crate::nn::ExecutorChoice>,
+}
+
+impl ExecutorArgs {
+    /// The executor chosen for networks on `ctx`.
+    pub fn resolve(&self, ctx: &crate::gpu::GpuContext) -> Result<crate::nn::Executor, Fail> {
+        Ok(crate::nn::ExecutorChoice::from_flag_or_env(self.executor).map_err(Fail)?.resolve(ctx))
+    }
+
+    /// The network engine on `ctx` with the chosen executor, saying on stderr which one runs.
+    pub fn engine(&self, ctx: crate::gpu::GpuContext) -> Result<crate::nn::Nn, Fail> {
+        let executor = self.resolve(&ctx)?;
+        let nn = crate::nn::Nn::with_executor(ctx, executor);
+        eprintln!("networks: {}", nn.describe());
+        Ok(nn)
+    }
+}
+
 /// `--shard I/N` on the bulk commands (parsed by `util::shard`, one line on error).
 #[derive(clap::Args, Clone, Debug, Default)]
 pub struct ShardArgs {

@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use super::{CliResult, Fail, GpuArgs};
+use super::{CliResult, ExecutorArgs, Fail, GpuArgs};
 use crate::eval::csv::{write_candidates, write_plans, write_scores};
 use crate::eval::table::pdms_table;
 use crate::fail;
@@ -21,6 +21,8 @@ use crate::util::AtomicFile;
 pub struct PlanArgs {
     #[command(flatten)]
     pub gpu: GpuArgs,
+    #[command(flatten)]
+    pub exec: ExecutorArgs,
     /// A run directory written by `train` (its checkpoint.safetensors) or a checkpoint file.
     #[arg(long, value_name = "RUN")]
     pub model: PathBuf,
@@ -102,7 +104,7 @@ pub fn load(a: &PlanArgs) -> Result<(Nn, Model, Vec<Sample>), Fail> {
     if samples.is_empty() {
         return Err(fail!("{} holds no scenes", a.scenes.display()));
     }
-    let nn = Nn::new(a.gpu.context()?);
+    let nn = a.exec.engine(a.gpu.context()?)?;
     let (model, _) = Model::load(&nn, &ckpt, None)?;
     Ok((nn, model, samples))
 }

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use super::training::{events, finish, open_run};
-use super::{CliResult, GpuArgs, training_bar};
+use super::{CliResult, ExecutorArgs, GpuArgs, training_bar};
 use crate::fail;
 use crate::model::Model;
 use crate::train::{RunDir, post};
@@ -23,6 +23,8 @@ use crate::train::{RunDir, post};
 pub struct Args {
     #[command(flatten)]
     pub gpu: GpuArgs,
+    #[command(flatten)]
+    pub exec: ExecutorArgs,
     /// The m2 run directory (or its checkpoint file) to post-train.
     #[arg(long, value_name = "RUN")]
     pub model: PathBuf,
@@ -67,7 +69,7 @@ pub fn run(a: &Args) -> CliResult {
     if a.out.canonicalize().ok().is_some_and(|o| source.canonicalize().ok().is_some_and(|s| s.starts_with(&o))) {
         return Err(fail!("--out {} holds the source checkpoint; post-train into another directory", a.out.display()));
     }
-    let (samples, nn, created) = open_run(&a.scenes, &a.gpu, &run, a.resume, &cfg)?;
+    let (samples, nn, created) = open_run(&a.scenes, &a.gpu, &a.exec, &run, a.resume, &cfg)?;
     let bar = training_bar("posttrain");
     let what = |train: usize, val: usize, steps: u64| {
         format!(

@@ -5,12 +5,11 @@ use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use super::{CliResult, GpuArgs, progress};
+use super::{CliResult, ExecutorArgs, GpuArgs, progress};
 use crate::fail;
 use crate::feasibility::gpu::ClearanceKernel;
 use crate::model::Model;
 use crate::model::plan::PlanOptions;
-use crate::nn::Nn;
 use crate::render::View;
 use crate::render::bulk::{RenderOptions, is_output_name, parse_steps, render_set};
 use crate::render::planned::{PlannedOptions, PlannedRenderer, extra_topics, render_planned};
@@ -92,6 +91,8 @@ pub struct Args {
     pub source_mean: bool,
     #[command(flatten)]
     pub gpu: GpuArgs,
+    #[command(flatten)]
+    pub exec: ExecutorArgs,
 }
 
 impl Args {
@@ -203,7 +204,7 @@ fn run_model(a: &Args, model: &Path, steps: Vec<u8>, range: Range<usize>, mut re
     }
     let ctx = a.gpu.context()?;
     let dir = OutputDir::create(&a.out, &[&a.scenes, &ckpt], a.force, is_output_name)?;
-    let nn = Nn::new(ctx);
+    let nn = a.exec.engine(ctx)?;
     let (model, _) = Model::load(&nn, &ckpt, None)?;
     let has_field = model.cfg().variant.has_field();
     if !has_field {

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use super::training::{events, finish, open_run};
-use super::{CliResult, GpuArgs, training_bar};
+use super::{CliResult, ExecutorArgs, GpuArgs, training_bar};
 use crate::fail;
 use crate::model::config::{PRESETS, Variant};
 use crate::train::{self, RunDir};
@@ -25,6 +25,8 @@ use crate::train::{self, RunDir};
 pub struct Args {
     #[command(flatten)]
     pub gpu: GpuArgs,
+    #[command(flatten)]
+    pub exec: ExecutorArgs,
     /// Training scene set (MCAP, from `gen` or `import`).
     #[arg(long, value_name = "FILE")]
     pub scenes: PathBuf,
@@ -65,7 +67,7 @@ pub fn run(a: &Args) -> CliResult {
     }
     let run = RunDir::new(&a.out);
     let cfg = run.train_config(a.resume, a.preset.as_deref(), a.config.as_deref(), &a.sets, a.variant, a.seed)?;
-    let (samples, nn, created) = open_run(&a.scenes, &a.gpu, &run, a.resume, &cfg)?;
+    let (samples, nn, created) = open_run(&a.scenes, &a.gpu, &a.exec, &run, a.resume, &cfg)?;
     let bar = training_bar("train");
     let prefix = cfg.variant.name();
     let what = |train: usize, val: usize, steps: u64| {

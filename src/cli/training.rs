@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use super::{CliResult, Fail, GpuArgs};
+use super::{CliResult, ExecutorArgs, Fail, GpuArgs};
 use crate::model::config::Config;
 use crate::nn::Nn;
 use crate::scene::Sample;
@@ -15,13 +15,14 @@ use crate::train::{Event, RunDir, Summary, TrainError};
 pub fn open_run(
     scenes: &Path,
     gpu: &GpuArgs,
+    exec: &ExecutorArgs,
     run: &RunDir,
     resume: bool,
     cfg: &Config,
 ) -> Result<(Vec<Sample>, Nn, bool), Fail> {
     let (samples, digest) = run.scenes(scenes, resume)?;
     // The device before the run is made: without one, nothing is written.
-    let nn = Nn::new(gpu.context()?);
+    let nn = exec.engine(gpu.context()?)?;
     let created = if resume { false } else { run.start(cfg, &digest, scenes)? };
     Ok((samples, nn, created))
 }

@@ -17,7 +17,8 @@ use crate::feasibility::NUM_CLASSES;
 use crate::feasibility::constructor::{SUPPORTS_PER_MODE, construct, label_all};
 use crate::feasibility::labeler::Labeler;
 use crate::nn::Nn;
-use crate::nn::tape::gpu::{GpuTape, Mode};
+use crate::nn::tape::Compiled;
+use crate::nn::tape::gpu::Mode;
 use crate::scene::Sample;
 use crate::scene::sample::{PLAN_STEPS, Pose};
 use crate::util::Rng;
@@ -95,7 +96,7 @@ pub fn evaluate(
     let qe = model.cfg().train.queries_per_step;
     let per = qe + crate::feasibility::constructor::POSES_PER_POSE;
     let (etape, eq, em, ef) = model.planner.encode_tape(rows * PLAN_STEPS, qe, crate::nn::Weights::Ema);
-    let encoder = GpuTape::compile(nn, &etape.finish()?, &model.store, Mode::Forward, &|_| false, 1)?;
+    let encoder = Compiled::compile(nn, &etape.finish()?, &model.store, Mode::Forward, &|_| false, 1)?;
     let decoder = FieldDecoder::new(nn, model, rows * PLAN_STEPS, per)?;
     let planning = Planning::new(nn, model, rows)?;
     let mut labeler = Labeler::gpu(&nn.ctx);

@@ -9,7 +9,8 @@ use super::net::{ContextVars, POSE_FEATURES, PlanVars};
 use super::obs::Observation;
 use super::runtime::Model;
 use super::tails::softmax5;
-use crate::nn::tape::gpu::{GpuTape, Mode};
+use crate::nn::tape::Compiled;
+use crate::nn::tape::gpu::Mode;
 use crate::nn::{Nn, NnError, Var};
 use crate::scene::sample::{PLAN_STEPS, Pose};
 use crate::util::Rng;
@@ -65,7 +66,7 @@ pub fn mode_onehots(rows: usize, k: usize) -> Vec<f32> {
 }
 
 /// Writes the context inputs of `obs` (padded by repeating the last) into `g`.
-pub fn write_context(nn: &Nn, g: &GpuTape, v: &ContextVars, obs: &[&Observation], rows: usize) -> Result<(), NnError> {
+pub fn write_context(nn: &Nn, g: &Compiled, v: &ContextVars, obs: &[&Observation], rows: usize) -> Result<(), NnError> {
     let pick = |i: usize| obs[i.min(obs.len() - 1)];
     let cat = |f: &dyn Fn(&Observation) -> &Vec<f32>| -> Vec<f32> {
         (0..rows).flat_map(|i| f(pick(i)).iter().copied()).collect()
@@ -81,7 +82,7 @@ pub fn write_context(nn: &Nn, g: &GpuTape, v: &ContextVars, obs: &[&Observation]
 
 /// The planning tape compiled for `rows` scenes.
 pub struct Planning {
-    tape: GpuTape,
+    tape: Compiled,
     vars: PlanVars,
     rows: usize,
 }
@@ -90,7 +91,7 @@ impl Planning {
     pub fn new(nn: &Nn, model: &Model, rows: usize) -> Result<Self, NnError> {
         let (t, vars) = model.planner.plan_tape(rows);
         let t = t.finish()?;
-        let tape = GpuTape::compile(nn, &t, &model.store, Mode::Forward, &|_| false, 1)?;
+        let tape = Compiled::compile(nn, &t, &model.store, Mode::Forward, &|_| false, 1)?;
         Ok(Self { tape, vars, rows })
     }
 
@@ -265,7 +266,7 @@ impl Planning {
 /// The field features are the same host computation training feeds the ranker.
 pub struct OutcomePredictor {
     decoder: FieldDecoder,
-    tape: GpuTape,
+    tape: Compiled,
     x: Var,
     c: Var,
     tails: Option<Var>,
@@ -280,7 +281,7 @@ impl OutcomePredictor {
         let Some((t, x, c, tails, gamma)) = model.planner.outcome_tape(scenes * k) else {
             return Ok(None);
         };
-        let tape = GpuTape::compile(nn, &t.finish()?, &model.store, Mode::Forward, &|_| false, 1)?;
+        let tape = Compiled::compile(nn, &t.finish()?, &model.store, Mode::Forward, &|_| false, 1)?;
         let decoder = FieldDecoder::new(nn, model, scenes * PLAN_STEPS, k)?;
         Ok(Some(Self { decoder, tape, x, c, tails, gamma, scenes }))
     }
@@ -396,7 +397,7 @@ pub fn pose_features(p: &Pose) -> [f32; POSE_FEATURES] {
 
 /// The field decoder over `per` poses for each of `rows` field slices.
 pub struct FieldDecoder {
-    tape: GpuTape,
+    tape: Compiled,
     f: Var,
     q: Var,
     z: Var,
@@ -407,7 +408,7 @@ pub struct FieldDecoder {
 impl FieldDecoder {
     pub fn new(nn: &Nn, model: &Model, rows: usize, per: usize) -> Result<Self, NnError> {
         let (t, f, q, z) = model.planner.decode_tape(rows, per);
-        let tape = GpuTape::compile(nn, &t.finish()?, &model.store, Mode::Forward, &|_| false, 1)?;
+        let tape = Compiled::compile(nn, &t.finish()?, &model.store, Mode::Forward, &|_| false, 1)?;
         Ok(Self { tape, f, q, z, rows, per })
     }
 

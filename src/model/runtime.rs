@@ -46,7 +46,7 @@ impl Model {
     pub fn new(nn: &Nn, cfg: &Config, gmm: Gmm, norm: ActionNorm) -> Result<Self, NnError> {
         let mut layout = ParamLayout::new();
         let planner = Planner::new(cfg, &mut layout, &mut Rng::stream(cfg.seed, 0x1a1d));
-        let mut store = ParamStore::upload(&nn.ctx, &layout)?;
+        let mut store = ParamStore::new(nn, &layout)?;
         store.enable_ema(&nn.ctx);
         Ok(Self { planner, store, gmm, norm })
     }
@@ -139,7 +139,7 @@ impl Model {
         }
         let mut layout = ParamLayout::new();
         let planner = Planner::new(&cfg, &mut layout, &mut Rng::new(0));
-        let mut store = ParamStore::upload(&nn.ctx, &layout)?;
+        let mut store = ParamStore::new(nn, &layout)?;
         store.enable_ema(&nn.ctx);
         let loaded = if Self::is_weights_file(path)? {
             // EMA weights only: they load as the live weights, and the EMA restarts from them.

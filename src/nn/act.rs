@@ -66,6 +66,46 @@ impl Activation {
     }
 }
 
+/// The same in f32, for the native executor (its rule beside the f64 one).
+impl Activation {
+    #[inline]
+    pub fn eval_f32(self, z: f32) -> f32 {
+        const A: f32 = GELU_A as f32;
+        const B: f32 = GELU_B as f32;
+        match self {
+            Activation::Identity => z,
+            Activation::Relu => z.max(0.0),
+            Activation::Silu => z / (1.0 + (-z).exp()),
+            Activation::Gelu => 0.5 * z * (1.0 + (A * (z + B * z * z * z)).tanh()),
+            Activation::Tanh => z.tanh(),
+        }
+    }
+
+    /// d eval_f32 / dz (ReLU: 0 at z = 0).
+    #[inline]
+    pub fn deriv_f32(self, z: f32) -> f32 {
+        const A: f32 = GELU_A as f32;
+        const B: f32 = GELU_B as f32;
+        match self {
+            Activation::Identity => 1.0,
+            Activation::Relu => (z > 0.0) as u32 as f32,
+            Activation::Silu => {
+                let s = 1.0 / (1.0 + (-z).exp());
+                s * (1.0 + z * (1.0 - s))
+            }
+            Activation::Gelu => {
+                let th = (A * (z + B * z * z * z)).tanh();
+                let du = A * (1.0 + 3.0 * B * z * z);
+                0.5 * (1.0 + th) + 0.5 * z * (1.0 - th * th) * du
+            }
+            Activation::Tanh => {
+                let t = z.tanh();
+                1.0 - t * t
+            }
+        }
+    }
+}
+
 impl FromStr for Activation {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {

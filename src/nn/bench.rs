@@ -188,7 +188,8 @@ impl MlpBench {
         // One real step first so every buffer holds the values a step sees.
         self.step.submit(nn, 1e-4);
         let mut out = Vec::new();
-        for prog in self.step.programs() {
+        let Some(programs) = self.step.programs() else { return Ok(out) };
+        for prog in programs {
             let list: Vec<_> = prog.dispatches().collect();
             for (i, (kernel, groups)) in list.into_iter().enumerate() {
                 let s = time(nn, 5, || prog.submit_one(&nn.ctx, i, reps))?;

@@ -278,8 +278,10 @@ pub fn load(ctx: &GpuContext, store: &mut ParamStore, path: &Path) -> Result<Loa
     store.m.write(ctx, &bufs[1])?;
     store.v.write(ctx, &bufs[2])?;
     if had_ema {
-        let e = store.ema.get_or_insert_with(|| super::Tensor::zeros(ctx, "ema", 1, n));
-        e.write(ctx, &bufs[3])?;
+        if store.ema.is_none() {
+            store.enable_ema(ctx);
+        }
+        store.ema.as_ref().expect("enabled").write(ctx, &bufs[3])?;
     } else if store.ema.is_some() {
         store.enable_ema(ctx);
     }

@@ -5,6 +5,7 @@
 use std::any::{Any, TypeId};
 use std::collections::HashMap;
 
+use super::executor::Executor;
 use super::ops::{self, linear::LinearConfig};
 use crate::gpu::GpuContext;
 
@@ -24,6 +25,8 @@ impl KernelSets {
 
 pub struct Nn {
     pub ctx: GpuContext,
+    /// Where the networks' tapes run (stores made with `ParamStore::new` follow it).
+    pub executor: Executor,
     /// Which linear kernels `record_linear_*` use.
     pub linear: LinearConfig,
     kernels: KernelSets,
@@ -43,12 +46,35 @@ impl Nn {
     pub fn with_linear(ctx: GpuContext, linear: LinearConfig) -> Self {
         let kernels = ops::build_kernels(&ctx, &linear);
         let dummy = ctx.storage_buffer::<f32>("nn.dummy", &[0.0; 4], false);
-        Self { ctx, linear, kernels, dummy }
+        Self { ctx, executor: Executor::Wgpu, linear, kernels, dummy }
+    }
+
+    /// The engine whose networks run on `executor`: the wgpu kernels are built only for wgpu
+    /// (the context stays for labels, rendering and scoring).
+    pub fn with_executor(ctx: GpuContext, executor: Executor) -> Self {
+        match executor {
+            Executor::Wgpu => Self::new(ctx),
+            Executor::Native => {
+                let linear = LinearConfig::for_context(&ctx);
+                let dummy = ctx.storage_buffer::<f32>("nn.dummy", &[0.0; 4], false);
+                Self { ctx, executor, linear, kernels: KernelSets::default(), dummy }
+            }
+        }
+    }
+
+    /// One line naming the executor and what it runs on (the adapter, or the CPU).
+    pub fn describe(&self) -> String {
+        super::executor::describe(self.executor, &self.ctx)
     }
 
     /// The kernel set `K` of an op family (every family listed in nn::ops has one).
     pub fn kernels<K: Any>(&self) -> &K {
-        self.kernels.get().unwrap_or_else(|| panic!("{} is not listed in nn::ops", std::any::type_name::<K>()))
+        self.kernels.get().unwrap_or_else(|| {
+            panic!(
+                "{} is not built: not listed in nn::ops, or a wgpu kernel on a native engine",
+                std::any::type_name::<K>()
+            )
+        })
     }
 
     /// A uniform buffer for one recorded dispatch.

@@ -11,9 +11,14 @@
 //! initialisation in its average.
 
 use std::collections::HashMap;
+use std::sync::{Arc, RwLock};
 
+use rayon::prelude::*;
+
+use super::native::sum_squares;
 use super::ops::elementwise::{EmaDims, Kernels, groups};
 use super::ops::loss::record_reduce;
+use super::params::{host_read, host_write};
 use super::{Nn, NnError, ParamId, ParamStore, Program, Tensor};
 
 #[repr(C)]
@@ -138,18 +143,49 @@ impl OptimConfig {
     }
 }
 
-struct AdamRun {
+/// One run of the flat vector the optimizer updates: where, and its group's setting.
+#[derive(Clone, Copy, Debug)]
+struct Run {
     off: usize,
     len: usize,
-    lr_scale: f32,
-    dims: wgpu::Buffer,
+    /// AdamW: the group's rate scale; EMA: its decay.
+    factor: f32,
 }
 
-struct EmaRun {
-    off: usize,
-    len: usize,
-    decay: f32,
-    dims: wgpu::Buffer,
+/// The trainable runs (AdamW) and the runs with an EMA, after checking that every group the
+/// config names exists and that a store with EMA groups has the copy.
+fn plan(store: &ParamStore, cfg: &OptimConfig) -> Result<(Vec<Run>, Vec<Run>), NnError> {
+    for name in cfg.groups.keys() {
+        if !store.specs.iter().any(|s| &s.group == name) {
+            return Err(NnError::Shape {
+                what: "optimizer group".into(),
+                expected: format!("one of {}", store.groups().join(", ")),
+                got: name.clone(),
+            });
+        }
+    }
+    let all = store.group_runs();
+    let adam = all
+        .iter()
+        .filter(|r| r.len > 0 && cfg.setting(&r.group).trainable)
+        .map(|r| Run { off: r.offset, len: r.len, factor: cfg.setting(&r.group).lr_scale })
+        .collect();
+    let mut emas = Vec::new();
+    for r in all.iter().filter(|r| r.len > 0) {
+        let decay = cfg.setting(&r.group).ema_decay;
+        if decay <= 0.0 {
+            continue;
+        }
+        if store.ema.is_none() {
+            return Err(NnError::Shape {
+                what: format!("EMA of group {}", r.group),
+                expected: "an EMA copy (ParamStore::enable_ema)".into(),
+                got: "none".into(),
+            });
+        }
+        emas.push(Run { off: r.offset, len: r.len, factor: decay });
+    }
+    Ok((adam, emas))
 }
 
 /// The recorded optimizer: squared gradient norm into `gnorm2`, then one AdamW dispatch per
@@ -157,68 +193,119 @@ struct EmaRun {
 pub struct Optimizer {
     pub cfg: OptimConfig,
     pub gnorm2: Tensor,
-    runs: Vec<AdamRun>,
-    emas: Vec<EmaRun>,
+    runs: Vec<(Run, wgpu::Buffer)>,
+    emas: Vec<(Run, wgpu::Buffer)>,
 }
 
 impl Optimizer {
     pub fn record(nn: &Nn, prog: &mut Program, store: &ParamStore, cfg: OptimConfig) -> Result<Self, NnError> {
-        for name in cfg.groups.keys() {
-            if !store.specs.iter().any(|s| &s.group == name) {
-                return Err(NnError::Shape {
-                    what: "optimizer group".into(),
-                    expected: format!("one of {}", store.groups().join(", ")),
-                    got: name.clone(),
-                });
-            }
-        }
+        let (adam, ema_runs) = plan(store, &cfg)?;
         let gnorm2 = Tensor::zeros(&nn.ctx, "grad norm^2", 1, 1);
-        record_reduce(nn, prog, &gnorm2, &store.grads, true, 0)?;
+        let (params, m, v, grads) = (store.params.gpu(), store.m.gpu(), store.v.gpu(), store.grads.gpu());
+        record_reduce(nn, prog, &gnorm2, grads, true, 0)?;
+        let k = nn.kernels::<Kernels>();
         let mut runs = Vec::new();
-        let all = store.group_runs();
-        for r in all.iter().filter(|r| r.len > 0) {
-            let s = cfg.setting(&r.group);
-            if !s.trainable {
-                continue;
-            }
-            let dims = nn.uniform("adamw dims", &cfg.adam.dims(r.offset, r.len, 1, 0.0));
-            let k = &nn.kernels::<Kernels>().adamw;
-            let bind =
-                k.bind(&nn.ctx, &[&store.params.buf, &store.m.buf, &store.v.buf, &store.grads.buf, &gnorm2.buf, &dims]);
-            prog.push(k, bind, groups(r.len));
-            runs.push(AdamRun { off: r.offset, len: r.len, lr_scale: s.lr_scale, dims });
+        for r in adam {
+            let dims = nn.uniform("adamw dims", &cfg.adam.dims(r.off, r.len, 1, 0.0));
+            let bind = k.adamw.bind(&nn.ctx, &[&params.buf, &m.buf, &v.buf, &grads.buf, &gnorm2.buf, &dims]);
+            prog.push(&k.adamw, bind, groups(r.len));
+            runs.push((r, dims));
         }
         let mut emas = Vec::new();
-        for r in all.iter().filter(|r| r.len > 0) {
-            let decay = cfg.setting(&r.group).ema_decay;
-            if decay <= 0.0 {
-                continue;
-            }
-            let ema = store.ema.as_ref().ok_or_else(|| NnError::Shape {
-                what: format!("EMA of group {}", r.group),
-                expected: "an EMA copy (ParamStore::enable_ema)".into(),
-                got: "none".into(),
-            })?;
-            let u = nn.uniform("ema dims", &EmaDims { n: r.len as u32, decay, off: r.offset as u32, pad1: 0 });
-            let k = &nn.kernels::<Kernels>().ema;
-            let bind = k.bind(&nn.ctx, &[&ema.buf, &store.params.buf, &u]);
-            prog.push(k, bind, groups(r.len));
-            emas.push(EmaRun { off: r.offset, len: r.len, decay, dims: u });
+        for r in ema_runs {
+            let ema = store.ema.as_ref().expect("plan checks the EMA copy").gpu();
+            let u = nn.uniform("ema dims", &EmaDims { n: r.len as u32, decay: r.factor, off: r.off as u32, pad1: 0 });
+            let bind = k.ema.bind(&nn.ctx, &[&ema.buf, &params.buf, &u]);
+            prog.push(&k.ema, bind, groups(r.len));
+            emas.push((r, u));
         }
         Ok(Self { cfg, gnorm2, runs, emas })
     }
 
     /// Sets the update number (1-based) and base rate used by the next submit.
     pub fn set_step(&self, nn: &Nn, step: u64, lr: f32) {
-        for r in &self.runs {
-            let d = self.cfg.adam.dims(r.off, r.len, step, lr * r.lr_scale);
-            nn.ctx.queue.write_buffer(&r.dims, 0, bytemuck::bytes_of(&d));
+        for (r, dims) in &self.runs {
+            let d = self.cfg.adam.dims(r.off, r.len, step, lr * r.factor);
+            nn.ctx.queue.write_buffer(dims, 0, bytemuck::bytes_of(&d));
         }
         // Update `step` is the EMA's update n = step - 1.
-        for r in &self.emas {
-            let decay = ema_decay(r.decay, step.saturating_sub(1), self.cfg.ema_warmup);
+        for (r, dims) in &self.emas {
+            let decay = ema_decay(r.factor, step.saturating_sub(1), self.cfg.ema_warmup);
             let d = EmaDims { n: r.len as u32, decay, off: r.off as u32, pad1: 0 };
-            nn.ctx.queue.write_buffer(&r.dims, 0, bytemuck::bytes_of(&d));
+            nn.ctx.queue.write_buffer(dims, 0, bytemuck::bytes_of(&d));
+        }
+    }
+}
+
+/// The same optimizer on the native executor's host store: the global norm (in f64, over fixed
+/// blocks), AdamW per trainable run and the EMA, with adamw.wgsl's and ema.wgsl's formulas.
+pub struct NativeOptimizer {
+    pub cfg: OptimConfig,
+    /// The last update's squared gradient norm.
+    pub gnorm2: f32,
+    runs: Vec<Run>,
+    emas: Vec<Run>,
+    params: Arc<RwLock<Vec<f32>>>,
+    m: Arc<RwLock<Vec<f32>>>,
+    v: Arc<RwLock<Vec<f32>>>,
+    grads: Arc<RwLock<Vec<f32>>>,
+    ema: Option<Arc<RwLock<Vec<f32>>>>,
+}
+
+impl NativeOptimizer {
+    pub fn new(store: &ParamStore, cfg: OptimConfig) -> Result<Self, NnError> {
+        let (runs, emas) = plan(store, &cfg)?;
+        Ok(Self {
+            cfg,
+            gnorm2: 0.0,
+            runs,
+            emas,
+            params: store.params.host().clone(),
+            m: store.m.host().clone(),
+            v: store.v.host().clone(),
+            grads: store.grads.host().clone(),
+            ema: store.ema.as_ref().map(|e| e.host().clone()),
+        })
+    }
+
+    /// Update number `step` (1-based) at base rate `lr`, from the gradients the tape left.
+    pub fn step(&mut self, step: u64, lr: f32) {
+        let grads = host_read(&self.grads);
+        let g2 = sum_squares(&grads);
+        self.gnorm2 = g2 as f32;
+        let a = self.cfg.adam;
+        let scale = if a.clip > 0.0 { (a.clip / ((g2 as f32).sqrt() + 1e-6)).min(1.0) } else { 1.0 };
+        let (mut p, mut m, mut v) = (host_write(&self.params), host_write(&self.m), host_write(&self.v));
+        const BLOCK: usize = 1 << 14;
+        for r in &self.runs {
+            let d = a.dims(r.off, r.len, step, lr * r.factor);
+            let span = r.off..r.off + r.len;
+            p[span.clone()]
+                .par_chunks_mut(BLOCK)
+                .zip(m[span.clone()].par_chunks_mut(BLOCK))
+                .zip(v[span.clone()].par_chunks_mut(BLOCK))
+                .zip(grads[span].par_chunks(BLOCK))
+                .for_each(|(((p, m), v), g)| {
+                    for i in 0..p.len() {
+                        let gi = g[i] * scale;
+                        let mi = d.beta1 * m[i] + (1.0 - d.beta1) * gi;
+                        let vi = d.beta2 * v[i] + (1.0 - d.beta2) * gi * gi;
+                        m[i] = mi;
+                        v[i] = vi;
+                        let pv = p[i] * (1.0 - d.lr * d.wd);
+                        p[i] = pv - d.lr * (mi / d.bc1) / ((vi / d.bc2).sqrt() + d.eps);
+                    }
+                });
+        }
+        if let Some(ema) = &self.ema {
+            let mut e = host_write(ema);
+            for r in &self.emas {
+                let decay = ema_decay(r.factor, step.saturating_sub(1), self.cfg.ema_warmup);
+                let span = r.off..r.off + r.len;
+                e[span.clone()].par_chunks_mut(BLOCK).zip(p[span].par_chunks(BLOCK)).for_each(|(e, p)| {
+                    e.iter_mut().zip(p).for_each(|(e, &p)| *e = decay * *e + (1.0 - decay) * p);
+                });
+            }
         }
     }
 }

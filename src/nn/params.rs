@@ -8,7 +8,9 @@
 //! weights are stored [in, out] on the device and exported [out, in] as `torch.nn.Linear` holds
 //! them (nn::checkpoint).
 
-use super::{NnError, Tensor};
+use std::sync::{Arc, RwLock};
+
+use super::{Executor, Nn, NnError, Tensor};
 use crate::gpu::GpuContext;
 use crate::util::Rng;
 
@@ -115,34 +117,148 @@ pub struct GroupRun {
     pub len: usize,
 }
 
-/// Parameters, gradients and AdamW moments on the device, each a [1, n] tensor, and the EMA copy
-/// once `enable_ema` made it.
+/// One flat f32 vector of the store: a device tensor (the wgpu executor) or a host vector (the
+/// native executor). Both are shared handles, as a wgpu buffer is: a compiled tape keeps one and
+/// sees every later write.
+pub enum Flat {
+    Device(Tensor),
+    Host(Arc<RwLock<Vec<f32>>>),
+}
+
+impl Flat {
+    fn zeros(ctx: Option<&GpuContext>, label: &str, n: usize) -> Self {
+        match ctx {
+            Some(ctx) => Flat::Device(Tensor::zeros(ctx, label, 1, n)),
+            None => Flat::Host(Arc::new(RwLock::new(vec![0.0; n]))),
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        match self {
+            Flat::Device(t) => t.len(),
+            Flat::Host(h) => host_read(h).len(),
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The device tensor (the wgpu executor compiles only against a device store).
+    pub fn gpu(&self) -> &Tensor {
+        match self {
+            Flat::Device(t) => t,
+            Flat::Host(_) => panic!("a wgpu kernel bound to host parameters (compile checks the store's executor)"),
+        }
+    }
+
+    /// The host vector (the native executor compiles only against a host store).
+    pub fn host(&self) -> &Arc<RwLock<Vec<f32>>> {
+        match self {
+            Flat::Host(h) => h,
+            Flat::Device(_) => panic!("the native executor bound to device parameters (compile checks the store)"),
+        }
+    }
+
+    /// A copy of the values (a device tensor waits for the work submitted before).
+    pub fn read(&self, ctx: &GpuContext) -> Result<Vec<f32>, NnError> {
+        match self {
+            Flat::Device(t) => t.read(ctx),
+            Flat::Host(h) => Ok(host_read(h).clone()),
+        }
+    }
+
+    /// Replaces the values (`data.len()` must be the length).
+    pub fn write(&self, ctx: &GpuContext, data: &[f32]) -> Result<(), NnError> {
+        match self {
+            Flat::Device(t) => t.write(ctx, data),
+            Flat::Host(h) => {
+                let mut v = host_write(h);
+                if v.len() != data.len() {
+                    return Err(NnError::Shape {
+                        what: "parameter vector write".into(),
+                        expected: format!("{} values", v.len()),
+                        got: data.len().to_string(),
+                    });
+                }
+                v.copy_from_slice(data);
+                Ok(())
+            }
+        }
+    }
+}
+
+/// A host vector for reading (a poisoned lock only means a panic elsewhere; the data is whole).
+pub fn host_read(h: &RwLock<Vec<f32>>) -> std::sync::RwLockReadGuard<'_, Vec<f32>> {
+    h.read().unwrap_or_else(|e| e.into_inner())
+}
+
+/// A host vector for writing.
+pub fn host_write(h: &RwLock<Vec<f32>>) -> std::sync::RwLockWriteGuard<'_, Vec<f32>> {
+    h.write().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Parameters, gradients and AdamW moments, each a flat vector on the device or on the host (the
+/// executor's choice: [`ParamStore::upload`] or [`ParamStore::host`]), and the EMA copy once
+/// `enable_ema` made it.
 pub struct ParamStore {
     pub specs: Vec<ParamSpec>,
-    pub params: Tensor,
-    pub grads: Tensor,
-    pub m: Tensor,
-    pub v: Tensor,
-    pub ema: Option<Tensor>,
+    pub params: Flat,
+    pub grads: Flat,
+    pub m: Flat,
+    pub v: Flat,
+    pub ema: Option<Flat>,
+    len: usize,
 }
 
 impl ParamStore {
+    /// The store on the device (the wgpu executor).
     pub fn upload(ctx: &GpuContext, layout: &ParamLayout) -> Result<Self, NnError> {
         let n = layout.len();
         Ok(Self {
             specs: layout.specs.clone(),
-            params: Tensor::from_host(ctx, "params", 1, n, &layout.values)?,
-            grads: Tensor::zeros(ctx, "grads", 1, n),
-            m: Tensor::zeros(ctx, "adam.m", 1, n),
-            v: Tensor::zeros(ctx, "adam.v", 1, n),
+            params: Flat::Device(Tensor::from_host(ctx, "params", 1, n, &layout.values)?),
+            grads: Flat::zeros(Some(ctx), "grads", n),
+            m: Flat::zeros(Some(ctx), "adam.m", n),
+            v: Flat::zeros(Some(ctx), "adam.v", n),
             ema: None,
+            len: n,
         })
     }
 
-    pub fn len(&self) -> usize {
-        self.params.cols
+    /// The store in host memory (the native executor).
+    pub fn host(layout: &ParamLayout) -> Self {
+        let n = layout.len();
+        Self {
+            specs: layout.specs.clone(),
+            params: Flat::Host(Arc::new(RwLock::new(layout.values.clone()))),
+            grads: Flat::zeros(None, "grads", n),
+            m: Flat::zeros(None, "adam.m", n),
+            v: Flat::zeros(None, "adam.v", n),
+            ema: None,
+            len: n,
+        }
     }
 
+    /// The store where `nn`'s executor runs networks.
+    pub fn new(nn: &Nn, layout: &ParamLayout) -> Result<Self, NnError> {
+        match nn.executor {
+            Executor::Wgpu => Self::upload(&nn.ctx, layout),
+            Executor::Native => Ok(Self::host(layout)),
+        }
+    }
+
+    /// The executor whose tapes can run on this store.
+    pub fn executor(&self) -> Executor {
+        match self.params {
+            Flat::Device(_) => Executor::Wgpu,
+            Flat::Host(_) => Executor::Native,
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.len
+    }
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
@@ -184,11 +300,24 @@ impl ParamStore {
     /// Makes the EMA copy equal to the current parameters (allocating it the first time); call
     /// after loading weights so the average starts from them.
     pub fn enable_ema(&mut self, ctx: &GpuContext) {
-        let e = self.ema.get_or_insert_with(|| Tensor::zeros(ctx, "ema", 1, self.params.cols));
-        let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("ema init") });
-        if self.params.cols > 0 {
-            enc.copy_buffer_to_buffer(&self.params.buf, 0, &e.buf, 0, (self.params.cols * 4) as u64);
+        match &self.params {
+            Flat::Device(params) => {
+                let n = self.len;
+                let e = self.ema.get_or_insert_with(|| Flat::zeros(Some(ctx), "ema", n));
+                let mut enc =
+                    ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("ema init") });
+                if n > 0 {
+                    enc.copy_buffer_to_buffer(&params.buf, 0, &e.gpu().buf, 0, (n * 4) as u64);
+                }
+                ctx.queue.submit([enc.finish()]);
+            }
+            Flat::Host(params) => {
+                let copy = host_read(params).clone();
+                match &self.ema {
+                    Some(e) => host_write(e.host()).copy_from_slice(&copy),
+                    None => self.ema = Some(Flat::Host(Arc::new(RwLock::new(copy)))),
+                }
+            }
         }
-        ctx.queue.submit([enc.finish()]);
     }
 }

@@ -37,3 +37,14 @@ pub fn to_f64(v: &[f32]) -> Vec<f64> {
 pub fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
+
+/// f64 values rounded to f32 once.
+pub fn narrow(v: &[f64]) -> Vec<f32> {
+    v.iter().map(|&x| x as f32).collect()
+}
+
+/// f64 values rounded to f32 into `dst` (the same length).
+pub fn narrow_into(dst: &mut [f32], v: &[f64]) {
+    assert_eq!(dst.len(), v.len(), "narrow_into lengths");
+    dst.iter_mut().zip(v).for_each(|(d, &x)| *d = x as f32);
+}

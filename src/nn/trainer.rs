@@ -1,40 +1,63 @@
 //! A training step on the tape: the compiled tape (clear gradients, forward with tangents, loss
-//! kernels, backward) and the optimizer (global norm, AdamW per group, EMA) in one command
-//! buffer per update. Losses stay on the device in a ring of `history` slots until read.
+//! kernels, backward) and the optimizer (global norm, AdamW per group, EMA). On the GPU both
+//! are one command buffer per update and losses stay on the device in a ring of `history`
+//! slots until read; on the native executor the step runs at once on the host store.
 
-use super::optim::{OptimConfig, Optimizer};
+use std::sync::Mutex;
+
+use super::optim::{NativeOptimizer, OptimConfig, Optimizer};
 use super::tape::Tape;
-use super::tape::gpu::{GpuTape, Mode};
-use super::{Nn, NnError, ParamStore, Program};
+use super::tape::exec::Compiled;
+use super::tape::gpu::Mode;
+use super::{Executor, Nn, NnError, ParamStore, Program};
+
+enum Update {
+    Gpu { optim: Optimizer, prog: Program },
+    Native(Mutex<NativeOptimizer>),
+}
 
 pub struct Trainer {
-    pub tape: GpuTape,
-    pub optim: Optimizer,
-    opt_prog: Program,
+    pub tape: Compiled,
+    update: Update,
     /// Updates done so far; the next submit is update `step + 1`.
     pub step: u64,
 }
 
 impl Trainer {
-    /// Compiles `tape` for training against `store` with `cfg`'s groups (frozen groups get no
-    /// gradients). Groups with an EMA decay need `store.enable_ema` first.
+    /// Compiles `tape` for training against `store` (on its executor) with `cfg`'s groups
+    /// (frozen groups get no gradients). Groups with an EMA decay need `store.enable_ema` first.
     pub fn new(nn: &Nn, tape: &Tape, store: &ParamStore, cfg: OptimConfig, history: usize) -> Result<Self, NnError> {
         let trainable = |id| cfg.trainable(store, id);
-        let tape = GpuTape::compile(nn, tape, store, Mode::Train, &trainable, history)?;
-        let mut opt_prog = Program::new();
-        let optim = Optimizer::record(nn, &mut opt_prog, store, cfg)?;
-        Ok(Self { tape, optim, opt_prog, step: 0 })
+        let tape = Compiled::compile(nn, tape, store, Mode::Train, &trainable, history)?;
+        let update = match store.executor() {
+            Executor::Wgpu => {
+                let mut prog = Program::new();
+                let optim = Optimizer::record(nn, &mut prog, store, cfg)?;
+                Update::Gpu { optim, prog }
+            }
+            Executor::Native => Update::Native(Mutex::new(NativeOptimizer::new(store, cfg)?)),
+        };
+        Ok(Self { tape, update, step: 0 })
     }
 
-    /// Submits update `step + 1` at base rate `lr` as one command buffer (inputs written
-    /// beforehand); does not wait.
+    /// Update `step + 1` at base rate `lr` (inputs written beforehand): on the GPU one command
+    /// buffer, not waited for; on the native executor the whole step, now.
     pub fn submit(&mut self, nn: &Nn, lr: f32) {
-        self.optim.set_step(nn, self.step + 1, lr);
-        let mut enc =
-            nn.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("train step") });
-        self.tape.encode(nn, &mut enc, self.step);
-        self.opt_prog.encode(&mut enc);
-        nn.ctx.queue.submit([enc.finish()]);
+        match (&self.update, &self.tape) {
+            (Update::Gpu { optim, prog }, Compiled::Gpu(g)) => {
+                optim.set_step(nn, self.step + 1, lr);
+                let mut enc =
+                    nn.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("train step") });
+                g.encode(nn, &mut enc, self.step);
+                prog.encode(&mut enc);
+                nn.ctx.queue.submit([enc.finish()]);
+            }
+            (Update::Native(optim), tape) => {
+                tape.submit(nn, self.step);
+                optim.lock().unwrap_or_else(|e| e.into_inner()).step(self.step + 1, lr);
+            }
+            (Update::Gpu { .. }, Compiled::Native { .. }) => unreachable!("one store, one executor"),
+        }
         self.step += 1;
     }
 
@@ -42,7 +65,7 @@ impl Trainer {
     /// values in tape loss order); a non-finite value is an error naming the loss and update.
     pub fn read_losses(&self, nn: &Nn) -> Result<Vec<(u64, Vec<f32>)>, NnError> {
         let rows = self.tape.read_losses(nn, 0..self.step)?;
-        let names: Vec<&str> = self.tape.tape.losses().iter().map(|l| l.name.as_str()).collect();
+        let names: Vec<&str> = self.tape.tape().losses().iter().map(|l| l.name.as_str()).collect();
         let mut out = Vec::with_capacity(rows.len());
         for (s, v) in rows {
             if let Some(i) = v.iter().position(|x| !x.is_finite()) {
@@ -50,20 +73,29 @@ impl Trainer {
             }
             out.push((s + 1, v));
         }
-        let g = self.optim.gnorm2.read(&nn.ctx)?;
-        if !g[0].is_finite() {
+        let g = match &self.update {
+            Update::Gpu { optim, .. } => optim.gnorm2.read(&nn.ctx)?[0],
+            Update::Native(o) => o.lock().unwrap_or_else(|e| e.into_inner()).gnorm2,
+        };
+        if !g.is_finite() {
             return Err(NnError::NonFinite { what: "gradient norm".into(), step: self.step });
         }
         Ok(out)
     }
 
-    /// The step's programs in order: tape forward, tape backward, optimizer (one command buffer).
-    pub fn programs(&self) -> [&Program; 3] {
-        let [f, b] = self.tape.programs();
-        [f, b, &self.opt_prog]
+    /// The step's programs in order on the GPU: tape forward, tape backward, optimizer (one
+    /// command buffer); None on the native executor.
+    pub fn programs(&self) -> Option<[&Program; 3]> {
+        match (&self.update, self.tape.gpu()) {
+            (Update::Gpu { prog, .. }, Some(g)) => {
+                let [f, b] = g.programs();
+                Some([f, b, prog])
+            }
+            _ => None,
+        }
     }
 
-    /// Dispatches per update (tape forward, tape backward).
+    /// Dispatches per update (tape forward, tape backward); (0, 0) on the native executor.
     pub fn dispatches(&self) -> (usize, usize) {
         self.tape.dispatches()
     }

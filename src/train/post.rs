@@ -38,7 +38,8 @@ use crate::model::proxy::{XY_COORDS, explore, xy_of};
 use crate::model::runtime::{Model, Progress, copy_ema_to_live};
 use crate::model::select::{SelectOptions, Selection, Selector};
 use crate::nn::ops::policy::{GaussianBounds, PPO_EPS, reference};
-use crate::nn::tape::gpu::{GpuTape, Mode};
+use crate::nn::tape::Compiled;
+use crate::nn::tape::gpu::Mode;
 use crate::nn::{AdamWConfig, GroupSetting, Nn, NnError, OptimConfig, Trainer};
 use crate::scene::Sample;
 use crate::scene::sample::{PLAN_STEPS, Pose};
@@ -137,7 +138,7 @@ struct Batch {
 /// The fixed behaviour policy and the frozen ARR that picks the reference.
 struct Behaviour {
     model: Model,
-    tape: GpuTape,
+    tape: Compiled,
     /// ARR on the behaviour model's slates.
     selection: Selection,
 }
@@ -179,7 +180,7 @@ impl<'a> Post<'a> {
         let mut trainer = Trainer::new(nn, &tape, &online.store, optim(cfg), history)?;
         trainer.step = step;
         let behaviour = Behaviour {
-            tape: GpuTape::compile(nn, &tape, &behaviour.store, Mode::Forward, &|_| false, 1)?,
+            tape: Compiled::compile(nn, &tape, &behaviour.store, Mode::Forward, &|_| false, 1)?,
             selection: Selection::new(nn, &behaviour, SelectOptions::of(behaviour.cfg().variant, cfg.seed, r))?,
             model: behaviour,
         };
@@ -190,7 +191,7 @@ impl<'a> Post<'a> {
     fn write_common(
         &self,
         nn: &Nn,
-        g: &GpuTape,
+        g: &Compiled,
         batch: &[usize],
         field: &[f32],
         action: &[f32],

@@ -17,7 +17,8 @@ use crate::model::net::{TrainVars, groups};
 use crate::model::obs::{Observation, sem_points};
 use crate::model::plan::{OutcomePredictor, Planning, write_context};
 use crate::model::runtime::Model;
-use crate::nn::tape::gpu::{GpuTape, Mode};
+use crate::nn::tape::Compiled;
+use crate::nn::tape::gpu::Mode;
 use crate::nn::{AdamWConfig, GroupSetting, Nn, NnError, OptimConfig, Trainer, lr_schedule};
 use crate::scene::Sample;
 use crate::scene::sample::PLAN_STEPS;
@@ -154,7 +155,7 @@ impl<'a> Supervised<'a> {
     }
 
     /// `write` into another compiled training tape `g` with variables `v` (the cross-term probe).
-    fn write_to(&self, nn: &Nn, g: &GpuTape, v: &TrainVars, batch: &[usize], rng: &mut Rng) -> Result<(), NnError> {
+    fn write_to(&self, nn: &Nn, g: &Compiled, v: &TrainVars, batch: &[usize], rng: &mut Rng) -> Result<(), NnError> {
         let tr = &self.cfg.train;
         let (b, k) = (batch.len(), self.cfg.model.modes);
         let obs: Vec<&Observation> = batch.iter().map(|&i| &self.items[i].obs).collect();
@@ -204,7 +205,7 @@ impl<'a> Supervised<'a> {
     fn write_queries(
         &self,
         nn: &Nn,
-        g: &GpuTape,
+        g: &Compiled,
         v: &TrainVars,
         eq: crate::nn::Var,
         batch: &[usize],
@@ -225,7 +226,7 @@ impl<'a> Supervised<'a> {
     }
 
     /// The rankers' candidates of `batch` with their labels.
-    fn write_candidates(&self, nn: &Nn, g: &GpuTape, v: &TrainVars, batch: &[usize]) -> Result<(), NnError> {
+    fn write_candidates(&self, nn: &Nn, g: &Compiled, v: &TrainVars, batch: &[usize]) -> Result<(), NnError> {
         let (b, k) = (batch.len(), self.cfg.model.modes);
         let (mut ca, mut cm, mut cl) = (Vec::new(), vec![0f32; b * k * k], vec![0f32; b * k]);
         for (r, &i) in batch.iter().enumerate() {
@@ -337,7 +338,11 @@ pub fn time_steps(nn: &Nn, samples: &[Sample], cfg: &Config, reps: usize) -> Res
 /// Per kernel label, the device time of the training step (FEASIBLEFLOW_PROFILE), on stderr.
 fn profile(nn: &Nn, trainer: &Trainer) -> Result<(), TrainError> {
     let mut by: Vec<(&str, f64, usize)> = Vec::new();
-    let each = trainer.tape.profile(nn, 3)?;
+    let Some(gpu) = trainer.tape.gpu() else {
+        eprintln!("FEASIBLEFLOW_PROFILE: per-dispatch times are the wgpu executor's; this step ran on the native one");
+        return Ok(());
+    };
+    let each = gpu.profile(nn, 3)?;
     let mut top: Vec<(usize, &str, f64)> = each.iter().enumerate().map(|(i, (l, s))| (i, *l, *s)).collect();
     top.sort_by(|a, b| b.2.total_cmp(&a.2));
     for (i, l, s) in top.iter().take(16) {
@@ -407,7 +412,7 @@ pub fn cross_term(nn: &Nn, model: Model, samples: &[Sample], batches: usize) -> 
     let mut s = Supervised::new(nn, &cfg, model, samples, 0, 4)?;
     s.prepare_epoch(nn, 0, cfg.seed, &mut |_| {})?;
     let (tape, vars) = s.model.planner.training_tape(b, false);
-    let without = GpuTape::compile(nn, &tape.finish()?, &s.model.store, Mode::Forward, &|_| false, 1)?;
+    let without = Compiled::compile(nn, &tape.finish()?, &s.model.store, Mode::Forward, &|_| false, 1)?;
     let n = (samples.len() / b).min(batches).max(1);
     let mut out = CrossTerm { batches: n, ..Default::default() };
     let norm = |x: &[f64]| x.iter().map(|v| v * v).sum::<f64>().sqrt();
@@ -475,7 +480,7 @@ mod tests {
         let model = fresh_model(&nn, &samples, &cfg).unwrap();
         let mut s = Supervised::new(&nn, &cfg, model, &samples, 0, 4).unwrap();
         s.prepare_epoch(&nn, 0, 1, &mut |_| {}).unwrap();
-        let read = |t: &crate::nn::Tensor| t.read(&nn.ctx).unwrap();
+        let read = |t: &crate::nn::Flat| t.read(&nn.ctx).unwrap();
         let mut prev_p = read(&s.model.store.params);
         let mut prev_e = prev_p.clone();
         for (step, decay) in [(0u64, 0.1f64), (1, 2.0 / 11.0)] {

@@ -6,6 +6,8 @@ use super::Shader;
 use super::linear::LinearConfig;
 use crate::gpu::{Binding, GpuContext, Kernel};
 use crate::nn::tape::cpu::{CpuBackward, CpuForward, CpuOut};
+use crate::nn::ref_cpu::{narrow, narrow_into, to_f64};
+use crate::nn::tape::native::{NativeBackward, NativeForward, NativeOut};
 use crate::nn::tape::gpu::{GpuBackward, GpuForward, GpuOut};
 use crate::nn::tape::{Tape, TapeOp, Var, shape_err};
 use crate::nn::{Nn, NnError, Program, Tensor, expect_shape};
@@ -171,6 +173,29 @@ impl TapeOp for Embed {
             let Embedding { half, max_period, scale } = self.emb;
             let ds = reference::embed_backward(cx.dy, cx.value(self.s), half, max_period as f64, scale as f64);
             cx.add_grad(self.s, &ds);
+        }
+    }
+
+    // One scalar per row in, 2 half values out: the f64 rule on widened inputs, rounded once
+    // (the sines are the work, and f64 keeps them exact at large arguments).
+    fn native_forward(&self, cx: &NativeForward, out: NativeOut) -> Result<(), NnError> {
+        let Embedding { half, max_period, scale } = self.emb;
+        let s = to_f64(cx.value(self.s));
+        let ts = cx.tangent(self.s).map(to_f64);
+        let (e, te) = reference::embed_forward(&s, ts.as_deref(), half, max_period as f64, scale as f64);
+        narrow_into(out.value, &e);
+        if let Some(t) = out.tangent {
+            narrow_into(t, &te);
+        }
+        Ok(())
+    }
+
+    fn native_backward(&self, cx: &mut NativeBackward) {
+        if cx.needs(self.s) {
+            let Embedding { half, max_period, scale } = self.emb;
+            let (de, s) = (to_f64(cx.dy), to_f64(cx.value(self.s)));
+            let ds = reference::embed_backward(&de, &s, half, max_period as f64, scale as f64);
+            cx.add_grad(self.s, &narrow(&ds));
         }
     }
 }

@@ -15,6 +15,8 @@ use super::rows::combine_forward;
 use super::rows::reference::combine;
 use crate::gpu::{Binding, GpuContext, Kernel, grid_2d};
 use crate::nn::tape::cpu::{CpuBackward, CpuForward, CpuOut, add_into};
+use crate::nn::native::{par_each, par_rows};
+use crate::nn::tape::native::{NativeBackward, NativeForward, NativeOut};
 use crate::nn::tape::gpu::{GpuBackward, GpuForward, GpuOut};
 use crate::nn::tape::{Tape, TapeOp, Var, shape_err};
 use crate::nn::{Nn, NnError, Program, Tensor, expect_shape};
@@ -385,6 +387,25 @@ impl TapeOp for Add {
         cx.add_grad(self.a, dy);
         cx.add_grad(self.b, dy);
     }
+
+    fn native_forward(&self, cx: &NativeForward, out: NativeOut) -> Result<(), NnError> {
+        let (a, b) = (cx.value(self.a), cx.value(self.b));
+        par_each(out.value, |i, y| *y = a[i] + b[i]);
+        if let Some(t) = out.tangent {
+            match (cx.tangent(self.a), cx.tangent(self.b)) {
+                (Some(ta), Some(tb)) => par_each(t, |i, y| *y = ta[i] + tb[i]),
+                (Some(only), None) | (None, Some(only)) => t.copy_from_slice(only),
+                (None, None) => unreachable!("an add carries a tangent when an operand does"),
+            }
+        }
+        Ok(())
+    }
+
+    fn native_backward(&self, cx: &mut NativeBackward) {
+        let dy = cx.dy;
+        cx.add_grad(self.a, dy);
+        cx.add_grad(self.b, dy);
+    }
 }
 
 impl TapeOp for Concat {
@@ -458,6 +479,42 @@ impl TapeOp for Concat {
             off += pc;
         }
     }
+
+    fn native_forward(&self, cx: &NativeForward, out: NativeOut) -> Result<(), NnError> {
+        let cols = cx.node.cols;
+        let parts: Vec<(Option<&[f32]>, Option<&[f32]>, usize)> =
+            self.parts.iter().map(|&p| (Some(cx.value(p)), cx.tangent(p), cx.node_of(p).cols)).collect();
+        let gather = |r: usize, row: &mut [f32], tangent: bool| {
+            let mut off = 0;
+            for &(v, t, pc) in &parts {
+                let src = if tangent { t } else { v };
+                match src {
+                    Some(d) => row[off..off + pc].copy_from_slice(&d[r * pc..(r + 1) * pc]),
+                    None => row[off..off + pc].fill(0.0),
+                }
+                off += pc;
+            }
+        };
+        par_rows(out.value, cols, |r, row| gather(r, row, false));
+        if let Some(t) = out.tangent {
+            par_rows(t, cols, |r, row| gather(r, row, true));
+        }
+        Ok(())
+    }
+
+    fn native_backward(&self, cx: &mut NativeBackward) {
+        let (dy, cols) = (cx.dy, cx.node.cols);
+        let mut off = 0;
+        for &p in &self.parts {
+            let pc = cx.node_of(p).cols;
+            if let Some(dp) = cx.grad_mut(p) {
+                par_rows(dp, pc, |r, row| {
+                    row.iter_mut().zip(&dy[r * cols + off..r * cols + off + pc]).for_each(|(d, g)| *d += g)
+                });
+            }
+            off += pc;
+        }
+    }
 }
 
 /// Row-wise concatenation of parts (data, cols) with `rows` rows.
@@ -518,6 +575,27 @@ impl TapeOp for Columns {
             for (r, row) in dy.chunks(w).enumerate() {
                 add_into(&mut dx[r * xc + off..r * xc + off + w], row);
             }
+        }
+    }
+
+    fn native_forward(&self, cx: &NativeForward, out: NativeOut) -> Result<(), NnError> {
+        let (xc, off, w) = (cx.node_of(self.x).cols, self.off, self.width);
+        let take = |src: &[f32], dst: &mut [f32]| {
+            par_rows(dst, w, |r, row| row.copy_from_slice(&src[r * xc + off..r * xc + off + w]));
+        };
+        take(cx.value(self.x), out.value);
+        if let (Some(t), Some(tx)) = (out.tangent, cx.tangent(self.x)) {
+            take(tx, t);
+        }
+        Ok(())
+    }
+
+    fn native_backward(&self, cx: &mut NativeBackward) {
+        let (dy, xc, (off, w)) = (cx.dy, cx.node_of(self.x).cols, (self.off, self.width));
+        if let Some(dx) = cx.grad_mut(self.x) {
+            par_rows(dx, xc, |r, row| {
+                row[off..off + w].iter_mut().zip(&dy[r * w..(r + 1) * w]).for_each(|(d, g)| *d += g)
+            });
         }
     }
 }

@@ -4,6 +4,7 @@
 use super::join::record_columns;
 use crate::nn::tape::cpu::{CpuBackward, CpuForward, CpuOut, slice};
 use crate::nn::tape::gpu::{GpuBackward, GpuForward, GpuOut};
+use crate::nn::tape::native::{NativeBackward, NativeForward, NativeOut};
 use crate::nn::tape::{Tape, TapeOp, Var, Weights, shape_err};
 use crate::nn::{NnError, ParamId, Program};
 
@@ -98,6 +99,12 @@ impl TapeOp for Input {
     }
 
     fn cpu_backward(&self, _: &mut CpuBackward) {}
+
+    fn native_forward(&self, _: &NativeForward, _: NativeOut) -> Result<(), NnError> {
+        unreachable!("the native executor keeps what the host wrote into an input")
+    }
+
+    fn native_backward(&self, _: &mut NativeBackward) {}
 }
 
 impl TapeOp for Zeros {
@@ -127,6 +134,13 @@ impl TapeOp for Zeros {
     }
 
     fn cpu_backward(&self, _: &mut CpuBackward) {}
+
+    fn native_forward(&self, _: &NativeForward, out: NativeOut) -> Result<(), NnError> {
+        out.value.fill(0.0);
+        Ok(())
+    }
+
+    fn native_backward(&self, _: &mut NativeBackward) {}
 }
 
 impl TapeOp for Param {
@@ -170,6 +184,19 @@ impl TapeOp for Param {
         if cx.learns(self.weights, self.id) {
             let dy = cx.dy;
             cx.add_param_grad(self.id, dy);
+        }
+    }
+
+    fn native_forward(&self, cx: &NativeForward, out: NativeOut) -> Result<(), NnError> {
+        let w = cx.weights(self.weights);
+        out.value.copy_from_slice(&w[self.id.offset..self.id.offset + self.id.len]);
+        Ok(())
+    }
+
+    fn native_backward(&self, cx: &mut NativeBackward) {
+        if cx.learns(self.weights, self.id) {
+            let dy = cx.dy;
+            crate::nn::native::add_into(cx.param_grad(self.id), dy);
         }
     }
 }

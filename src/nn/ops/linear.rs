@@ -16,6 +16,8 @@ use super::Shader;
 use super::linear_blocked::{self, Blocking, LANES};
 use crate::gpu::{Binding, GpuContext, Kernel};
 use crate::nn::tape::cpu::{CpuBackward, CpuForward, CpuOut, Saved};
+use crate::nn::native::{Operand, add_column_sums, matmul, par_rows, par_rows2};
+use crate::nn::tape::native::{NativeBackward, NativeForward, NativeOut};
 use crate::nn::tape::gpu::{GpuBackward, GpuForward, GpuOut};
 use crate::nn::tape::{Tape, TapeOp, Var, Weights, shape_err};
 use crate::nn::{LinearLayer, Nn, NnError, ParamId, Program, Tensor, expect_shape};
@@ -504,6 +506,71 @@ impl TapeOp for Linear {
         let learn = cx.learns(self.weights, self.layer.w);
         let dx = reference::linear_backward(&self.layer, w, cx.param_grads(learn), dy, x, z, rows);
         cx.add_grad(self.x, &dx);
+    }
+
+    fn native_forward(&self, cx: &NativeForward, out: NativeOut) -> Result<(), NnError> {
+        let l = &self.layer;
+        let (rows, ni, no) = (cx.node.rows, l.inp, l.out);
+        let p = cx.weights(self.weights);
+        let (w, b) = (&p[l.w.offset..l.w.offset + ni * no], &p[l.b.offset..l.b.offset + no]);
+        let (x, tx) = (cx.value(self.x), cx.tangent(self.x));
+        let z = &mut out.saved.values;
+        z.resize(rows * no, 0.0);
+        matmul(z, Operand::plain(x), Operand::plain(w), rows, no, ni, false);
+        let (act, res) = (l.act, l.residual);
+        // z += b, y = act(z) (+ x): one pass over the rows.
+        let zr: &[f32] = {
+            par_rows2(z, out.value, no, |r, zrow, yrow| {
+                for j in 0..no {
+                    let zv = zrow[j] + b[j];
+                    zrow[j] = zv;
+                    yrow[j] = act.eval_f32(zv) + if res { x[r * ni + j] } else { 0.0 };
+                }
+            });
+            z
+        };
+        if let (Some(ty), Some(tx)) = (out.tangent, tx) {
+            // ty = act'(z) (tx W) (+ tx).
+            matmul(ty, Operand::plain(tx), Operand::plain(w), rows, no, ni, false);
+            par_rows(ty, no, |r, row| {
+                for (j, t) in row.iter_mut().enumerate() {
+                    *t = act.deriv_f32(zr[r * no + j]) * *t + if res { tx[r * ni + j] } else { 0.0 };
+                }
+            });
+        }
+        Ok(())
+    }
+
+    fn native_backward(&self, cx: &mut NativeBackward) {
+        let l = self.layer.clone();
+        let learn = cx.learns(self.weights, l.w);
+        if !learn && !cx.needs(self.x) {
+            return;
+        }
+        let (rows, ni, no) = (cx.node.rows, l.inp, l.out);
+        let (dy, x, z) = (cx.dy, cx.value(self.x), cx.saved().values.as_slice());
+        let p = cx.weights(self.weights);
+        let w = &p[l.w.offset..l.w.offset + ni * no];
+        let mut dz = vec![0.0f32; rows * no];
+        par_rows(&mut dz, no, |r, row| {
+            for (j, d) in row.iter_mut().enumerate() {
+                *d = dy[r * no + j] * l.act.deriv_f32(z[r * no + j]);
+            }
+        });
+        let (dx, pg) = cx.grad_and_params(self.x);
+        if learn {
+            // dW += x^T dz, db += column sums of dz.
+            let dw = &mut pg[l.w.offset..l.w.offset + ni * no];
+            matmul(dw, Operand::transposed(x), Operand::plain(&dz), ni, no, rows, true);
+            add_column_sums(&mut pg[l.b.offset..l.b.offset + no], &dz, no);
+        }
+        if let Some(dx) = dx {
+            // dx += dz W^T (+ dy).
+            matmul(dx, Operand::plain(&dz), Operand::transposed(w), rows, ni, no, true);
+            if l.residual {
+                crate::nn::native::add_into(dx, dy);
+            }
+        }
     }
 }
 

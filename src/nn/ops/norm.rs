@@ -7,6 +7,10 @@ use super::Shader;
 use super::linear::LinearConfig;
 use crate::gpu::{Binding, GpuContext, Kernel};
 use crate::nn::tape::cpu::{CpuBackward, CpuForward, CpuOut, slice};
+use rayon::prelude::*;
+
+use crate::nn::native::par_rows;
+use crate::nn::tape::native::{NativeBackward, NativeForward, NativeOut};
 use crate::nn::tape::gpu::{GpuBackward, GpuForward, GpuOut};
 use crate::nn::tape::{Tape, TapeOp, Var, Weights, shape_err};
 use crate::nn::{Nn, NnError, ParamId, Program, Tensor, expect_shape};
@@ -219,6 +223,97 @@ impl TapeOp for Norm {
             cx.add_param_grad(self.ln.bias, &db);
         }
         cx.add_grad(self.x, &dx);
+    }
+
+    fn native_forward(&self, cx: &NativeForward, out: NativeOut) -> Result<(), NnError> {
+        let (c, eps) = (self.ln.cols, self.ln.eps);
+        let w = cx.weights(self.weights);
+        let (g, b) = (&w[self.ln.gain.offset..][..c], &w[self.ln.bias.offset..][..c]);
+        let (x, tx) = (cx.value(self.x), cx.tangent(self.x));
+        let stats = &mut out.saved.values;
+        stats.resize(2 * cx.node.rows, 0.0);
+        for (r, st) in stats.chunks_mut(2).enumerate() {
+            let xr = &x[r * c..(r + 1) * c];
+            let mean = xr.iter().sum::<f32>() / c as f32;
+            let var = xr.iter().map(|v| (v - mean) * (v - mean)).sum::<f32>() / c as f32;
+            st[0] = mean;
+            st[1] = 1.0 / (var + eps).sqrt();
+        }
+        let stats: &[f32] = stats;
+        par_rows(out.value, c, |r, y| {
+            let (mean, rstd) = (stats[2 * r], stats[2 * r + 1]);
+            for j in 0..c {
+                y[j] = (x[r * c + j] - mean) * rstd * g[j] + b[j];
+            }
+        });
+        if let (Some(ty), Some(tx)) = (out.tangent, tx) {
+            par_rows(ty, c, |r, t| {
+                let (mean, rstd) = (stats[2 * r], stats[2 * r + 1]);
+                let (xr, tr) = (&x[r * c..(r + 1) * c], &tx[r * c..(r + 1) * c]);
+                let tm = tr.iter().sum::<f32>() / c as f32;
+                let txh = tr.iter().zip(xr).map(|(a, v)| a * (v - mean) * rstd).sum::<f32>() / c as f32;
+                for j in 0..c {
+                    t[j] = g[j] * rstd * (tr[j] - tm - (xr[j] - mean) * rstd * txh);
+                }
+            });
+        }
+        Ok(())
+    }
+
+    fn native_backward(&self, cx: &mut NativeBackward) {
+        let learn = cx.learns(self.weights, self.ln.gain);
+        if !learn && !cx.needs(self.x) {
+            return;
+        }
+        let c = self.ln.cols;
+        let (dy, x, stats) = (cx.dy, cx.value(self.x), cx.saved().values.as_slice());
+        let g = &cx.weights(self.weights)[self.ln.gain.offset..][..c];
+        let rows = cx.node.rows;
+        // Fixed blocks of rows: dx rows in place, each block's dg/db partials summed in block order.
+        let block = (16_384 / c.max(1)).max(1);
+        let mut scratch = Vec::new();
+        let (dx, pg) = cx.grad_and_params(self.x);
+        let dx: &mut [f32] = match dx {
+            Some(d) => d,
+            None => {
+                scratch.resize(rows * c, 0.0);
+                &mut scratch
+            }
+        };
+        let partials: Vec<(Vec<f32>, Vec<f32>)> = dx
+            .par_chunks_mut((block * c).max(1))
+            .enumerate()
+            .map(|(bi, d)| {
+                let (mut dg, mut db) = (vec![0.0f32; c], vec![0.0f32; c]);
+                for (i, drow) in d.chunks_mut(c).enumerate() {
+                    let r = bi * block + i;
+                    let (mean, rstd) = (stats[2 * r], stats[2 * r + 1]);
+                    let (xr, gr) = (&x[r * c..(r + 1) * c], &dy[r * c..(r + 1) * c]);
+                    let (mut m1, mut m2) = (0.0f32, 0.0f32);
+                    for j in 0..c {
+                        let xh = (xr[j] - mean) * rstd;
+                        let dxh = gr[j] * g[j];
+                        m1 += dxh;
+                        m2 += dxh * xh;
+                        dg[j] += gr[j] * xh;
+                        db[j] += gr[j];
+                    }
+                    let (m1, m2) = (m1 / c as f32, m2 / c as f32);
+                    for j in 0..c {
+                        let xh = (xr[j] - mean) * rstd;
+                        drow[j] += rstd * (gr[j] * g[j] - m1 - xh * m2);
+                    }
+                }
+                (dg, db)
+            })
+            .collect();
+        if learn {
+            let (go, bo) = (self.ln.gain.offset, self.ln.bias.offset);
+            for (dg, db) in &partials {
+                pg[go..go + c].iter_mut().zip(dg).for_each(|(a, b)| *a += b);
+                pg[bo..bo + c].iter_mut().zip(db).for_each(|(a, b)| *a += b);
+            }
+        }
     }
 }
 

@@ -18,6 +18,8 @@ use super::Shader;
 use super::linear::LinearConfig;
 use crate::gpu::{Binding, GpuContext, Kernel};
 use crate::nn::tape::cpu::{CpuBackward, CpuForward, CpuLoss, CpuOut};
+use crate::nn::ref_cpu::{narrow, narrow_into, to_f64};
+use crate::nn::tape::native::{NativeBackward, NativeForward, NativeOut};
 use crate::nn::tape::gpu::{GpuBackward, GpuForward, GpuLoss, GpuOut};
 use crate::nn::tape::{Tape, TapeLoss, TapeOp, Var, fmt_shape, shape_err};
 use crate::nn::{Nn, NnError, Program, Tensor, expect_shape};
@@ -308,6 +310,23 @@ impl TapeOp for GaussianLogProb {
         let (dmu, ds) = reference::gaussian_log_prob_backward(cx.dy, mu, s, a, cols, self.bounds);
         cx.add_grad(self.mu, &dmu);
         cx.add_grad(self.s, &ds);
+    }
+
+    // A few values per row (post-training's proxy policy): the f64 rule on widened inputs,
+    // rounded once.
+    fn native_forward(&self, cx: &NativeForward, out: NativeOut) -> Result<(), NnError> {
+        let (mu, s, a) = (to_f64(cx.value(self.mu)), to_f64(cx.value(self.s)), to_f64(cx.value(self.a)));
+        let cols = cx.node_of(self.mu).cols;
+        narrow_into(out.value, &reference::gaussian_log_prob(&mu, &s, &a, cols, self.bounds));
+        Ok(())
+    }
+
+    fn native_backward(&self, cx: &mut NativeBackward) {
+        let (mu, s, a) = (to_f64(cx.value(self.mu)), to_f64(cx.value(self.s)), to_f64(cx.value(self.a)));
+        let cols = cx.node_of(self.mu).cols;
+        let (dmu, ds) = reference::gaussian_log_prob_backward(&to_f64(cx.dy), &mu, &s, &a, cols, self.bounds);
+        cx.add_grad(self.mu, &narrow(&dmu));
+        cx.add_grad(self.s, &narrow(&ds));
     }
 }
 

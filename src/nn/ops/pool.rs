@@ -7,6 +7,9 @@ use super::Shader;
 use super::linear::LinearConfig;
 use crate::gpu::{Binding, GpuContext, Kernel};
 use crate::nn::tape::cpu::{CpuBackward, CpuForward, CpuOut, Saved};
+use rayon::prelude::*;
+
+use crate::nn::tape::native::{NativeBackward, NativeForward, NativeOut};
 use crate::nn::tape::gpu::{GpuBackward, GpuForward, GpuOut};
 use crate::nn::tape::{Tape, TapeOp, Var, shape_err};
 use crate::nn::{Nn, NnError, Program, Tensor, expect_shape};
@@ -183,6 +186,88 @@ impl TapeOp for Pool {
             let n = cx.node_of(self.mask).cols;
             let dx = reference::pool_backward(cx.dy, arg, cx.value(self.mask), n, cx.node.cols, self.max);
             cx.add_grad(self.x, &dx);
+        }
+    }
+
+    fn native_forward(&self, cx: &NativeForward, out: NativeOut) -> Result<(), NnError> {
+        let (n, c, max) = (cx.node_of(self.mask).cols, cx.node.cols, self.max);
+        let (x, tx, mask) = (cx.value(self.x), cx.tangent(self.x), cx.value(self.mask));
+        let arg = &mut out.saved.indices;
+        arg.resize(cx.node.len(), 0);
+        // One set per task row: its kept elements' rows summed (or maxed) in element order.
+        let set_rows = (16_384 / (n * c).max(1)).max(1);
+        let pool_set = |s: usize, y: &mut [f32], a: &mut [u32]| {
+            let keep = (0..n).filter(|&k| mask[s * n + k] != 0.0);
+            let row = |k: usize| &x[(s * n + k) * c..(s * n + k + 1) * c];
+            if max {
+                y.fill(0.0);
+                a.fill(n as u32);
+                for k in keep {
+                    for (j, &v) in row(k).iter().enumerate() {
+                        if a[j] == n as u32 || v > y[j] {
+                            y[j] = v;
+                            a[j] = k as u32;
+                        }
+                    }
+                }
+            } else {
+                y.fill(0.0);
+                let mut cnt = 0usize;
+                for k in keep {
+                    y.iter_mut().zip(row(k)).for_each(|(s, v)| *s += v);
+                    cnt += 1;
+                }
+                let inv = 1.0 / cnt.max(1) as f32;
+                y.iter_mut().for_each(|v| *v *= inv);
+            }
+        };
+        out.value.par_chunks_mut(c.max(1)).zip(arg.par_chunks_mut(c.max(1))).enumerate().with_min_len(set_rows).for_each(
+            |(s, (y, a))| pool_set(s, y, a),
+        );
+        if let (Some(ty), Some(tx)) = (out.tangent, tx) {
+            let arg: &[u32] = arg;
+            ty.par_chunks_mut(c.max(1)).enumerate().with_min_len(set_rows).for_each(|(s, t)| {
+                let keep = (0..n).filter(|&k| mask[s * n + k] != 0.0);
+                if max {
+                    for (j, v) in t.iter_mut().enumerate() {
+                        let k = arg[s * c + j] as usize;
+                        *v = if k < n { tx[(s * n + k) * c + j] } else { 0.0 };
+                    }
+                } else {
+                    t.fill(0.0);
+                    let mut cnt = 0usize;
+                    for k in keep {
+                        t.iter_mut().zip(&tx[(s * n + k) * c..(s * n + k + 1) * c]).for_each(|(s, v)| *s += v);
+                        cnt += 1;
+                    }
+                    let inv = 1.0 / cnt.max(1) as f32;
+                    t.iter_mut().for_each(|v| *v *= inv);
+                }
+            });
+        }
+        Ok(())
+    }
+
+    fn native_backward(&self, cx: &mut NativeBackward) {
+        let (n, c, max) = (cx.node_of(self.mask).cols, cx.node.cols, self.max);
+        let (dy, mask, arg) = (cx.dy, cx.value(self.mask), cx.saved().indices.as_slice());
+        let set_rows = (16_384 / (n * c).max(1)).max(1);
+        if let Some(dx) = cx.grad_mut(self.x) {
+            dx.par_chunks_mut((n * c).max(1)).enumerate().with_min_len(set_rows).for_each(|(s, d)| {
+                let cnt = (0..n).filter(|&k| mask[s * n + k] != 0.0).count().max(1) as f32;
+                for k in 0..n {
+                    let drow = &mut d[k * c..(k + 1) * c];
+                    for (j, v) in drow.iter_mut().enumerate() {
+                        *v += if max {
+                            if arg[s * c + j] as usize == k { dy[s * c + j] } else { 0.0 }
+                        } else if mask[s * n + k] != 0.0 {
+                            dy[s * c + j] / cnt
+                        } else {
+                            0.0
+                        };
+                    }
+                }
+            });
         }
     }
 }

@@ -9,6 +9,8 @@ use crate::gpu::{Binding, GpuContext, Kernel};
 use crate::nn::ops::elementwise::groups;
 use reference::{combine, repeat_rows, repeat_rows_backward};
 use crate::nn::tape::cpu::{CpuBackward, CpuForward, CpuOut};
+use crate::nn::native::par_rows;
+use crate::nn::tape::native::{NativeBackward, NativeForward, NativeOut};
 use crate::nn::tape::gpu::{GpuBackward, GpuForward, GpuOut};
 use crate::nn::tape::{Tape, TapeOp, Var};
 use crate::nn::{Nn, NnError, Program, Tensor, expect_shape};
@@ -193,6 +195,28 @@ impl TapeOp for Repeat {
             cx.add_grad(self.x, &dx);
         }
     }
+
+    fn native_forward(&self, cx: &NativeForward, out: NativeOut) -> Result<(), NnError> {
+        let (c, k) = (cx.node.cols, self.k);
+        let rep = |x: &[f32], y: &mut [f32]| par_rows(y, c, |r, row| row.copy_from_slice(&x[(r / k) * c..(r / k + 1) * c]));
+        rep(cx.value(self.x), out.value);
+        if let (Some(t), Some(tx)) = (out.tangent, cx.tangent(self.x)) {
+            rep(tx, t);
+        }
+        Ok(())
+    }
+
+    fn native_backward(&self, cx: &mut NativeBackward) {
+        let (dy, c, k) = (cx.dy, cx.node.cols, self.k);
+        if let Some(dx) = cx.grad_mut(self.x) {
+            // Each source row sums its k copies in order.
+            par_rows(dx, c, |r, row| {
+                for copy in dy[r * k * c..(r + 1) * k * c].chunks(c.max(1)) {
+                    row.iter_mut().zip(copy).for_each(|(d, g)| *d += g);
+                }
+            });
+        }
+    }
 }
 
 /// The forward of y = a + alpha s[row] b (s = None: 1) and of its tangent ta + alpha s tb.
@@ -268,6 +292,36 @@ impl TapeOp for ScaledAdd {
         if cx.needs(self.b) {
             let d = combine(None, Some(cx.value(self.s)), Some(dy), self.alpha as f64, node.cols, node.len());
             cx.add_grad(self.b, &d);
+        }
+    }
+
+    fn native_forward(&self, cx: &NativeForward, out: NativeOut) -> Result<(), NnError> {
+        let (cols, al, s) = (cx.node.cols, self.alpha, cx.value(self.s));
+        let comb = |a: Option<&[f32]>, b: Option<&[f32]>, y: &mut [f32]| {
+            par_rows(y, cols, |r, row| {
+                let f = al * s[r];
+                for (j, v) in row.iter_mut().enumerate() {
+                    let i = r * cols + j;
+                    *v = a.map_or(0.0, |a| a[i]) + b.map_or(0.0, |b| f * b[i]);
+                }
+            })
+        };
+        comb(Some(cx.value(self.a)), Some(cx.value(self.b)), out.value);
+        if let Some(t) = out.tangent {
+            comb(cx.tangent(self.a), cx.tangent(self.b), t);
+        }
+        Ok(())
+    }
+
+    fn native_backward(&self, cx: &mut NativeBackward) {
+        let (dy, cols, al) = (cx.dy, cx.node.cols, self.alpha);
+        cx.add_grad(self.a, dy);
+        let s = cx.value(self.s);
+        if let Some(db) = cx.grad_mut(self.b) {
+            par_rows(db, cols, |r, row| {
+                let f = al * s[r];
+                row.iter_mut().zip(&dy[r * cols..(r + 1) * cols]).for_each(|(d, g)| *d += f * g);
+            });
         }
     }
 }

@@ -12,6 +12,7 @@
 
 use crate::nn::tape::cpu::{CpuBackward, CpuForward, CpuOut};
 use crate::nn::tape::gpu::{GpuBackward, GpuForward, GpuOut};
+use crate::nn::tape::native::{NativeBackward, NativeForward, NativeOut};
 use crate::nn::tape::{Tape, TapeOp, Var, fmt_shape, shape_err};
 use crate::nn::{NnError, Program};
 
@@ -147,6 +148,31 @@ impl TapeOp for View {
     }
 
     fn cpu_backward(&self, cx: &mut CpuBackward) {
+        if self.passes_gradient() {
+            let dy = cx.dy;
+            cx.add_grad(self.x, dy);
+        }
+    }
+
+    // The native executor copies where the GPU shares a buffer (a copy costs far less than the
+    // products around it), so a view's gradient is added back into its source's.
+    fn native_forward(&self, cx: &NativeForward, out: NativeOut) -> Result<(), NnError> {
+        let (x, tx) = (cx.value(self.x), cx.tangent(self.x));
+        match self.kind {
+            ViewKind::Reshape { .. } | ViewKind::Detach | ViewKind::NoTangent => out.value.copy_from_slice(x),
+            ViewKind::TangentOf => out.value.copy_from_slice(tx.expect("tangent_of checks its input")),
+            ViewKind::WithTangent { .. } => out.value.copy_from_slice(x),
+        }
+        if let Some(t) = out.tangent {
+            match self.kind {
+                ViewKind::WithTangent { t: tv } => t.copy_from_slice(cx.value(tv)),
+                _ => t.copy_from_slice(tx.expect("a view carries a tangent only when its source does")),
+            }
+        }
+        Ok(())
+    }
+
+    fn native_backward(&self, cx: &mut NativeBackward) {
         if self.passes_gradient() {
             let dy = cx.dy;
             cx.add_grad(self.x, dy);

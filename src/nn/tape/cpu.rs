@@ -278,6 +278,26 @@ impl<'a> CpuLoss<'a> {
     }
 }
 
+impl<'a> CpuLoss<'a> {
+    /// A loss context over these values and tangents (no frozen run): the native executor's
+    /// losses run their f64 rule through it.
+    pub fn over(tape: &'a Tape, values: &'a [Vec<f64>], tangents: &'a [Vec<f64>]) -> Self {
+        Self { name: "", tape, values, tangents, frozen: None }
+    }
+}
+
+/// Every node's f32 value and tangent widened to f64 where the node is one of `inputs` (empty
+/// elsewhere).
+pub fn widen_for(tape: &Tape, inputs: &[Var], vals: &[Vec<f32>], tans: &[Vec<f32>]) -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
+    let n = tape.nodes().len();
+    let (mut values, mut tangents) = (vec![Vec::new(); n], vec![Vec::new(); n]);
+    for v in inputs {
+        values[v.0] = vals[v.0].iter().map(|&x| x as f64).collect();
+        tangents[v.0] = tans[v.0].iter().map(|&x| x as f64).collect();
+    }
+    (values, tangents)
+}
+
 pub struct CpuTape<'a> {
     pub tape: &'a Tape,
 }

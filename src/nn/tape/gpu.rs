@@ -74,8 +74,8 @@ impl GpuOut {
 
 fn weights(store: &ParamStore, w: Weights) -> &Tensor {
     match w {
-        Weights::Live => &store.params,
-        Weights::Ema => store.ema.as_ref().expect("compile checks that an EMA-reading tape has the copy"),
+        Weights::Live => store.params.gpu(),
+        Weights::Ema => store.ema.as_ref().expect("compile checks that an EMA-reading tape has the copy").gpu(),
     }
 }
 
@@ -182,7 +182,7 @@ impl<'a> GpuBackward<'a> {
     /// kernel that writes dx writes its parameter gradients too).
     pub fn param_grads(&self, learn: bool) -> &'a Tensor {
         if learn {
-            &self.store.grads
+            self.store.grads.gpu()
         } else {
             let n = self.store.len();
             self.frozen.get_or_init(|| Tensor::zeros(&self.nn.ctx, "frozen gradients", 1, n))
@@ -259,6 +259,13 @@ impl GpuTape {
         trainable: &dyn Fn(ParamId) -> bool,
         history: usize,
     ) -> Result<Self, NnError> {
+        if store.executor() != crate::nn::Executor::Wgpu {
+            return Err(NnError::Shape {
+                what: "parameters of a GPU tape".into(),
+                expected: "a device store (ParamStore::upload)".into(),
+                got: "a host store".into(),
+            });
+        }
         let nodes = tape.nodes();
         let needs = if mode == Mode::Train { tape.gradient_flags(trainable) } else { vec![false; nodes.len()] };
         if nodes.iter().any(|n| n.op.reads_ema()) && store.ema.is_none() {
@@ -329,7 +336,7 @@ impl GpuTape {
             tans: Vec::with_capacity(n),
             grads: Vec::with_capacity(n),
             saved: Vec::with_capacity(n),
-            clears: vec![store.grads.buf.clone()],
+            clears: vec![store.grads.gpu().buf.clone()],
         };
         for (i, node) in nodes.iter().enumerate() {
             let cx = GpuForward { nn, node, nodes, vals: &b.vals, tans: &b.tans, store, unused: &unused };

@@ -30,11 +30,14 @@
 
 pub mod check;
 pub mod cpu;
+pub mod exec;
 pub mod gpu;
+pub mod native;
 pub mod rule;
 
 use std::sync::Arc;
 
+pub use exec::Compiled;
 pub use rule::{TapeLoss, TapeOp};
 
 use super::ops::leaf::Input;

@@ -13,6 +13,7 @@ use std::fmt::Debug;
 
 use super::cpu::{CpuBackward, CpuForward, CpuLoss, CpuOut};
 use super::gpu::{GpuBackward, GpuForward, GpuLoss, GpuOut};
+use super::native::{NativeBackward, NativeForward, NativeOut};
 use super::{Tape, Var, Weights};
 use crate::nn::{NnError, ParamId, Program, Tensor};
 
@@ -60,6 +61,13 @@ pub trait TapeOp: Any + Debug + Send + Sync {
 
     /// The backward in f64 (as [`TapeOp::gpu_backward`]).
     fn cpu_backward(&self, cx: &mut CpuBackward);
+
+    /// The value and tangent in f32 on the native executor, into `out` (every element written).
+    fn native_forward(&self, cx: &NativeForward, out: NativeOut) -> Result<(), NnError>;
+
+    /// The backward on the native executor (as [`TapeOp::gpu_backward`]; parameter gradients
+    /// only where [`NativeBackward::learns`]).
+    fn native_backward(&self, cx: &mut NativeBackward);
 }
 
 impl dyn TapeOp {
@@ -100,4 +108,14 @@ pub trait TapeLoss: Any + Debug + Send + Sync {
 
     /// (loss, its gradient with respect to the differentiated input) in f64.
     fn cpu(&self, cx: &CpuLoss) -> Result<(f64, Vec<f64>), NnError>;
+
+    /// (loss, its unweighted gradient with respect to the differentiated input) on the native
+    /// executor. A loss reads a few values per item, so every loss runs its f64 rule
+    /// ([`TapeLoss::cpu`]) on its inputs widened, and rounds the result once: more exact than an
+    /// f32 sum and the same for any thread count.
+    fn native(&self, tape: &Tape, vals: &[Vec<f32>], tans: &[Vec<f32>]) -> Result<(f32, Vec<f32>), NnError> {
+        let (values, tangents) = super::cpu::widen_for(tape, &self.inputs(), vals, tans);
+        let (loss, grad) = self.cpu(&CpuLoss::over(tape, &values, &tangents))?;
+        Ok((loss as f32, grad.iter().map(|&g| g as f32).collect()))
+    }
 }
