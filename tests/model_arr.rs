@@ -58,6 +58,8 @@ fn outcome_ranker_losses_match_the_host_reference_differences_and_gpu() {
     let check = Check { tape: &t, params: p.clone(), ema: p.clone(), feed: feed.clone(), trainable: &|_| true };
     assert_eq!(check.gradients(120, &mut rng).unwrap(), 120);
     let worst = check.gpu(&nn(), &layout, None).unwrap();
+    let worst_native = check.native(&nn(), &layout, None).unwrap();
+    assert!(worst_native > 0.0, "the native executor and the twin differ by rounding, not by nothing");
     assert!(worst > 0.0);
 
     let fwd = CpuTape::new(&t).forward(&p, &p, &feed, None).unwrap();

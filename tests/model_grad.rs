@@ -172,6 +172,7 @@ fn whole_model_gradients_jvps_and_gpu_per_variant() {
         }
         let ema32: Vec<f32> = s.ema.iter().map(|&v| v as f32).collect();
         check.gpu(&nn, &s.layout, Some(&ema32)).unwrap_or_else(|e| panic!("{variant:?}: {e}"));
+        check.native(&nn, &s.layout, Some(&ema32)).unwrap_or_else(|e| panic!("{variant:?}: {e}"));
         assert_eq!(s.vars.cond.is_some(), variant.has_field());
         assert_eq!(s.vars.rank.is_some(), variant.has_outcome_ranker());
         let _ = &s.cfg;

@@ -274,6 +274,7 @@ fn residual_mlp(nn: &Nn, rng: &mut Rng, rows: usize, widths: &[usize]) {
         .set(target, to_f64(&f32v(&randn(rng, rows * no))));
     let check = Check { tape: &t, params: p.clone(), ema: p, feed, trainable: &|_| true };
     check.gpu(nn, &layout, None).unwrap_or_else(|e| panic!("{widths:?}: {e}"));
+    check.native(nn, &layout, None).unwrap_or_else(|e| panic!("{widths:?}: {e}"));
     // <u, J v> on the GPU: u = 2 (y - target) / rows is the MSE's output gradient.
     let store = ParamStore::upload(&nn.ctx, &layout).unwrap();
     let g = GpuTape::compile(nn, &t, &store, Mode::Train, &|_| true, 1).unwrap();

@@ -264,6 +264,7 @@ fn tape_whole_network_with_a_free_scale_and_the_clipped_objective() {
     assert!(!g.nodes[h.scale.index()].is_empty(), "the scale node carries a gradient");
     assert!(fwd.losses[0] != 0.0);
     check.gpu(&nn(), &h.layout, Some(&ema32)).unwrap();
+    check.native(&nn(), &h.layout, Some(&ema32)).unwrap();
     // No advantage: zero loss, zero gradient everywhere.
     let mut f0 = f.clone();
     f0.set(h.adv, vec![0.0; rows]);

@@ -36,6 +36,7 @@ fn gpu_set_encoder_matches_cpu_and_satisfies_adjoint_identity() {
         let p = to_f64(&layout.values);
         let check = Check { tape: &t, params: p.clone(), ema: p, feed, trainable: &|_| true };
         check.gpu(&nn, &layout, None).unwrap_or_else(|e| panic!("max={max_pool}: {e}"));
+        check.native(&nn, &layout, None).unwrap_or_else(|e| panic!("max={max_pool}: {e}"));
         check.adjoint(y, &mut rng).unwrap_or_else(|e| panic!("max={max_pool}: {e}"));
         if !max_pool {
             // Max pooling has kinks where elements tie; the mean is smooth everywhere.

@@ -107,6 +107,8 @@ fn composite_network_matches_central_differences_adjoint_and_gpu() {
     check.adjoint(out, &mut rng).unwrap();
     let nn = nn();
     let worst = check.gpu(&nn, &layout, None).unwrap();
+    let worst_native = check.native(&nn, &layout, None).unwrap();
+    assert!(worst_native > 0.0, "the native executor and the twin differ by rounding, not by nothing");
     assert!(worst > 0.0, "GPU and twin differ by rounding, not by nothing");
 }
 
@@ -122,6 +124,8 @@ fn the_gpu_comparison_catches_one_changed_weight() {
     let check = Check { tape: &t, params: p.clone(), ema: p, feed, trainable: &|_| true };
     let e = check.gpu(&nn(), &layout, None).unwrap_err();
     assert!(e.contains("GPU") && e.contains("twin"), "{e}");
+    let e = check.native(&nn(), &layout, None).unwrap_err();
+    assert!(e.contains("native") && e.contains("twin"), "{e}");
 }
 
 /// A MeanFlow-style step: u = net(z, t) with z's tangent seeded by with_tangent, the target
@@ -170,6 +174,7 @@ fn meanflow_tape_with_stop_gradients_ema_and_frozen_group() {
     check.gradients(200, &mut rng).unwrap();
     let nn = nn();
     check.gpu(&nn, &layout, Some(&ema)).unwrap();
+    check.native(&nn, &layout, Some(&ema)).unwrap();
     // The frozen conditioner and the EMA branch get no parameter gradient.
     let base = CpuTape::new(&t).forward(&check.params, &check.ema, &check.feed, None).unwrap();
     let g = CpuTape::new(&t).backward(&check.params, &check.ema, &base, &trainable);

@@ -74,8 +74,15 @@ impl Model {
             ("config", self.cfg().to_toml()),
             ("variant", self.cfg().variant.name().to_owned()),
             ("epoch", progress.epoch.to_string()),
+            ("executor", nn.executor.name().to_owned()),
         ];
         checkpoint::save(&nn.ctx, &self.store, progress.step, &meta, &self.extras(), path)
+    }
+
+    /// The executor a checkpoint's last epoch was trained on (`wgpu` or `cpu`; None for a file
+    /// written before checkpoints recorded it).
+    pub fn trained_on(path: &Path) -> Result<Option<String>, NnError> {
+        Ok(checkpoint::read_meta(path)?.get("executor").cloned())
     }
 
     /// Writes the weights the planner plans with (its EMA copy) as a weights-only file: no

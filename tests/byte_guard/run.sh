@@ -14,6 +14,8 @@
 # are the one non-deterministic column anywhere (metrics.csv's steps_per_s): it is dropped
 # before hashing. About a minute on lavapipe.
 set -euo pipefail
+# The byte guard is the wgpu executor's (on whatever adapter wgpu picks, a software one here).
+export FEASIBLEFLOW_EXECUTOR=wgpu
 mode=${1:-check}
 here=$(cd "$(dirname "$0")" && pwd)
 root=$(cd "$here/../.." && pwd)

@@ -6,7 +6,8 @@
 //! node or parameter, the index, both values and the difference.
 
 use super::cpu::{CpuTape, Feed, Forward};
-use super::gpu::{GpuTape, Mode};
+use super::exec::Compiled;
+use super::gpu::Mode;
 use super::{Tape, Var};
 use crate::nn::ops::view::{View, ViewKind};
 use crate::nn::ref_cpu::{dot, to_f64};
@@ -22,6 +23,9 @@ pub const ADJOINT_TOL: f64 = 1e-9;
 /// GPU (f32) against the f64 twin, relative to the largest magnitude of the tensor compared:
 /// sums of a few hundred f32 products lose ~1e-5; chains of a dozen ops compound it.
 pub const GPU_TOL: f64 = 2e-4;
+/// The native executor (f32) against the f64 twin: the same f32 rounding as the GPU's, so the
+/// same bound.
+pub const NATIVE_TOL: f64 = GPU_TOL;
 
 /// What to check a tape with.
 pub struct Check<'a> {
@@ -188,14 +192,32 @@ impl<'a> Check<'a> {
     /// Compiles the tape for training on the GPU, runs one step (no optimizer) and compares
     /// every node's value, tangent and gradient, the parameter gradients and the losses with the
     /// twin. `layout` gives the f32 parameters (their widened values must be `self.params`).
+    /// Returns the largest relative difference seen.
     pub fn gpu(&self, nn: &Nn, layout: &ParamLayout, ema: Option<&[f32]>) -> Result<f64, String> {
+        let store = ParamStore::upload(&nn.ctx, layout).map_err(|e| e.to_string())?;
+        self.against_twin(nn, store, ema, GPU_TOL, "GPU")
+    }
+
+    /// The same comparison on the native executor (its store in host memory; `nn` only carries
+    /// the context).
+    pub fn native(&self, nn: &Nn, layout: &ParamLayout, ema: Option<&[f32]>) -> Result<f64, String> {
+        self.against_twin(nn, ParamStore::host(layout), ema, NATIVE_TOL, "native")
+    }
+
+    fn against_twin(
+        &self,
+        nn: &Nn,
+        mut store: ParamStore,
+        ema: Option<&[f32]>,
+        tol: f64,
+        name: &str,
+    ) -> Result<f64, String> {
         let e = |e: crate::nn::NnError| e.to_string();
-        let mut store = ParamStore::upload(&nn.ctx, layout).map_err(e)?;
         if let Some(ema) = ema {
             store.enable_ema(&nn.ctx);
             store.ema.as_ref().expect("enabled").write(&nn.ctx, ema).map_err(e)?;
         }
-        let g = GpuTape::compile(nn, self.tape, &store, Mode::Train, self.trainable, 1).map_err(e)?;
+        let g = Compiled::compile(nn, self.tape, &store, Mode::Train, self.trainable, 1).map_err(e)?;
         for (v, d) in self.feed.values() {
             g.write(nn, *v, &d.iter().map(|&x| x as f32).collect::<Vec<_>>()).map_err(e)?;
         }
@@ -209,13 +231,13 @@ impl<'a> Check<'a> {
         let mut cmp = |what: String, got: Vec<f32>, want: &[f64]| -> Result<(), String> {
             let got = to_f64(&got);
             if got.len() != want.len() {
-                return Err(format!("{what}: {} values on the GPU, {} in the twin", got.len(), want.len()));
+                return Err(format!("{what}: {} values on the {name} executor, {} in the twin", got.len(), want.len()));
             }
             let (d, at) = worst(&got, want);
             worst_all = worst_all.max(d);
-            if d > GPU_TOL {
+            if d > tol {
                 return Err(format!(
-                    "{what}[{at}]: GPU {} vs twin {} (relative {d:e} > {GPU_TOL:e})",
+                    "{what}[{at}]: {name} {} vs twin {} (relative {d:e} > {tol:e})",
                     got[at], want[at]
                 ));
             }
@@ -229,7 +251,7 @@ impl<'a> Check<'a> {
                 cmp(format!("{name} tangent"), t, &base.tangents[i])?;
             }
             if needs[i] {
-                let got = g.read_grad(nn, Var(i)).map_err(e)?.ok_or("a gradient the GPU lacks")?;
+                let got = g.read_grad(nn, Var(i)).map_err(e)?.ok_or("a gradient the executor lacks")?;
                 cmp(format!("{name} gradient"), got, &grads.nodes[i])?;
             }
         }
