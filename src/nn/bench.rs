@@ -9,9 +9,10 @@ use std::time::Instant;
 
 use super::ops::Shader;
 use super::ops::linear::{LinearConfig, LinearKernels};
-use super::tape::gpu::{GpuTape, Mode};
+use super::tape::Compiled;
 use super::{
-    Activation, Mlp, Nn, NnError, OptimConfig, ParamLayout, ParamStore, Program, Tape, Tensor, Trainer, Var, Weights,
+    Activation, Executor, Mlp, Nn, NnError, OptimConfig, ParamLayout, ParamStore, Program, Tape, Tensor, Trainer, Var,
+    Weights,
 };
 use crate::gpu::{AdapterRequest, Binding, GpuContext, GpuError, Kernel};
 use crate::util::Rng;
@@ -98,6 +99,63 @@ impl FmaPeak {
     }
 }
 
+/// The native executor's reference rate: its matrix product (nn::native::matmul, the GEMM
+/// crate's kernels on the executor's partition) on a large square problem.
+pub struct GemmPeak {
+    n: usize,
+    a: Vec<f32>,
+    b: Vec<f32>,
+    c: Vec<f32>,
+}
+
+impl GemmPeak {
+    /// 1024 x 1024 x 1024: large enough for every core and the kernels' full blocking.
+    pub fn new() -> Self {
+        let n = 1024;
+        let mut rng = Rng::new(3);
+        let mut r = |k: usize| (0..k).map(|_| rng.normal_f32()).collect::<Vec<f32>>();
+        Self { n, a: r(n * n), b: r(n * n), c: vec![0.0; n * n] }
+    }
+
+    /// GFLOP/s of one product.
+    pub fn sample(&mut self) -> f64 {
+        use super::native::{Operand, matmul};
+        let n = self.n;
+        let t = Instant::now();
+        matmul(&mut self.c, Operand::plain(&self.a), Operand::plain(&self.b), n, n, n, false);
+        2.0 * (n * n * n) as f64 / t.elapsed().as_secs_f64() / 1e9
+    }
+}
+
+impl Default for GemmPeak {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// What an engine's figures are a fraction of: the adapter's FMA peak, or the native GEMM's
+/// large-matrix rate.
+enum Peak {
+    Fma(FmaPeak),
+    Gemm(GemmPeak),
+}
+
+impl Peak {
+    fn of(nn: &Nn) -> Self {
+        match nn.executor {
+            Executor::Wgpu => Peak::Fma(FmaPeak::new(nn, PEAK_INVOCATIONS, PEAK_ITERS)),
+            Executor::Native => Peak::Gemm(GemmPeak::new()),
+        }
+    }
+
+    fn sample(&mut self, nn: &Nn) -> Result<f64, NnError> {
+        match self {
+            Peak::Fma(p) => p.sample(nn),
+            Peak::Gemm(g) => Ok(g.sample()),
+        }
+    }
+}
+
 /// Peak FMA rate in GFLOP/s (median of `reps` submits after a warm-up) and the output buffer.
 pub fn fma_peak(nn: &Nn, invocations: usize, iters: u32, reps: usize) -> Result<(f64, Tensor), NnError> {
     let p = FmaPeak::new(nn, invocations, iters);
@@ -128,8 +186,8 @@ pub struct MlpBench {
     pub batch: usize,
     pub depth: usize,
     step: Trainer,
-    fwd: GpuTape,
-    tan: GpuTape,
+    fwd: Compiled,
+    tan: Compiled,
     /// Multiply-adds of one forward of the batch.
     macs: f64,
 }
@@ -140,11 +198,11 @@ impl MlpBench {
         let mut layout = ParamLayout::new();
         let widths = vec![width; depth + 1];
         let net = Mlp::new(&mut layout, "bench", &widths, Activation::Silu, false, &mut rng);
-        let store = ParamStore::upload(&nn.ctx, &layout)?;
+        let store = ParamStore::new(nn, &layout)?;
         let x: Vec<f32> = (0..batch * width).map(|_| rng.normal_f32()).collect();
-        let compile = |tangent: bool| -> Result<GpuTape, NnError> {
+        let compile = |tangent: bool| -> Result<Compiled, NnError> {
             let (t, xv, ..) = meanflow_tape(&net, batch, tangent, false);
-            let g = GpuTape::compile(nn, &t.finish()?, &store, Mode::Forward, &|_| false, 1)?;
+            let g = Compiled::forward(nn, &t.finish()?, &store)?;
             g.write(nn, xv, &x)?;
             if tangent {
                 g.write_tangent(nn, xv, &x)?;
@@ -241,7 +299,8 @@ pub fn mlp(nn: &Nn, width: usize, batch: usize, depth: usize, reps: usize) -> Re
     })
 }
 
-/// One engine of a comparison: a kernel variant on a device with a lavapipe thread count.
+/// One engine of a comparison: a kernel variant on a device with a lavapipe thread count, or
+/// the native executor.
 pub struct Engine {
     pub nn: Nn,
     pub kernels: LinearKernels,
@@ -277,6 +336,21 @@ impl Engine {
         }
         Ok(Self { kernels: linear.kernels, nn: Nn::with_linear(ctx?, linear), threads })
     }
+
+    /// The native executor (its own rayon threads; `threads` is None).
+    pub fn native(req: &AdapterRequest) -> Result<Self, GpuError> {
+        let ctx = GpuContext::new(req)?;
+        let kernels = LinearConfig::for_context(&ctx).kernels;
+        Ok(Self { kernels, nn: Nn::with_executor(ctx, Executor::Native), threads: None })
+    }
+
+    /// The engine's name in tables: the executor and, for wgpu, its kernel variant.
+    pub fn name(&self) -> String {
+        match self.nn.executor {
+            Executor::Wgpu => format!("wgpu {}", self.kernels.name()),
+            Executor::Native => "cpu".to_owned(),
+        }
+    }
 }
 
 /// One engine's figures for one network: medians and minima over the rounds, with the peak
@@ -303,7 +377,7 @@ pub fn compare(engines: &[Engine], nets: &[(usize, usize)], depth: usize, rounds
     for e in engines {
         let list = nets.iter().map(|&(w, b)| MlpBench::new(&e.nn, w, b, depth)).collect::<Result<Vec<_>, _>>()?;
         benches.push(list);
-        peaks.push(FmaPeak::new(&e.nn, PEAK_INVOCATIONS, PEAK_ITERS));
+        peaks.push(Peak::of(&e.nn));
     }
     // Warm-up: the first submits compile and fault in memory.
     for (k, (e, list)) in engines.iter().zip(&mut benches).enumerate() {
@@ -362,7 +436,7 @@ pub fn table(engines: &[Engine], rows: &[Row]) -> String {
             .iter()
             .find(|b| {
                 let be = &engines[b.engine];
-                be.kernels == e.kernels && be.threads == fewest && (b.width, b.batch) == (r.width, r.batch)
+                be.name() == e.name() && be.threads == fewest && (b.width, b.batch) == (r.width, r.batch)
             })
             .filter(|_| e.threads != fewest)
             .map_or("".to_owned(), |b| format!("{:.2}x", b.median_ms[2] / r.median_ms[2]));
@@ -371,7 +445,7 @@ pub fn table(engines: &[Engine], rows: &[Row]) -> String {
         let [gf, gt, gs] = r.gflops;
         s += &format!(
             "| {} | {threads} | {} | {} | {f:.2} | {:.2} | {t:.2} | {:.2} | {st:.2} | {:.2} | {speedup} |\n",
-            e.kernels.name(),
+            e.name(),
             r.width,
             r.batch,
             gf / r.peak,
@@ -385,7 +459,17 @@ pub fn table(engines: &[Engine], rows: &[Row]) -> String {
 /// The JSON fields that name an engine in `bench mlp`'s lines.
 pub fn engine_tag(e: &Engine, adapter: &str) -> String {
     let t = e.threads.map_or("null".to_owned(), |t| t.to_string());
-    format!("\"adapter\":\"{adapter}\",\"kernels\":\"{}\",\"threads\":{t}", e.kernels.name())
+    match e.nn.executor {
+        Executor::Wgpu => format!(
+            "\"executor\":\"wgpu\",\"adapter\":\"{adapter}\",\"kernels\":\"{}\",\"threads\":{t}",
+            e.kernels.name()
+        ),
+        Executor::Native => format!(
+            "\"executor\":\"cpu\",\"cpu\":\"{}\",\"threads\":{}",
+            super::executor::cpu_summary().replace('"', "'"),
+            rayon::current_num_threads()
+        ),
+    }
 }
 
 /// `bench mlp`'s JSON lines for `rows` of `compare`: each engine's FMA peak, every network's
@@ -397,7 +481,8 @@ pub fn json_lines(engines: &[Engine], rows: &[Row], adapter: &str, threads: &[Op
         let e = &engines[r.engine];
         if !shown[r.engine] {
             shown[r.engine] = true;
-            lines.push(format!("{{\"bench\":\"fma_peak\",{},\"gflops\":{:.2}}}", engine_tag(e, adapter), r.peak));
+            let kind = if e.nn.executor == Executor::Native { "gemm_peak" } else { "fma_peak" };
+            lines.push(format!("{{\"bench\":\"{kind}\",{},\"gflops\":{:.2}}}", engine_tag(e, adapter), r.peak));
         }
         let [f, t, s] = r.median_ms;
         let [gf, gt, gs] = r.gflops;
@@ -454,7 +539,7 @@ pub fn profile_lines(
     adapter: &str,
 ) -> Result<Vec<String>, NnError> {
     let mut lines = Vec::new();
-    for e in engines {
+    for e in engines.iter().filter(|e| e.nn.executor == Executor::Wgpu) {
         for &(w, b) in nets {
             let list = MlpBench::new(&e.nn, w, b, depth)?.profile(&e.nn, reps)?;
             let total: f64 = list.iter().map(|d| d.ms).sum();

@@ -21,6 +21,12 @@ pub fn plan_line(
     reps: usize,
 ) -> Result<String, TrainError> {
     let adapter = nn.ctx.adapter.name.replace('"', "'");
+    let executor = match nn.executor {
+        crate::nn::Executor::Wgpu => format!("\"executor\":\"wgpu\",\"adapter\":\"{adapter}\""),
+        crate::nn::Executor::Native => {
+            format!("\"executor\":\"cpu\",\"cpu\":\"{}\"", crate::nn::executor::cpu_summary().replace('"', "'"))
+        }
+    };
     let mut cfg = Config::resolve(Some(preset), None, sets)?;
     // m3 has m2's networks; its training is the post-training update.
     cfg.variant = variant.post_source().unwrap_or(variant);
@@ -44,7 +50,7 @@ pub fn plan_line(
         None => format!("\"post_batch\":{},\"post_update_ms\":{:.2}", cfg.post.batch, step * 1e3),
     };
     Ok(format!(
-        "{{\"bench\":\"plan\",\"adapter\":\"{adapter}\",\"preset\":\"{preset}\",\"variant\":\"{}\",{train},\
+        "{{\"bench\":\"plan\",{executor},\"preset\":\"{preset}\",\"variant\":\"{}\",{train},\
          \"plan_batch\":{rows},\"modes\":{},\"selection\":\"{}\",\"plan_scenes_per_s\":{:.1}}}",
         variant.name(),
         cfg.model.modes,

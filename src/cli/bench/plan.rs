@@ -3,6 +3,7 @@
 
 use std::path::PathBuf;
 
+use super::mlp::BenchExecutor;
 use crate::cli::{CliResult, GpuArgs};
 use crate::fail;
 use crate::model::config::Variant;
@@ -35,6 +36,10 @@ pub struct Args {
     /// Override one setting of the preset (dotted key = TOML value, as `train --set`); repeatable.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub sets: Vec<String>,
+    /// Executors to time, one after the other on the same scenes: wgpu (the adapter's kernels)
+    /// and cpu (the native executor).
+    #[arg(long, value_enum, value_delimiter = ',', default_values_t = [BenchExecutor::Wgpu, BenchExecutor::Cpu])]
+    pub executors: Vec<BenchExecutor>,
 }
 
 pub fn run(a: &Args) -> CliResult {
@@ -45,9 +50,14 @@ pub fn run(a: &Args) -> CliResult {
         Some(p) => crate::scene::io::read_all(p).map_err(|e| fail!("{}: {e}", p.display()))?,
         None => crate::scene::synth::generate_set(1, a.scenes_generated),
     };
-    let nn = Nn::new(a.gpu.context()?);
-    for &variant in &a.variants {
-        println!("{}", train::bench::plan_line(&nn, &samples, &a.preset, &a.sets, variant, a.batch, a.reps)?);
+    if a.executors.is_empty() {
+        return Err(fail!("--executors: give wgpu, cpu or both"));
+    }
+    for &e in &a.executors {
+        let nn = Nn::with_executor(a.gpu.context()?, e.executor());
+        for &variant in &a.variants {
+            println!("{}", train::bench::plan_line(&nn, &samples, &a.preset, &a.sets, variant, a.batch, a.reps)?);
+        }
     }
     Ok(())
 }
