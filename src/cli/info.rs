@@ -1,11 +1,14 @@
-//! `feasibleflow info`: the adapters wgpu sees and the one this program would use.
+//! `feasibleflow info`: the adapters wgpu sees, the one this program would use, and what would
+//! run the networks (the executor, with the adapter or the CPU's SIMD level and threads).
 
-use super::{CliResult, GpuArgs};
+use super::{CliResult, ExecutorArgs, GpuArgs};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
     #[command(flatten)]
     pub gpu: GpuArgs,
+    #[command(flatten)]
+    pub exec: ExecutorArgs,
 }
 
 pub fn run(args: &Args) -> CliResult {
@@ -24,5 +27,7 @@ pub fn run(args: &Args) -> CliResult {
     println!("  max_compute_workgroups_per_dimension: {}", l.max_compute_workgroups_per_dimension);
     println!("  max_compute_workgroup_storage_size: {}", l.max_compute_workgroup_storage_size);
     println!("  max_storage_buffers_per_shader_stage: {}", l.max_storage_buffers_per_shader_stage);
+    let executor = args.exec.resolve(&ctx)?;
+    println!("networks: {}", crate::nn::executor::describe(executor, &ctx));
     Ok(())
 }

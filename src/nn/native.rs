@@ -9,10 +9,11 @@
 
 use rayon::prelude::*;
 
-/// Output rows per task of a product (each task is one single-threaded SIMD product).
-const ROW_BLOCK: usize = 64;
-/// Output columns per task when a product has few rows.
-const COL_BLOCK: usize = 64;
+/// The least output rows (or columns) per task of a product: each task is one single-threaded
+/// SIMD product that packs its own copy of the other operand, so a task must be large.
+const MIN_BLOCK: usize = 64;
+/// The most tasks a product is split into (fixed: a partition never depends on the threads).
+const MAX_TASKS: usize = 32;
 /// Rows of K per partial product of a tall-K product (a weight gradient over many rows).
 const K_CHUNK: usize = 2048;
 /// Elements per task of a row-parallel loop (smaller loops run on the calling thread).
@@ -93,10 +94,14 @@ pub fn matmul(c: &mut [f32], a: Operand, b: Operand, m: usize, n: usize, k: usiz
         return matmul_tall_k(c, a, b, m, n, k, accumulate);
     }
     let out = Out(c.as_mut_ptr());
-    let tasks: Vec<((usize, usize), (usize, usize))> = if m >= 2 * ROW_BLOCK || n < 2 * COL_BLOCK {
-        (0..m).step_by(ROW_BLOCK).map(|m0| ((m0, ROW_BLOCK.min(m - m0)), (0, n))).collect()
+    // Blocks of at least MIN_BLOCK and at most MAX_TASKS of them, a multiple of 16 wide.
+    let size = |len: usize| len.div_ceil(MAX_TASKS).next_multiple_of(16).max(MIN_BLOCK);
+    let tasks: Vec<((usize, usize), (usize, usize))> = if m >= 2 * MIN_BLOCK || n < 2 * MIN_BLOCK {
+        let b = size(m);
+        (0..m).step_by(b).map(|m0| ((m0, b.min(m - m0)), (0, n))).collect()
     } else {
-        (0..n).step_by(COL_BLOCK).map(|n0| ((0, m), (n0, COL_BLOCK.min(n - n0)))).collect()
+        let b = size(n);
+        (0..n).step_by(b).map(|n0| ((0, m), (n0, b.min(n - n0)))).collect()
     };
     let run = |&(mr, nr): &((usize, usize), (usize, usize))| {
         let o = out;
