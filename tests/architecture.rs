@@ -280,3 +280,291 @@ fn the_import_reader_sees_crate_paths_and_climbing_supers() {
         "a comment is no import; one `super::` from depth 2 stays inside its module"
     );
 }
+
+// ---- circles between the files of one top-level module ----
+
+/// A file's module path below the crate root: src/nn/ops/linear.rs is [nn, ops, linear], a
+/// mod.rs is its folder's module, lib.rs and main.rs the root.
+fn module_path(file: &Path) -> Vec<String> {
+    let mut parts: Vec<String> = file
+        .strip_prefix(root().join("src"))
+        .unwrap()
+        .components()
+        .map(|c| c.as_os_str().to_string_lossy().trim_end_matches(".rs").to_owned())
+        .collect();
+    if parts.last().is_some_and(|l| l == "mod" || l == "lib" || l == "main") {
+        parts.pop();
+    }
+    parts
+}
+
+/// The paths a `use` tree names (`a::{b, c::{d, self}}` -> a::b, a::c::d, a::c), each with the
+/// name it is bound to (`as` renames).
+fn use_paths(tree: &str) -> Vec<(Vec<String>, String)> {
+    fn walk(s: &str, prefix: &[String], out: &mut Vec<(Vec<String>, String)>) {
+        let s = s.trim();
+        if let Some(i) = s.find('{') {
+            let head: Vec<String> =
+                s[..i].trim().trim_end_matches("::").split("::").filter(|x| !x.is_empty()).map(str::to_owned).collect();
+            let mut p = prefix.to_vec();
+            p.extend(head);
+            let inner = &s[i + 1..s.rfind('}').unwrap_or(s.len())];
+            let (mut depth, mut start) = (0, 0);
+            for (k, ch) in inner.char_indices() {
+                match ch {
+                    '{' => depth += 1,
+                    '}' => depth -= 1,
+                    ',' if depth == 0 => {
+                        walk(&inner[start..k], &p, out);
+                        start = k + 1;
+                    }
+                    _ => {}
+                }
+            }
+            walk(&inner[start..], &p, out);
+            return;
+        }
+        if s.is_empty() || s.ends_with('*') {
+            return;
+        }
+        let (path, alias) = match s.split_once(" as ") {
+            Some((p, a)) => (p.trim(), Some(a.trim().to_owned())),
+            None => (s, None),
+        };
+        let mut p = prefix.to_vec();
+        for seg in path.split("::").map(str::trim).filter(|x| !x.is_empty()) {
+            if seg != "self" {
+                p.push(seg.to_owned());
+            }
+        }
+        let name = alias.unwrap_or_else(|| p.last().cloned().unwrap_or_default());
+        out.push((p, name));
+    }
+    let mut out = Vec::new();
+    walk(tree, &[], &mut out);
+    out
+}
+
+/// A source with its comments blanked, as (line number, statement or line) pieces: each `use`
+/// statement whole (with whether it is a `pub use`), and every other line.
+fn pieces(text: &str) -> Vec<(usize, bool, Option<bool>, String)> {
+    let mut out = Vec::new();
+    let mut pending: Option<(usize, bool, String)> = None;
+    for (n, raw) in text.lines().enumerate() {
+        let line = code(raw);
+        if let Some((start, public, mut s)) = pending.take() {
+            s.push(' ');
+            s.push_str(line);
+            if line.contains(';') {
+                out.push((start, true, Some(public), s));
+            } else {
+                pending = Some((start, public, s));
+            }
+            continue;
+        }
+        let t = line.trim_start();
+        let (public, rest) = if let Some(r) = t.strip_prefix("pub use ") {
+            (true, Some(r))
+        } else if let Some(r) = t.strip_prefix("pub(crate) use ") {
+            (true, Some(r))
+        } else {
+            (false, t.strip_prefix("use "))
+        };
+        match rest {
+            Some(r) if r.contains(';') => out.push((n + 1, true, Some(public), r.to_owned())),
+            Some(r) => pending = Some((n + 1, public, r.to_owned())),
+            None => out.push((n + 1, false, None, line.to_owned())),
+        }
+    }
+    out
+}
+
+struct CrateFiles {
+    /// Module path -> file.
+    files: BTreeMap<Vec<String>, PathBuf>,
+    /// Module path -> (name -> the absolute path it re-exports).
+    reexports: BTreeMap<Vec<String>, BTreeMap<String, Vec<String>>>,
+}
+
+impl CrateFiles {
+    fn read() -> Self {
+        let mut files = BTreeMap::new();
+        for f in rust_files(&root().join("src")) {
+            if f.file_name().is_some_and(|n| n == "main.rs") {
+                continue;
+            }
+            files.insert(module_path(&f), f);
+        }
+        let mut me = Self { files, reexports: BTreeMap::new() };
+        let mut reexports = BTreeMap::new();
+        for (m, f) in &me.files {
+            let text = std::fs::read_to_string(f).unwrap();
+            let mut names = BTreeMap::new();
+            for (_, is_use, public, s) in pieces(&text) {
+                if is_use && public == Some(true) {
+                    for (p, name) in use_paths(s.trim_end_matches(';')) {
+                        if let Some(abs) = me.absolute(m, &p) {
+                            names.insert(name, abs);
+                        }
+                    }
+                }
+            }
+            reexports.insert(m.clone(), names);
+        }
+        me.reexports = reexports;
+        me
+    }
+
+    /// `p` as seen from module `m`, from the crate root (None: another crate's path).
+    fn absolute(&self, m: &[String], p: &[String]) -> Option<Vec<String>> {
+        let first = p.first()?;
+        let (mut base, rest) = match first.as_str() {
+            "crate" => (Vec::new(), &p[1..]),
+            "self" => (m.to_vec(), &p[1..]),
+            "super" => {
+                let ups = p.iter().take_while(|s| *s == "super").count();
+                (m[..m.len().saturating_sub(ups)].to_vec(), &p[ups..])
+            }
+            _ => {
+                let mut child = m.to_vec();
+                child.push(first.clone());
+                if !self.files.contains_key(&child) {
+                    return None;
+                }
+                (m.to_vec(), p)
+            }
+        };
+        base.extend(rest.iter().cloned());
+        Some(base)
+    }
+
+    /// The file that defines what the absolute path `p` names (through re-exports).
+    fn resolve(&self, p: &[String], hops: usize) -> Option<&PathBuf> {
+        let mut m: Vec<String> = Vec::new();
+        for (i, seg) in p.iter().enumerate() {
+            let mut child = m.clone();
+            child.push(seg.clone());
+            if self.files.contains_key(&child) {
+                m = child;
+                continue;
+            }
+            if let Some(target) = self.reexports.get(&m).and_then(|r| r.get(seg)).filter(|_| hops < 8) {
+                let mut t = target.clone();
+                t.extend(p[i + 1..].iter().cloned());
+                return self.resolve(&t, hops + 1);
+            }
+            break;
+        }
+        self.files.get(&m)
+    }
+
+    /// (line, file) of every file of the same top-level module that `file` (module `m`) uses.
+    fn uses(&self, m: &[String], file: &Path) -> Vec<(usize, PathBuf)> {
+        let text = std::fs::read_to_string(file).unwrap();
+        let mut paths: Vec<(usize, Vec<String>)> = Vec::new();
+        for (n, is_use, public, s) in pieces(&text) {
+            if is_use {
+                if public != Some(true) {
+                    paths.extend(use_paths(s.trim_end_matches(';')).into_iter().map(|(p, _)| (n, p)));
+                }
+                continue;
+            }
+            for lead in ["crate::", "super::", "self::"] {
+                let mut rest = s.as_str();
+                while let Some(i) = rest.find(lead) {
+                    let before = rest[..i].chars().last();
+                    rest = &rest[i..];
+                    let len =
+                        rest.find(|c: char| !(c.is_ascii_alphanumeric() || c == '_' || c == ':')).unwrap_or(rest.len());
+                    if !before.is_some_and(|c| c.is_ascii_alphanumeric() || c == '_' || c == ':') {
+                        let p: Vec<String> =
+                            rest[..len].split("::").filter(|x| !x.is_empty()).map(str::to_owned).collect();
+                        paths.push((n, p));
+                    }
+                    rest = &rest[len.max(1)..];
+                }
+            }
+        }
+        let mut out = Vec::new();
+        for (n, p) in paths {
+            let Some(abs) = self.absolute(m, &p) else { continue };
+            if abs.first() != m.first() {
+                continue;
+            }
+            if let Some(f) = self.resolve(&abs, 0).filter(|f| f.as_path() != file) {
+                out.push((n, f.clone()));
+            }
+        }
+        out
+    }
+}
+
+/// Every circle of file imports inside one top-level module, as "a.rs:12 -> b.rs:40 -> a.rs".
+fn file_circles() -> Vec<String> {
+    let krate = CrateFiles::read();
+    let mut edges: BTreeMap<PathBuf, BTreeMap<PathBuf, usize>> = BTreeMap::new();
+    for (m, f) in &krate.files {
+        if m.is_empty() {
+            continue;
+        }
+        for (line, to) in krate.uses(m, f) {
+            edges.entry(f.clone()).or_default().entry(to).or_insert(line);
+        }
+    }
+    // The shortest way back to each file, by breadth-first search from it.
+    let mut circles = BTreeSet::new();
+    for start in edges.keys() {
+        let mut prev: BTreeMap<PathBuf, PathBuf> = BTreeMap::new();
+        let mut queue = std::collections::VecDeque::from([start.clone()]);
+        while let Some(at) = queue.pop_front() {
+            for next in edges.get(&at).into_iter().flat_map(|e| e.keys()) {
+                if next == start {
+                    let mut path = vec![at.clone()];
+                    while let Some(p) = prev.get(path.last().unwrap()) {
+                        path.push(p.clone());
+                    }
+                    path.reverse();
+                    // One name per circle: rotated to start at its least file.
+                    let k = (0..path.len()).min_by_key(|&i| path[i].clone()).unwrap();
+                    path.rotate_left(k);
+                    let mut s = String::new();
+                    for (i, f) in path.iter().enumerate() {
+                        let to = &path[(i + 1) % path.len()];
+                        s += &format!("{}:{} -> ", rel(f), edges[f][to]);
+                    }
+                    s += &rel(&path[0]);
+                    circles.insert(s);
+                } else if next != start && !prev.contains_key(next) {
+                    prev.insert(next.clone(), at.clone());
+                    queue.push_back(next.clone());
+                }
+            }
+        }
+    }
+    circles.into_iter().collect()
+}
+
+#[test]
+fn no_circle_between_the_files_of_a_module() {
+    let circles = file_circles();
+    assert!(
+        circles.is_empty(),
+        "import circles between files of one module (file:line of each import):\n{}",
+        circles.join("\n")
+    );
+}
+
+#[test]
+fn the_use_reader_expands_trees_and_renames() {
+    let got = use_paths("super::{ops::{self, linear::{LinearConfig as L, Kernels}}, Nn}");
+    let names: Vec<(String, String)> = got.into_iter().map(|(p, n)| (p.join("::"), n)).collect();
+    assert_eq!(
+        names,
+        vec![
+            ("super::ops".into(), "ops".into()),
+            ("super::ops::linear::LinearConfig".into(), "L".into()),
+            ("super::ops::linear::Kernels".into(), "Kernels".into()),
+            ("super::Nn".into(), "Nn".into()),
+        ]
+    );
+}

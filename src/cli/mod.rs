@@ -18,6 +18,8 @@ pub mod training;
 
 use std::fmt;
 
+pub use crate::nn::executor::ExecutorArgs;
+
 pub use crate::util::progress::{plain_interval, progress, training_bar};
 
 /// A command's failure: printed as one line, exit status 1.
@@ -27,6 +29,12 @@ pub struct Fail(pub String);
 impl fmt::Display for Fail {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(&self.0)
+    }
+}
+
+impl From<crate::nn::executor::ExecutorError> for Fail {
+    fn from(e: crate::nn::executor::ExecutorError) -> Self {
+        Fail(e.0)
     }
 }
 
@@ -57,32 +65,6 @@ impl GpuArgs {
         let ctx = crate::gpu::GpuContext::new(&crate::gpu::AdapterRequest::from_cli(self.adapter.as_deref()))?;
         eprintln!("adapter: {}", ctx.adapter);
         Ok(ctx)
-    }
-}
-
-/// `--executor` on every command that runs a network.
-#[derive(clap::Args, Clone, Debug, Default)]
-pub struct ExecutorArgs {
-    /// What runs the networks: auto (a hardware GPU when there is one, else the native CPU
-    /// executor), wgpu (the WGSL kernels on the adapter, a software one included) or cpu (the
-    /// native f32 executor). Labels, rendering and scoring use the adapter either way. Default:
-    /// FEASIBLEFLOW_EXECUTOR, else auto.
-    #[arg(long, value_enum, value_name = "auto|wgpu|cpu")]
-    pub executor: Option<crate::nn::ExecutorChoice>,
-}
-
-impl ExecutorArgs {
-    /// The executor chosen for networks on `ctx`.
-    pub fn resolve(&self, ctx: &crate::gpu::GpuContext) -> Result<crate::nn::Executor, Fail> {
-        Ok(crate::nn::ExecutorChoice::from_flag_or_env(self.executor).map_err(Fail)?.resolve(ctx))
-    }
-
-    /// The network engine on `ctx` with the chosen executor, saying on stderr which one runs.
-    pub fn engine(&self, ctx: crate::gpu::GpuContext) -> Result<crate::nn::Nn, Fail> {
-        let executor = self.resolve(&ctx)?;
-        let nn = crate::nn::Nn::with_executor(ctx, executor);
-        eprintln!("networks: {}", nn.describe());
-        Ok(nn)
     }
 }
 

@@ -140,10 +140,7 @@ fn plan_all(nn: &Nn, model: &Model, samples: &[Sample], a: &PlanArgs) -> Result<
 
 /// Writes `path` whole or not at all with `write`.
 fn write_file(path: &Path, write: impl FnOnce(&mut AtomicFile) -> std::io::Result<()>) -> Result<(), Fail> {
-    let e = |e: std::io::Error| fail!("{}: {e}", path.display());
-    let mut f = AtomicFile::create(path).map_err(e)?;
-    write(&mut f).map_err(e)?;
-    f.commit().map_err(e)
+    crate::util::atomic::write_with(path, write).map_err(|e| fail!("{}: {e}", path.display()))
 }
 
 /// Refuses an output that is a directory, lacks its folder, or is one of the inputs.

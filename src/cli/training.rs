@@ -23,15 +23,8 @@ pub fn open_run(
     let (samples, digest) = run.scenes(scenes, resume)?;
     // The device before the run is made: without one, nothing is written.
     let nn = exec.engine(gpu.context()?)?;
-    if resume {
-        // A missing or unreadable checkpoint is reported by the resume itself.
-        let before = crate::model::runtime::Model::trained_on(&run.checkpoint()).ok().flatten();
-        if let Some(b) = before.filter(|b| b != nn.executor.name()) {
-            eprintln!(
-                "resuming a run trained on the {b} executor on the {} executor: it goes on from the checkpoint (the two differ by float rounding)",
-                nn.executor.name()
-            );
-        }
+    if let Some(line) = resume.then(|| run.other_executor(nn.executor)).flatten() {
+        eprintln!("{line}");
     }
     let created = if resume { false } else { run.start(cfg, &digest, scenes)? };
     Ok((samples, nn, created))

@@ -6,13 +6,21 @@
 
 use crate::gpu::GpuContext;
 
-/// Where a store's tapes run (chosen once per process, see [`ExecutorChoice::resolve`]).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+/// Where a store's tapes run (chosen once per process, see [`ExecutorChoice::resolve`]); as a
+/// command-line value (`bench --executors`), `wgpu` or `cpu`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, clap::ValueEnum)]
 pub enum Executor {
     /// The WGSL kernels on the wgpu adapter.
     Wgpu,
     /// f32 on the CPU (matrixmultiply's SIMD kernels, rayon threads).
+    #[value(name = "cpu")]
     Native,
+}
+
+impl std::fmt::Display for Executor {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
 }
 
 impl Executor {
@@ -34,6 +42,36 @@ pub enum ExecutorChoice {
     Wgpu,
     /// The native f32 CPU executor.
     Cpu,
+}
+
+/// `--executor` on every command that runs a network.
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct ExecutorArgs {
+    /// What runs the networks: auto (a hardware GPU when there is one, else the native CPU
+    /// executor), wgpu (the WGSL kernels on the adapter, a software one included) or cpu (the
+    /// native f32 executor). Labels, rendering and scoring use the adapter either way. Default:
+    /// FEASIBLEFLOW_EXECUTOR, else auto.
+    #[arg(long, value_enum, value_name = "auto|wgpu|cpu")]
+    pub executor: Option<ExecutorChoice>,
+}
+
+/// A bad `FEASIBLEFLOW_EXECUTOR` (one line).
+#[derive(Debug)]
+pub struct ExecutorError(pub String);
+
+impl ExecutorArgs {
+    /// The executor chosen for networks on `ctx`.
+    pub fn resolve(&self, ctx: &GpuContext) -> Result<Executor, ExecutorError> {
+        Ok(ExecutorChoice::from_flag_or_env(self.executor).map_err(ExecutorError)?.resolve(ctx))
+    }
+
+    /// The network engine on `ctx` with the chosen executor, saying on stderr what runs it.
+    pub fn engine(&self, ctx: GpuContext) -> Result<crate::nn::Nn, ExecutorError> {
+        let executor = self.resolve(&ctx)?;
+        let nn = crate::nn::Nn::with_executor(ctx, executor);
+        eprintln!("networks: {}", nn.describe());
+        Ok(nn)
+    }
 }
 
 /// The environment variable that sets the executor when `--executor` is not given.

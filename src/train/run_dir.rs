@@ -13,6 +13,15 @@ pub struct RunDir {
 }
 
 impl RunDir {
+    /// One line when the run's checkpoint was trained on another executor than `now` (a
+    /// missing or unreadable checkpoint is the resume's own error to report).
+    pub fn other_executor(&self, now: crate::nn::Executor) -> Option<String> {
+        let before = crate::model::runtime::Model::trained_on(&self.checkpoint()).ok().flatten()?;
+        (before != now.name()).then(|| {
+            format!("resuming a run trained on the {before} executor on the {now} executor: it goes on from the checkpoint (the two differ by float rounding)")
+        })
+    }
+
     const CONFIG: &'static str = "config.toml";
     const CHECKPOINT: &'static str = "checkpoint.safetensors";
     const METRICS: &'static str = "metrics.csv";

@@ -133,3 +133,10 @@ pub fn write_whole(dest: &Path, bytes: &[u8]) -> io::Result<()> {
     f.write_all(bytes)?;
     f.commit()
 }
+
+/// Writes `dest` whole or not at all with `write` (an `AtomicFile` created, written, committed).
+pub fn write_with(dest: &Path, write: impl FnOnce(&mut AtomicFile) -> io::Result<()>) -> io::Result<()> {
+    let mut f = AtomicFile::create(dest)?;
+    write(&mut f)?;
+    f.commit()
+}

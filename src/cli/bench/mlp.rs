@@ -3,6 +3,7 @@
 //! thread counts can be compared in one run, interleaved round by round.
 
 use crate::cli::{CliResult, GpuArgs};
+use crate::nn::Executor;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -34,33 +35,8 @@ pub struct Args {
     pub profile: bool,
     /// Executors to compare: wgpu (the kernel variants and thread counts above) and cpu (the
     /// native executor; its figures are fractions of its own GEMM's 1024^3 rate).
-    #[arg(long, value_enum, value_delimiter = ',', default_values_t = [BenchExecutor::Wgpu, BenchExecutor::Cpu])]
-    pub executors: Vec<BenchExecutor>,
-}
-
-/// An executor `bench mlp` and `bench plan` can time.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum BenchExecutor {
-    Wgpu,
-    Cpu,
-}
-
-impl BenchExecutor {
-    pub fn executor(self) -> crate::nn::Executor {
-        match self {
-            BenchExecutor::Wgpu => crate::nn::Executor::Wgpu,
-            BenchExecutor::Cpu => crate::nn::Executor::Native,
-        }
-    }
-}
-
-impl std::fmt::Display for BenchExecutor {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            BenchExecutor::Wgpu => "wgpu",
-            BenchExecutor::Cpu => "cpu",
-        })
-    }
+    #[arg(long, value_enum, value_delimiter = ',', default_values_t = [Executor::Wgpu, Executor::Native])]
+    pub executors: Vec<Executor>,
 }
 
 pub fn run(a: &Args) -> CliResult {
@@ -88,18 +64,15 @@ pub fn run(a: &Args) -> CliResult {
         if a.threads.is_empty() { vec![None] } else { a.threads.iter().map(|&t| Some(t)).collect() };
     drop(probe);
     let req = AdapterRequest::from_cli(a.gpu.adapter.as_deref());
-    if a.executors.is_empty() {
-        return Err(crate::fail!("--executors: give wgpu, cpu or both"));
-    }
     let mut engines = Vec::new();
-    if a.executors.contains(&BenchExecutor::Wgpu) {
+    if a.executors.contains(&Executor::Wgpu) {
         for &k in &kernels {
             for &t in &threads {
                 engines.push(Engine::open(&req, k, t)?);
             }
         }
     }
-    if a.executors.contains(&BenchExecutor::Cpu) {
+    if a.executors.contains(&Executor::Native) {
         engines.push(Engine::native(&req)?);
     }
     let nets: Vec<(usize, usize)> = a.widths.iter().flat_map(|&w| a.batches.iter().map(move |&b| (w, b))).collect();

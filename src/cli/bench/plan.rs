@@ -3,11 +3,10 @@
 
 use std::path::PathBuf;
 
-use super::mlp::BenchExecutor;
 use crate::cli::{CliResult, GpuArgs};
 use crate::fail;
 use crate::model::config::Variant;
-use crate::nn::Nn;
+use crate::nn::{Executor, Nn};
 use crate::train;
 
 #[derive(clap::Args, Debug)]
@@ -38,8 +37,8 @@ pub struct Args {
     pub sets: Vec<String>,
     /// Executors to time, one after the other on the same scenes: wgpu (the adapter's kernels)
     /// and cpu (the native executor).
-    #[arg(long, value_enum, value_delimiter = ',', default_values_t = [BenchExecutor::Wgpu, BenchExecutor::Cpu])]
-    pub executors: Vec<BenchExecutor>,
+    #[arg(long, value_enum, value_delimiter = ',', default_values_t = [Executor::Wgpu, Executor::Native])]
+    pub executors: Vec<Executor>,
 }
 
 pub fn run(a: &Args) -> CliResult {
@@ -50,11 +49,8 @@ pub fn run(a: &Args) -> CliResult {
         Some(p) => crate::scene::io::read_all(p).map_err(|e| fail!("{}: {e}", p.display()))?,
         None => crate::scene::synth::generate_set(1, a.scenes_generated),
     };
-    if a.executors.is_empty() {
-        return Err(fail!("--executors: give wgpu, cpu or both"));
-    }
     for &e in &a.executors {
-        let nn = Nn::with_executor(a.gpu.context()?, e.executor());
+        let nn = Nn::with_executor(a.gpu.context()?, e);
         for &variant in &a.variants {
             println!("{}", train::bench::plan_line(&nn, &samples, &a.preset, &a.sets, variant, a.batch, a.reps)?);
         }
