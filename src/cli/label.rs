@@ -60,6 +60,7 @@ pub fn run(args: &Args) -> CliResult {
     };
     let bar = progress(rows.len() as u64, "labelled");
     let (out, scenes) = labeler.label_rows(&mut reader, &rows, |n| bar.set_position(n as u64))?;
+    reader.check_rest()?;
     bar.finish_and_clear();
     let write = |f: &mut AtomicFile| -> std::io::Result<()> {
         if let Some(job) = &job {

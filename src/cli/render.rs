@@ -164,9 +164,10 @@ pub fn run(args: &Args) -> CliResult {
     reader.skip_samples(range.start)?;
     let bar = progress(range.len() as u64, "scenes");
     let t = Instant::now();
-    let stats =
-        render_set(&ctx, &kernel, reader.take(range.len()), &opts, |n| bar.inc(n as u64)).map_err(super::Fail)?;
+    let stats = render_set(&ctx, &kernel, (&mut reader).take(range.len()), &opts, |n| bar.inc(n as u64))
+        .map_err(super::Fail)?;
     bar.finish_and_clear();
+    reader.check_rest()?;
     stamp_shard(args, dir.path())?;
     dir.commit()?;
     let secs = t.elapsed().as_secs_f64();
@@ -224,8 +225,10 @@ fn run_model(a: &Args, model: &Path, steps: Vec<u8>, range: Range<usize>, mut re
     reader.skip_samples(range.start)?;
     let bar = progress(range.len() as u64, "scenes");
     let t = Instant::now();
-    let stats = render_planned(&mut renderer, reader.take(range.len()), overlay.as_mut(), |n| bar.inc(n as u64))?;
+    let stats =
+        render_planned(&mut renderer, (&mut reader).take(range.len()), overlay.as_mut(), |n| bar.inc(n as u64))?;
     bar.finish_and_clear();
+    reader.check_rest()?;
     if let Some(o) = overlay {
         o.finish()?;
     }

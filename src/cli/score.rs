@@ -104,9 +104,10 @@ pub fn run(args: &Args) -> CliResult {
         (None, None) => unreachable!("clap requires --trajectories or --planner"),
     };
     let set_scores =
-        score_set(reader.take(range.len()), range.start, plans, metric, options, args.threads.count(), |n| {
+        score_set((&mut reader).take(range.len()), range.start, plans, metric, options, args.threads.count(), |n| {
             pb.inc(n as u64)
         })?;
+    reader.check_rest()?;
     pb.finish_and_clear();
     let what = match (&args.trajectories, args.planner) {
         (Some(p), _) => p.display().to_string(),

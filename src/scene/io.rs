@@ -149,6 +149,8 @@ pub struct SceneReader {
     index: usize,
     failed: bool,
     len: usize,
+    /// Whether `len` comes from the file's summary (then the messages must number as many).
+    counted: bool,
     metadata: BTreeMap<String, String>,
     /// Other topics seen (for files without a summary, whose topics are learnt on the way).
     other_topics: std::collections::BTreeSet<String>,
@@ -158,10 +160,56 @@ pub struct SceneReader {
 /// length beyond it is an error instead of an allocation that aborts the process.
 pub const RECORD_LIMIT: usize = 1 << 28;
 
-/// A message reader of `f` with `RECORD_LIMIT`.
+/// A message reader of `f` with `RECORD_LIMIT` that checks every CRC the file carries: a chunk's
+/// before any of its messages is yielded, the data section's and the summary's at their ends.
 pub(crate) fn message_reader(f: File) -> mcap::io::MessageReader<BufReader<File>> {
-    let options = mcap::sans_io::LinearReaderOptions::default().with_record_length_limit(RECORD_LIMIT);
+    let options = mcap::sans_io::LinearReaderOptions::default()
+        .with_record_length_limit(RECORD_LIMIT)
+        .with_prevalidate_chunk_crcs(true)
+        .with_validate_data_section_crc(true)
+        .with_validate_summary_section_crc(true);
     mcap::io::MessageReader::new_with_options(BufReader::with_capacity(1 << 20, f), options)
+}
+
+/// The footer record (opcode, length, summary start, summary offset start, summary CRC) and the
+/// closing magic: the last bytes of every MCAP file.
+const FOOTER_TAIL: u64 = 1 + 8 + 8 + 8 + 4 + 8;
+
+/// Checks the summary section's CRC (from its start up to the footer's CRC field) where the
+/// file records one, before anything of the summary (such as the sample count) is believed.
+fn check_summary_crc(f: &mut File, size: u64) -> std::io::Result<Result<(), String>> {
+    use std::io::{Read, Seek, SeekFrom};
+    if size < 8 + FOOTER_TAIL {
+        return Ok(Ok(()));
+    }
+    let footer = size - FOOTER_TAIL;
+    let mut rec = [0u8; 29];
+    f.seek(SeekFrom::Start(footer))?;
+    f.read_exact(&mut rec)?;
+    let word = |at: usize| u64::from_le_bytes(rec[at..at + 8].try_into().expect("8 bytes"));
+    let (start, saved) = (word(9), u32::from_le_bytes(rec[25..29].try_into().expect("4 bytes")));
+    if start == 0 || saved == 0 || start > footer {
+        // No summary, or one written without a CRC (the summary reader judges the rest).
+        return Ok(Ok(()));
+    }
+    let mut hasher = crc32fast::Hasher::new();
+    f.seek(SeekFrom::Start(start))?;
+    let mut left = footer - start;
+    let mut buf = vec![0u8; 1 << 16];
+    while left > 0 {
+        let n = left.min(buf.len() as u64) as usize;
+        f.read_exact(&mut buf[..n])?;
+        hasher.update(&buf[..n]);
+        left -= n as u64;
+    }
+    // The footer's own fields up to its CRC belong to the summary's CRC.
+    hasher.update(&rec[..25]);
+    let calculated = hasher.finalize();
+    Ok(if calculated == saved {
+        Ok(())
+    } else {
+        Err(format!("corrupt: the summary's CRC is {saved:08x}, its bytes give {calculated:08x}"))
+    })
 }
 
 /// MCAP's leading magic bytes.
@@ -213,14 +261,27 @@ impl SceneReader {
         let io = |msg: String| SceneIoError::Io { path: path.clone(), msg };
         let mcap =
             |e: &dyn std::error::Error| SceneIoError::Mcap { path: path.clone(), msg: crate::util::error_chain(e) };
+        // Its summary is read from its end first: a pipe cannot be read that way (and a FIFO
+        // is looked at before it is opened, which would wait for a writer).
+        let seekable = |m: &std::fs::Metadata| match m {
+            m if m.is_dir() => Err(io("is a directory, not a scene set".into())),
+            m if !m.is_file() => {
+                Err(io("not a regular file: a scene set must be a seekable file, not a pipe, FIFO or device".into()))
+            }
+            _ => Ok(()),
+        };
+        seekable(&std::fs::metadata(&path).map_err(|e| io(e.to_string()))?)?;
         let mut f = File::open(&path).map_err(|e| io(e.to_string()))?;
         let size = f.metadata().map_err(|e| io(e.to_string()))?;
-        if size.is_dir() {
-            return Err(io("is a directory, not a scene set".into()));
-        }
+        seekable(&size)?;
         let mut magic = [0u8; 8];
         if f.read_exact(&mut magic).is_err() || magic != MAGIC {
             return Err(SceneIoError::Mcap { path: path.clone(), msg: "not an MCAP file".into() });
+        }
+        match check_summary_crc(&mut f, size.len()) {
+            Ok(Ok(())) => {}
+            Ok(Err(msg)) => return Err(SceneIoError::Mcap { path: path.clone(), msg }),
+            Err(e) => return Err(mcap(&e)),
         }
         let summary = read_summary(&mut f, size.len()).map_err(|e| match e {
             mcap::McapError::BadMagic | mcap::McapError::BadFooter | mcap::McapError::UnexpectedEof => {
@@ -243,12 +304,14 @@ impl SceneReader {
             metadata = read_metadata(&mut f, summary).map_err(|e| mcap(&e))?;
         }
         f.rewind().map_err(|e| io(e.to_string()))?;
+        let counted = len.is_some();
         let reader = |f: File, len: usize, metadata: BTreeMap<String, String>| Self {
             inner: message_reader(f),
             path: path.clone(),
             index: 0,
             failed: false,
             len,
+            counted,
             metadata,
             other_topics: Default::default(),
         };
@@ -311,6 +374,13 @@ impl SceneReader {
             let topics = self.other_topics.iter().cloned().collect::<Vec<_>>().join(", ");
             return Some(Err(SceneIoError::NotASceneSet { path: self.path.clone(), topics }));
         }
+        if self.counted && self.index != self.len {
+            // Every command counts samples by the summary: a file that holds another number
+            // is refused by whichever reader gets to its end, not read in part.
+            self.failed = true;
+            let msg = format!("corrupt: its summary counts {} samples, its messages {}", self.len, self.index);
+            return Some(Err(SceneIoError::Mcap { path: self.path.clone(), msg }));
+        }
         None
     }
 
@@ -324,6 +394,15 @@ impl SceneReader {
             }
         }
         Ok(n)
+    }
+}
+
+impl SceneReader {
+    /// Reads past the samples not yet read (without decoding them), so that a command that
+    /// needed only some of them still refuses a file whose messages its summary miscounts, as
+    /// a command that reads every sample does.
+    pub fn check_rest(&mut self) -> Result<(), SceneIoError> {
+        self.skip_samples(usize::MAX).map(|_| ())
     }
 }
 

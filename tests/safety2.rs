@@ -1,0 +1,108 @@
+//! Nothing silently wrong, part 2 (issue 24): one test per item, numbered as there. Each failed
+//! on the code before its fix; every refusal is one `error:` line, exit 1.
+
+use std::path::{Path, PathBuf};
+
+#[macro_use]
+mod cli_common;
+use cli_common::*;
+
+/// The byte range of the first chunk's compressed records and the sample channel's id, read
+/// through the `mcap` crate's own summary reader.
+fn first_chunk_and_sample_channel(bytes: &[u8]) -> (std::ops::Range<usize>, u16) {
+    let summary = mcap::Summary::read(bytes).unwrap().expect("a summary");
+    let c = &summary.chunk_indexes[0];
+    let (start, len) = (c.chunk_start_offset as usize, c.chunk_length as usize);
+    let id = summary.channels.values().find(|c| c.topic == "/feasibleflow/sample").unwrap().id;
+    // The records sit at the chunk's end, after its header (about 40 bytes): the middle third.
+    (start + len / 3..start + 2 * len / 3, id)
+}
+
+/// Where the summary's Statistics record keeps `channel`'s message count: found as the
+/// record's opcode and length followed by the set's total message count.
+fn sample_count_offset(bytes: &[u8], channel: u16, messages: u64) -> usize {
+    let summary_start = u64::from_le_bytes(bytes[bytes.len() - 8 - 20..][..8].try_into().unwrap()) as usize;
+    let at = (summary_start..bytes.len() - 20)
+        .find(|&i| bytes[i] == 0x0b && bytes[i + 9..i + 17] == messages.to_le_bytes())
+        .expect("the statistics record");
+    // opcode, length, message_count, schema, channel, attachment, metadata, chunk counts, two
+    // times, then the map's byte length.
+    let map = at + 1 + 8 + 8 + 2 + 4 + 4 + 4 + 4 + 8 + 8 + 4;
+    let map_len = u32::from_le_bytes(bytes[map - 4..map].try_into().unwrap()) as usize;
+    (map..map + map_len)
+        .step_by(10)
+        .find(|&e| u16::from_le_bytes([bytes[e], bytes[e + 1]]) == channel)
+        .map(|e| e + 2)
+        .expect("the sample channel's count")
+}
+
+fn shipped() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/planner/planner.safetensors")
+}
+
+fn label_queries(d: &Path, scenes: u32) -> PathBuf {
+    let q = d.join("q.csv");
+    let rows: Vec<(u32, u8, f64, f64, f64)> = (0..scenes).map(|s| (s, 1, 2.0, 0.0, 0.0)).collect();
+    queries(&q, &rows);
+    q
+}
+
+// 1. A flipped bit inside a compressed chunk, and a sample count changed in the summary.
+#[test]
+fn i1_chunk_and_summary_crcs_are_checked_and_every_command_counts_samples_alike() {
+    let (d, set) = with_set("i1", 20);
+    let q = label_queries(&d, 20);
+    let good = std::fs::read(&set).unwrap();
+    let (chunk, channel) = first_chunk_and_sample_channel(&good);
+    // Any flipped bit of the chunk: the records are compressed, so which field it hits varies.
+    let mut flipped = good.clone();
+    flipped[(chunk.start + chunk.end) / 2] ^= 0x10;
+    let bad = d.join("flipped.mcap");
+    std::fs::write(&bad, &flipped).unwrap();
+    for a in [
+        args!["label", "--scenes", bad, "--queries", q, "--out", d.join("l.csv")],
+        args!["score", "--scenes", bad, "--planner", "log", "--out", d.join("s.csv")],
+    ] {
+        assert_refused(&run(&a), "Chunk CRC failed");
+        assert!(!d.join("l.csv").exists() && !d.join("s.csv").exists());
+    }
+    // The summary says 10 samples of 20: refused by its CRC, and with that CRC zeroed (MCAP's
+    // "not computed") by the count of the messages, in every command alike.
+    let mut recount = good.clone();
+    let at = sample_count_offset(&recount, channel, 60);
+    assert_eq!(u64::from_le_bytes(recount[at..at + 8].try_into().unwrap()), 20);
+    recount[at..at + 8].copy_from_slice(&10u64.to_le_bytes());
+    let miscounted = d.join("miscounted.mcap");
+    std::fs::write(&miscounted, &recount).unwrap();
+    let score = |set: &Path| run(&args!["score", "--scenes", set, "--planner", "log", "--out", d.join("s.csv")]);
+    assert_refused(&score(&miscounted), "summary's CRC");
+    let n = recount.len();
+    recount[n - 8 - 4..n - 8].copy_from_slice(&0u32.to_le_bytes());
+    std::fs::write(&miscounted, &recount).unwrap();
+    for o in [
+        score(&miscounted),
+        run(&args!["label", "--scenes", miscounted, "--queries", label_queries(&d, 10), "--out", d.join("l.csv")]),
+        run(&args!["plan", "--model", shipped(), "--scenes", miscounted, "--out", d.join("p.csv")]),
+    ] {
+        assert_refused(&o, "summary counts 10 samples, its messages 20");
+    }
+    assert!(!d.join("s.csv").exists() && !d.join("l.csv").exists() && !d.join("p.csv").exists());
+    // The untouched set still scores.
+    assert!(score(&set).status.success());
+}
+
+// 16. A scene set through a pipe or a FIFO was called "truncated".
+#[test]
+fn i16_a_scene_set_must_be_a_seekable_file() {
+    let (d, set) = with_set("i16", 3);
+    let fifo = d.join("set.fifo");
+    assert!(std::process::Command::new("mkfifo").arg(&fifo).status().unwrap().success());
+    let o = run(&args!["score", "--scenes", fifo, "--planner", "log"]);
+    assert_refused(&o, "a scene set must be a seekable file");
+    let piped = bin()
+        .args(args!["score", "--scenes", "/dev/stdin", "--planner", "log"])
+        .stdin(std::fs::File::open(&set).map(|_| std::process::Stdio::piped()).unwrap())
+        .output()
+        .unwrap();
+    assert_refused(&piped, "a scene set must be a seekable file");
+}
