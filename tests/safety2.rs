@@ -106,3 +106,109 @@ fn i16_a_scene_set_must_be_a_seekable_file() {
         .unwrap();
     assert_refused(&piped, "a scene set must be a seekable file");
 }
+
+fn train_args(set: &Path, out: &Path, seed: u64, extra: &[&str]) -> Vec<String> {
+    let mut a = args![
+        "train",
+        "--scenes",
+        set,
+        "--out",
+        out,
+        "--preset",
+        "tiny",
+        "--seed",
+        seed.to_string(),
+        "--set",
+        "train.epochs=1"
+    ];
+    a.extend(extra.iter().map(|s| s.to_string()));
+    a
+}
+
+/// Polls until `cond` holds (at most a minute).
+fn wait_for(cond: impl Fn() -> bool) {
+    let t = std::time::Instant::now();
+    while !cond() {
+        assert!(t.elapsed().as_secs() < 60, "timed out");
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+}
+
+// 2. A run directory has one owner: a second writer is refused at once, and what a dead run
+// left before its first checkpoint is recognised and replaced.
+#[test]
+fn i2_one_writer_per_run_and_a_dead_runs_leftovers_are_replaced() {
+    let (d, set) = with_set("i2", 128);
+    let out = d.join("run");
+    let first = bin().args(train_args(&set, &out, 1, &[])).spawn().unwrap();
+    wait_for(|| out.is_dir());
+    let second = run(&train_args(&set, &out, 2, &[]));
+    let first = first.wait_with_output().unwrap();
+    let (won, lost, seed) = match first.status.success() {
+        true => (first, second, 1),
+        false => (second, first, 2),
+    };
+    assert!(won.status.success(), "{}", stderr(&won));
+    assert_refused(&lost, "another process is writing this run now");
+    let config = std::fs::read_to_string(out.join("config.toml")).unwrap();
+    assert!(config.lines().any(|l| l.trim() == format!("seed = {seed}")), "the winner's config: {config}");
+
+    // SIGKILL after config.toml, before the first checkpoint.
+    let dead = d.join("dead");
+    let mut child = bin().args(train_args(&set, &dead, 3, &[])).spawn().unwrap();
+    wait_for(|| dead.join("scenes.digest").exists());
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(!dead.join("checkpoint.safetensors").exists(), "killed before its first checkpoint");
+    let o = run(&train_args(&set, &dead, 3, &["--resume"]));
+    assert_refused(&o, "start it again without --resume");
+    let o = run(&train_args(&set, &dead, 3, &[]));
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("stopped before its first checkpoint left"), "{}", stderr(&o));
+    assert!(dead.join("checkpoint.safetensors").exists());
+    // A directory holding anything else is still refused, and kept.
+    let other = d.join("other");
+    std::fs::create_dir(&other).unwrap();
+    std::fs::write(other.join("config.toml"), "x").unwrap();
+    std::fs::write(other.join("notes.txt"), "mine").unwrap();
+    assert_refused(&run(&train_args(&set, &other, 3, &[])), "is not empty");
+    assert_eq!(listing(&other), ["config.toml", "notes.txt"]);
+}
+
+// 3. A weights-only export copied in as the checkpoint is not resumable; nor is a checkpoint
+// whose step is not a number (item 25).
+#[test]
+fn i3_resume_refuses_a_weights_only_file_and_a_bad_step() {
+    let (d, set) = with_set("i3", 32);
+    let out = d.join("run");
+    let o = run(&train_args(&set, &out, 1, &["--set", "train.epochs=2", "--stop-after", "1"]));
+    assert!(o.status.success(), "{}", stderr(&o));
+    let ckpt = out.join("checkpoint.safetensors");
+    let full = std::fs::read(&ckpt).unwrap();
+    let w = d.join("w.safetensors");
+    let o = run(&args!["export", "--model", out, "--out", w]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    std::fs::copy(&w, &ckpt).unwrap();
+    let resume = || run(&args!["train", "--scenes", set, "--out", out, "--resume"]);
+    assert_refused(&resume(), "a weights-only file");
+    assert_eq!(std::fs::read(&ckpt).unwrap(), std::fs::read(&w).unwrap(), "left as it was");
+    // The step's first digit made a letter, the header's length unchanged.
+    let mut bad = full.clone();
+    let key = b"\"step\":\"";
+    let at = bad.windows(key.len()).position(|w| w == key).unwrap() + key.len();
+    bad[at] = b'x';
+    std::fs::write(&ckpt, &bad).unwrap();
+    assert_refused(&resume(), "is not a whole number");
+    std::fs::write(&ckpt, &full).unwrap();
+    let o = resume();
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
+// 21. `train` made missing parents of --out; every other output refuses them.
+#[test]
+fn i21_train_refuses_a_missing_parent_folder() {
+    let (d, set) = with_set("i21", 32);
+    let out = d.join("no/such/run");
+    assert_refused(&run(&train_args(&set, &out, 1, &[])), "does not exist");
+    assert!(!d.join("no").exists());
+}

@@ -61,13 +61,11 @@ pub fn run(a: &Args) -> CliResult {
     run.check_not_file()?;
     if a.resume {
         run.resume_config(Some(&cfg), "this source and these options would change it")?;
-    } else {
-        run.check_new()?;
     }
     if a.out.canonicalize().ok().is_some_and(|o| source.canonicalize().ok().is_some_and(|s| s.starts_with(&o))) {
         return Err(fail!("--out {} holds the source checkpoint; post-train into another directory", a.out.display()));
     }
-    let (samples, nn, created) = open_run(&a.scenes, &a.gpu, &run, a.resume, &cfg)?;
+    let (samples, nn, _claim) = open_run(&a.scenes, &a.gpu, &run, a.resume, &cfg)?;
     let bar = training_bar("posttrain");
     let what = |train: usize, val: usize, steps: u64| {
         format!(
@@ -81,5 +79,5 @@ pub fn run(a: &Args) -> CliResult {
     let mut on = events(&bar, "m3", what, "updates", ", ARR selection");
     let summary = post::run(&nn, &samples, &source, &cfg, &a.out, a.resume, a.stop_after, &mut on);
     bar.finish_and_clear();
-    finish(&run, a.resume, created, summary, "post-trained", "updates")
+    finish(&run, summary, "post-trained", "updates")
 }

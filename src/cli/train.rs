@@ -65,7 +65,7 @@ pub fn run(a: &Args) -> CliResult {
     }
     let run = RunDir::new(&a.out);
     let cfg = run.train_config(a.resume, a.preset.as_deref(), a.config.as_deref(), &a.sets, a.variant, a.seed)?;
-    let (samples, nn, created) = open_run(&a.scenes, &a.gpu, &run, a.resume, &cfg)?;
+    let (samples, nn, _claim) = open_run(&a.scenes, &a.gpu, &run, a.resume, &cfg)?;
     let bar = training_bar("train");
     let prefix = cfg.variant.name();
     let what = |train: usize, val: usize, steps: u64| {
@@ -77,5 +77,5 @@ pub fn run(a: &Args) -> CliResult {
     let mut on = events(&bar, prefix, what, "steps", "");
     let summary = train::run(&nn, &samples, &cfg, &a.out, a.resume, a.stop_after, &mut on);
     bar.finish_and_clear();
-    finish(&run, a.resume, created, summary, "trained", "steps")
+    finish(&run, summary, "trained", "steps")
 }

@@ -7,39 +7,32 @@ use super::{CliResult, Fail, GpuArgs};
 use crate::model::config::Config;
 use crate::nn::Nn;
 use crate::scene::Sample;
-use crate::train::{Event, RunDir, Summary, TrainError};
+use crate::train::{Event, RunClaim, RunDir, Summary, TrainError};
 
-/// The scenes, the device, and (for a new run) the run directory with its config.toml and the
-/// scene set's digest (checked on `--resume`): what a training command does once its options
-/// are checked; whether it made the run's directory.
+/// The run's claim (`RunDir::claim`: this process its one writer), the scenes, the device, and
+/// (for a new run) config.toml and the scene set's digest (checked on `--resume`): what a
+/// training command does once its options are checked. The claim is held until the command
+/// ends; a new run that ends without a checkpoint is removed when it is dropped.
 pub fn open_run(
     scenes: &Path,
     gpu: &GpuArgs,
     run: &RunDir,
     resume: bool,
     cfg: &Config,
-) -> Result<(Vec<Sample>, Nn, bool), Fail> {
+) -> Result<(Vec<Sample>, Nn, RunClaim), Fail> {
+    let claim = run.claim(resume)?;
     let (samples, digest) = run.scenes(scenes, resume)?;
-    // The device before the run is made: without one, nothing is written.
+    // The device before the run's files: without one, nothing is written.
     let nn = Nn::new(gpu.context()?);
-    let created = if resume { false } else { run.start(cfg, &digest, scenes)? };
-    Ok((samples, nn, created))
+    if !resume {
+        run.start(&claim, cfg, &digest, scenes)?;
+    }
+    Ok((samples, nn, claim))
 }
 
-/// The end of a training command: a new run that failed is removed again (when it has no
-/// checkpoint; `created`: open_run made its directory), a run that trained says what it did
-/// (`done` and `unit`: "trained", "steps"), one that was already complete says nothing more.
-pub fn finish(
-    run: &RunDir,
-    resume: bool,
-    created: bool,
-    summary: Result<Summary, TrainError>,
-    done: &str,
-    unit: &str,
-) -> CliResult {
-    if summary.is_err() && !resume {
-        run.discard_unstarted(created);
-    }
+/// The end of a training command: a run that trained says what it did (`done` and `unit`:
+/// "trained", "steps"), one that was already complete says nothing more.
+pub fn finish(run: &RunDir, summary: Result<Summary, TrainError>, done: &str, unit: &str) -> CliResult {
     let summary = summary?;
     if summary.steps > summary.first {
         eprintln!(

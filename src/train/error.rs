@@ -43,6 +43,13 @@ pub enum TrainError {
         .0.display()
     )]
     Format1Resume(PathBuf),
+    #[error(
+        "{}: a weights-only file (`feasibleflow export`): it has no live weights and no optimizer state, so a run cannot resume from it; plan with it, or resume from the run's own checkpoint",
+        .0.display()
+    )]
+    WeightsResume(PathBuf),
+    #[error("{}: its metadata's step '{step}' is not a whole number of updates", path.display())]
+    BadStep { path: PathBuf, step: String },
     #[error("{}: variant {from} post-trains into {target}, not {asked}", path.display())]
     PostTargetMismatch { path: PathBuf, from: &'static str, target: &'static str, asked: &'static str },
     #[error(
@@ -85,8 +92,15 @@ pub enum TrainError {
     RenderSet(String),
     #[error("{}: no planner checkpoint there (train one with `feasibleflow train`)", .0.display())]
     NoPlanner(PathBuf),
-    #[error("--resume: {} has no checkpoint yet", .0.display())]
+    #[error(
+        "--resume: {} has no checkpoint yet (its run stopped before its first epoch ended); start it again without --resume, which replaces what it left",
+        .0.display()
+    )]
     NoCheckpointYet(PathBuf),
+    #[error("{}: another process is writing this run now (train or posttrain); wait for it, or use another --out", .0.display())]
+    Busy(PathBuf),
+    #[error("--out {}: its folder {} does not exist (create it first)", out.display(), parent.display())]
+    NoParent { out: PathBuf, parent: PathBuf },
     #[error("--resume: {}: {source}", path.display())]
     NoRunConfig { path: PathBuf, source: std::io::Error },
     #[error("--resume uses the run's own {}; {why}", path.display())]

@@ -23,7 +23,7 @@ use std::time::Instant;
 
 pub use epochs::Step;
 pub use error::TrainError;
-pub use run_dir::RunDir;
+pub use run_dir::{RunClaim, RunDir};
 pub use supervised::{CrossTerm, cross_term, time_steps};
 
 use data::salt;
@@ -146,10 +146,21 @@ pub fn run(
     epochs::run(nn, &mut step, schedule, &run, events)
 }
 
-/// Refuses to resume a checkpoint from before the generator EMA (format 1): it still plans.
+/// Refuses to resume a checkpoint from before the generator EMA (format 1: it still plans), a
+/// weights-only file (`export`: no live weights, no AdamW moments, which a resumed run would
+/// have to make up) and a checkpoint whose step is not a whole number.
 pub fn check_resumable(checkpoint: &Path) -> Result<(), TrainError> {
     if Model::format_of(checkpoint)? == 1 {
         return Err(TrainError::Format1Resume(checkpoint.to_path_buf()));
     }
-    Ok(())
+    if Model::is_weights_file(checkpoint)? {
+        return Err(TrainError::WeightsResume(checkpoint.to_path_buf()));
+    }
+    let meta = crate::nn::checkpoint::read_meta(checkpoint)?;
+    match meta.get("step") {
+        Some(step) if step.parse::<u64>().is_err() => {
+            Err(TrainError::BadStep { path: checkpoint.to_path_buf(), step: step.clone() })
+        }
+        _ => Ok(()),
+    }
 }

@@ -47,16 +47,11 @@ impl RunDir {
         Ok((samples, digest))
     }
 
-    /// Starts a new run here: its directory, config.toml and the digest of its set `scenes`;
-    /// whether this made the directory. On failure what it wrote is removed again
-    /// ([`RunDir::discard_unstarted`]).
-    pub fn start(&self, cfg: &Config, digest: &str, scenes: &Path) -> Result<bool, TrainError> {
-        let created = !self.path().exists();
-        if let Err(e) = self.create(cfg).and_then(|()| self.record_scenes(digest, scenes)) {
-            self.discard_unstarted(created);
-            return Err(e);
-        }
-        Ok(created)
+    /// Starts a new run in its claimed directory (`claim`): config.toml and the digest of its
+    /// set `scenes` (on failure the claim removes them again).
+    pub fn start(&self, _claim: &RunClaim, cfg: &Config, digest: &str, scenes: &Path) -> Result<(), TrainError> {
+        write_atomic(&self.config(), cfg.to_toml().as_bytes())?;
+        self.record_scenes(digest, scenes)
     }
 
     /// The planner file a `--model` argument names (`checkpoint_of`) and its configuration,
@@ -161,6 +156,70 @@ impl RunDir {
         }
     }
 
+    /// Makes this process the run's one writer, before anything in it is read or written: an
+    /// exclusive lock on the directory (`flock`, which the kernel releases when the process ends,
+    /// however it ends), so that a second `train` or `posttrain` into it is refused at once. A
+    /// new run (`resume` false) needs a missing directory in an existing folder (as every
+    /// output), an empty one, or one holding only what a run that died before its first
+    /// checkpoint left (config.toml, scenes.digest, metrics.csv, losses.png), which is removed,
+    /// saying so. A resumed run needs its checkpoint. Dropping the claim of a new run that never
+    /// wrote a checkpoint removes what it wrote ([`RunDir::discard_unstarted`]).
+    pub fn claim(&self, resume: bool) -> Result<RunClaim, TrainError> {
+        self.check_not_file()?;
+        let mut created = false;
+        if !resume {
+            let parent = match self.dir.parent() {
+                Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+                _ => PathBuf::from("."),
+            };
+            if !parent.is_dir() {
+                return Err(TrainError::NoParent { out: self.dir.clone(), parent });
+            }
+            match std::fs::create_dir(&self.dir) {
+                Ok(()) => created = true,
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
+                Err(e) => return Err(TrainError::io(&self.dir)(e)),
+            }
+        }
+        let dir = std::fs::File::open(&self.dir).map_err(TrainError::io(&self.dir))?;
+        match dir.try_lock() {
+            Ok(()) => {}
+            Err(std::fs::TryLockError::WouldBlock) => return Err(TrainError::Busy(self.dir.clone())),
+            Err(std::fs::TryLockError::Error(e)) => return Err(TrainError::io(&self.dir)(e)),
+        }
+        // Cleans up only once the directory is known to be this run's (set at the end).
+        let mut claim = RunClaim { _lock: dir, run: self.clone(), created, new: false };
+        if resume {
+            if !self.checkpoint().exists() {
+                return Err(TrainError::NoCheckpointYet(self.dir.clone()));
+            }
+            return Ok(claim);
+        }
+        let mut names: Vec<String> = std::fs::read_dir(&self.dir)
+            .map_err(TrainError::io(&self.dir))?
+            .filter_map(|e| e.ok())
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        let leftover = |n: &String| [Self::CONFIG, Self::SCENES, Self::METRICS, Self::PLOT].contains(&n.as_str());
+        if !names.iter().all(leftover) {
+            // Not ours to drop: the claim of a directory this run did not make removes nothing.
+            return Err(TrainError::NotEmpty(self.dir.clone()));
+        }
+        if !names.is_empty() {
+            eprintln!(
+                "note: {} holds what a run that stopped before its first checkpoint left ({}); replacing it",
+                self.dir.display(),
+                names.join(", ")
+            );
+            for n in &names {
+                std::fs::remove_file(self.dir.join(n)).map_err(TrainError::io(&self.dir.join(n)))?;
+            }
+        }
+        claim.new = true;
+        Ok(claim)
+    }
+
     /// Refuses a file where the directory should be.
     pub fn check_not_file(&self) -> Result<(), TrainError> {
         if self.dir.is_file() { Err(TrainError::OutIsFile(self.dir.clone())) } else { Ok(()) }
@@ -215,8 +274,9 @@ impl RunDir {
         seed: Option<u64>,
     ) -> Result<Config, TrainError> {
         if !resume {
+            // Whether the directory can hold a new run is the claim's to say (`claim`).
             let cfg = Config::from_options(preset, config, sets, variant, seed)?;
-            self.check_new()?;
+            self.check_not_file()?;
             return Ok(cfg);
         }
         let asked = preset.is_some() || config.is_some() || !sets.is_empty() || variant.is_some() || seed.is_some();
@@ -227,6 +287,23 @@ impl RunDir {
             None
         };
         self.resume_config(asked.as_ref(), "the options given would change it")
+    }
+}
+
+/// A run's one writer ([`RunDir::claim`]): held for as long as the process trains it.
+pub struct RunClaim {
+    _lock: std::fs::File,
+    run: RunDir,
+    created: bool,
+    new: bool,
+}
+
+impl Drop for RunClaim {
+    fn drop(&mut self) {
+        // Before the lock goes (the fields drop after this): no one else can be in it yet.
+        if self.new {
+            self.run.discard_unstarted(self.created);
+        }
     }
 }
 
