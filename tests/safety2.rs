@@ -212,3 +212,73 @@ fn i21_train_refuses_a_missing_parent_folder() {
     assert_refused(&run(&train_args(&set, &out, 1, &[])), "does not exist");
     assert!(!d.join("no").exists());
 }
+
+// 4. `merge` checked shard headers, not contents.
+#[test]
+fn i4_merge_checks_each_shards_row_count_and_digest() {
+    let (d, set) = with_set("i4", 6);
+    let q = label_queries(&d, 6);
+    let shard = |i: usize| {
+        let out = d.join(format!("l{i}.csv"));
+        let o = run(&args!["label", "--scenes", set, "--queries", q, "--shard", format!("{i}/2"), "--out", out]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        out
+    };
+    let (a, b) = (shard(0), shard(1));
+    let merge = |inputs: &[&Path]| {
+        let mut a = args!["merge", "--out", d.join("m.csv")];
+        a.extend(inputs.iter().map(|p| p.display().to_string()));
+        run(&a)
+    };
+    let good = std::fs::read_to_string(&b).unwrap();
+    let lines: Vec<&str> = good.lines().collect();
+    assert!(lines[0].contains(": 3 rows, digest "), "{}", lines[0]);
+    for (what, text) in [
+        ("a deleted row", format!("{}\n", [&lines[..3], &lines[4..]].concat().join("\n"))),
+        ("a header-only shard", format!("{}\n{}\n", lines[0], lines[1])),
+        ("an appended row", format!("{good}5,1,2,0,0,9.0,4\n")),
+        ("a changed value", good.replacen(",2\n", ",3\n", 1)),
+    ] {
+        assert_ne!(text, good, "{what}");
+        std::fs::write(&b, &text).unwrap();
+        assert_refused(&merge(&[&a, &b]), "changed since");
+        assert!(!d.join("m.csv").exists(), "{what}");
+    }
+    std::fs::write(&b, &good).unwrap();
+    assert!(merge(&[&a, &b]).status.success());
+
+    // A render shard missing one image, or with one changed.
+    let render = |i: usize| {
+        let out = d.join(format!("r{i}"));
+        let o = run(&args![
+            "render",
+            "--scenes",
+            set,
+            "--resolution",
+            "16",
+            "--steps",
+            "1-2",
+            "--shard",
+            format!("{i}/2"),
+            "--out",
+            out
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        out
+    };
+    let (r0, r1) = (render(0), render(1));
+    let out = d.join("merged");
+    let merge_dirs = || run(&args!["merge", "--out", out, r0, r1]);
+    let png = r1.join(pngs(&r1).pop().unwrap());
+    let bytes = std::fs::read(&png).unwrap();
+    std::fs::remove_file(&png).unwrap();
+    assert_refused(&merge_dirs(), "changed since");
+    let mut changed = bytes.clone();
+    *changed.last_mut().unwrap() ^= 1;
+    std::fs::write(&png, &changed).unwrap();
+    assert_refused(&merge_dirs(), "changed since");
+    assert!(!out.exists());
+    std::fs::write(&png, &bytes).unwrap();
+    let o = merge_dirs();
+    assert!(o.status.success(), "{}", stderr(&o));
+}

@@ -8,7 +8,7 @@ use crate::feasibility::class_of;
 use crate::feasibility::labeler::{Backend, Labeler};
 use crate::scene::SceneReader;
 use crate::util::csv::read_pose_rows;
-use crate::util::shard::{JobId, table_line};
+use crate::util::shard::{JobId, stamped_table};
 use crate::util::{AtomicFile, count, output};
 
 /// Label query poses against a scene set.
@@ -62,17 +62,13 @@ pub fn run(args: &Args) -> CliResult {
     let (out, scenes) = labeler.label_rows(&mut reader, &rows, |n| bar.set_position(n as u64))?;
     reader.check_rest()?;
     bar.finish_and_clear();
-    let write = |f: &mut AtomicFile| -> std::io::Result<()> {
-        if let Some(job) = &job {
-            writeln!(f, "{}", table_line(shard, job))?;
-        }
-        writeln!(f, "scene,step,x,y,heading,clearance,class")?;
-        for (r, d) in rows.iter().zip(&out) {
-            writeln!(f, "{},{:.6},{}", r.given, d, class_of(*d))?;
-        }
-        Ok(())
-    };
-    write(&mut f).map_err(|e| crate::fail!("{}: {}", args.out.display(), crate::util::error_chain(&e)))?;
+    let mut body = Vec::new();
+    writeln!(body, "scene,step,x,y,heading,clearance,class")?;
+    for (r, d) in rows.iter().zip(&out) {
+        writeln!(body, "{},{:.6},{}", r.given, d, class_of(*d))?;
+    }
+    f.write_all(&stamped_table(shard, job.as_deref(), body))
+        .map_err(|e| crate::fail!("{}: {}", args.out.display(), crate::util::error_chain(&e)))?;
     f.commit()?;
     let part =
         if shard.is_whole() { String::new() } else { format!(" (shard {shard}: rows {}..{})", range.start, range.end) };

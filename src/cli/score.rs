@@ -16,7 +16,7 @@ use crate::eval::set::{Plans, SetScores, score_set};
 use crate::eval::table::{epdms_table, pdms_table};
 use crate::fail;
 use crate::scene::io::SceneReader;
-use crate::util::shard::{JobId, table_line};
+use crate::util::shard::{JobId, stamped_table};
 use crate::util::{AtomicFile, count as count_of, output};
 
 /// Score plans with the PDM score (NAVSIM v1.1) or NAVSIM v2's extended score: each plan is
@@ -129,14 +129,13 @@ pub fn run(args: &Args) -> CliResult {
     }
     if let (Some(out), Some(mut f)) = (&args.out, file.take()) {
         let names = tokens.iter().enumerate().map(|(i, t)| (range.start + i, t.as_str()));
-        if let Some(job) = &job {
-            writeln!(f, "{}", table_line(shard, job)).map_err(|e| fail!("{}: {e}", out.display()))?;
-        }
-        let written = match metric {
-            Metric::Pdms => write_scores(&mut f, names.zip(&scores).map(|((i, t), s)| (i, t, s))),
-            Metric::Epdms => write_epdms_scores(&mut f, names.zip(&extended).map(|((i, t), s)| (i, t, s))),
+        let mut body = Vec::new();
+        match metric {
+            Metric::Pdms => write_scores(&mut body, names.zip(&scores).map(|((i, t), s)| (i, t, s)))?,
+            Metric::Epdms => write_epdms_scores(&mut body, names.zip(&extended).map(|((i, t), s)| (i, t, s)))?,
         };
-        written.map_err(|e| fail!("{}: {}", out.display(), crate::util::error_chain(&e)))?;
+        f.write_all(&stamped_table(shard, job.as_deref(), body))
+            .map_err(|e| fail!("{}: {}", out.display(), crate::util::error_chain(&e)))?;
         f.commit().map_err(|e| fail!("{}: {e}", out.display()))?;
         eprintln!("wrote {} to {}", count_of(scores.len(), "row", "rows"), out.display());
     }

@@ -211,12 +211,34 @@ pub fn write_index(dir: &Path, first_index: usize, tokens: &[String]) -> Result<
     index.commit().map_err(|e| e.to_string())
 }
 
-/// Writes `shard`'s identity (job `job`, `util::shard::table_line`) as the first line of the
-/// index in `dir`, for `merge`.
+/// The images of a render directory `dir`, by name in order, with their bytes.
+fn images_of(dir: &Path) -> std::io::Result<Vec<(String, Vec<u8>)>> {
+    let at = |e: std::io::Error| std::io::Error::other(format!("{}: {e}", dir.display()));
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .map_err(at)?
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n != INDEX_FILE && is_output_name(n))
+        .collect();
+    names.sort();
+    names.into_iter().map(|n| std::fs::read(dir.join(&n)).map(|b| (n, b)).map_err(at)).collect()
+}
+
+/// Writes `shard`'s stamp (job `job`, the index's rows, the images beside it and the digest of
+/// both: `util::shard::Stamp`) as the first line of the index in `dir`, for `merge`.
 pub fn stamp_index(dir: &Path, shard: crate::util::shard::Shard, job: &str) -> std::io::Result<()> {
+    use crate::util::shard::{Stamp, body_digest};
     let index = dir.join(INDEX_FILE);
     let body = std::fs::read(&index).map_err(|e| std::io::Error::other(format!("{}: {e}", index.display())))?;
-    let stamped = [format!("{}\n", crate::util::shard::table_line(shard, job)).into_bytes(), body].concat();
+    let images = images_of(dir)?;
+    let stamp = Stamp {
+        shard,
+        job: job.to_owned(),
+        rows: body.iter().filter(|&&b| b == b'\n').count().saturating_sub(1),
+        images: Some(images.len()),
+        digest: body_digest(&body, images.iter().map(|(n, b)| (n.as_str(), b.as_slice()))),
+    };
+    let stamped = [format!("{stamp}\n").into_bytes(), body].concat();
     crate::util::merge::write_whole(&index, &stamped)
 }
 
@@ -231,7 +253,7 @@ pub struct Merged {
 /// `out`, replaced as a whole (`util::output::OutputDir`; `force`: even when it holds files that
 /// are not a render's): the images copied, the indices concatenated.
 pub fn merge_renders(inputs: &[&Path], out: &Path, force: bool) -> std::io::Result<Merged> {
-    use crate::util::merge::{concat_tables, header_and_rows, write_whole};
+    use crate::util::merge::{ShardTable, concat_tables, write_whole};
     let refuse = |msg: String| std::io::Error::other(msg);
     let mut images: Vec<(PathBuf, std::ffi::OsString)> = Vec::new();
     let mut last: Option<(u64, &Path)> = None;
@@ -256,9 +278,13 @@ pub fn merge_renders(inputs: &[&Path], out: &Path, force: bool) -> std::io::Resu
         if !index.is_file() {
             return Err(refuse(format!("{}: no {INDEX_FILE}: not a render output", dir.display())));
         }
+        let table = ShardTable::read(&index)?;
+        if table.stamp.is_some() {
+            let own = images_of(dir)?;
+            table.check_body(&index, own.iter().map(|(n, b)| (n.as_str(), b.as_slice())), Some(own.len()))?;
+        }
         // Set indices must grow from one input to the next, as the shards' slices do.
-        let (_, _, body) = header_and_rows(&index)?;
-        for (k, row) in body.lines().enumerate() {
+        for (k, row) in table.rows.lines().enumerate() {
             let i: u64 = row.split(',').next().and_then(|v| v.parse().ok()).ok_or_else(|| {
                 refuse(format!("{}:{}: expected 'index,token', found '{row}'", index.display(), k + 2))
             })?;
@@ -274,7 +300,7 @@ pub fn merge_renders(inputs: &[&Path], out: &Path, force: bool) -> std::io::Resu
         indexes.push(index);
     }
     let index_refs: Vec<&Path> = indexes.iter().map(PathBuf::as_path).collect();
-    let (merged, scenes) = concat_tables(&index_refs)?;
+    let (merged, scenes) = concat_tables(&index_refs, false)?;
     let staged = crate::util::output::OutputDir::create(out, inputs, force, is_output_name)?;
     for (path, name) in &images {
         let to = staged.path().join(name);

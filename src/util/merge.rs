@@ -6,7 +6,7 @@ use std::io::{self, Read};
 use std::path::Path;
 
 use super::csv::read_table;
-use super::shard::{Shard, parse_table_line};
+use super::shard::{Shard, Stamp, body_digest, parse_table_line};
 
 /// What a sharded job writes: `merge` joins inputs of one kind into an output of that kind.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -79,59 +79,109 @@ pub fn check_shards(ids: &[(&Path, Option<Shard>, Option<&str>)]) -> io::Result<
     Ok(())
 }
 
-/// A shard's identity, from the first line of its table.
-type TableShard = Option<(Shard, String)>;
+/// A table as `merge` reads it: the stamp of its first line (a shard's), the bytes after that
+/// line (what the stamp's digest covers), its header line and its rows (as written, each
+/// ending in a newline).
+pub struct ShardTable {
+    pub stamp: Option<Stamp>,
+    pub body: String,
+    pub header: String,
+    pub rows: String,
+}
 
-/// A table's shard identity (its first line, if it has one), its header line and the rows after
-/// it (as written, each ending in a newline).
-pub fn header_and_rows(path: &Path) -> io::Result<(TableShard, String, String)> {
-    let text = read_table(path).map_err(|e| refuse(e.to_string()))?;
-    let mut text = text.strip_prefix('\u{feff}').unwrap_or(&text);
-    let mut id = None;
-    if let Some((first, rest)) = text.split_once('\n')
-        && let Some(parsed) = parse_table_line(first)
-    {
-        id = Some(parsed);
-        text = rest;
+impl ShardTable {
+    pub fn read(path: &Path) -> io::Result<Self> {
+        let text = read_table(path).map_err(|e| refuse(e.to_string()))?;
+        let mut text = text.strip_prefix('\u{feff}').unwrap_or(&text);
+        let mut stamp = None;
+        if let Some((first, rest)) = text.split_once('\n')
+            && let Some(parsed) = parse_table_line(first)
+        {
+            stamp = Some(parsed.map_err(|e| refuse(format!("{}:1: {e}", path.display())))?);
+            text = rest;
+        }
+        let body = text.to_owned();
+        let (header, rows) = text.split_once('\n').unwrap_or((text, ""));
+        let mut rows = rows.to_owned();
+        if !rows.is_empty() && !rows.ends_with('\n') {
+            rows.push('\n');
+        }
+        Ok(Self { stamp, body, header: header.trim_end_matches('\r').to_owned(), rows })
     }
-    let (header, rows) = text.split_once('\n').unwrap_or((text, ""));
-    let mut rows = rows.to_owned();
-    if !rows.is_empty() && !rows.ends_with('\n') {
-        rows.push('\n');
+
+    /// Checks that the body holds what the stamp says it held when written: as many rows, and
+    /// the same digest over the body and `images` (a render's, by name in order; none for a
+    /// table).
+    pub fn check_body<'a>(
+        &self,
+        path: &Path,
+        images: impl IntoIterator<Item = (&'a str, &'a [u8])>,
+        image_count: Option<usize>,
+    ) -> io::Result<()> {
+        let Some(stamp) = &self.stamp else { return Ok(()) };
+        let rows = self.rows.lines().count();
+        if rows != stamp.rows {
+            return Err(refuse(format!(
+                "{}: holds {rows} rows, but its shard wrote {}: changed since (run that shard again)",
+                path.display(),
+                stamp.rows
+            )));
+        }
+        if stamp.images != image_count {
+            return Err(refuse(format!(
+                "{}: beside {} images, but its shard wrote {}: changed since (run that shard again)",
+                path.display(),
+                image_count.map_or("no".to_owned(), |k| k.to_string()),
+                stamp.images.map_or("none".to_owned(), |k| k.to_string())
+            )));
+        }
+        if body_digest(self.body.as_bytes(), images) != stamp.digest {
+            return Err(refuse(format!(
+                "{}: its content is not what its shard wrote (digest {}): changed since (run that shard again)",
+                path.display(),
+                stamp.digest
+            )));
+        }
+        Ok(())
     }
-    Ok((id, header.trim_end_matches('\r').to_owned(), rows))
 }
 
 /// The inputs must be the shards of one job in order and their headers agree; the merged text
-/// is one header and every input's rows in order, with the number of rows.
-pub fn concat_tables(inputs: &[&Path]) -> io::Result<(String, usize)> {
-    let tables: Vec<_> = inputs.iter().map(|p| header_and_rows(p)).collect::<Result<_, _>>()?;
+/// is one header and every input's rows in order, with the number of rows. `tables`: the inputs
+/// are tables whose bodies are checked against their stamps here (a render's index is checked
+/// with its images by `merge_renders`).
+pub fn concat_tables(inputs: &[&Path], tables: bool) -> io::Result<(String, usize)> {
+    let read: Vec<ShardTable> = inputs.iter().map(|p| ShardTable::read(p)).collect::<Result<_, _>>()?;
     let ids: Vec<_> = inputs
         .iter()
-        .zip(&tables)
-        .map(|(p, (id, _, _))| (*p, id.as_ref().map(|i| i.0), id.as_ref().map(|i| i.1.as_str())))
+        .zip(&read)
+        .map(|(p, t)| (*p, t.stamp.as_ref().map(|s| s.shard), t.stamp.as_ref().map(|s| s.job.as_str())))
         .collect();
     check_shards(&ids)?;
     let mut merged = String::new();
     let mut rows = 0;
-    let mut first_header = None;
-    for (p, (_, header, body)) in inputs.iter().zip(tables) {
-        match &first_header {
+    let mut first_header: Option<&str> = None;
+    for (p, t) in inputs.iter().zip(&read) {
+        if tables {
+            t.check_body(p, [], None)?;
+        }
+        match first_header {
             None => {
-                merged = format!("{header}\n");
-                first_header = Some(header);
+                merged = format!("{}\n", t.header);
+                first_header = Some(&t.header);
             }
-            Some(h) if *h != header => {
+            Some(h) if *h != t.header => {
                 return Err(refuse(format!(
-                    "{}:1: header '{header}' differs from {}'s '{h}'",
+                    "{}:1: header '{}' differs from {}'s '{h}'",
                     p.display(),
+                    t.header,
                     inputs[0].display()
                 )));
             }
             Some(_) => {}
         }
-        rows += body.lines().count();
-        merged += &body;
+        rows += t.rows.lines().count();
+        merged += &t.rows;
     }
     Ok((merged, rows))
 }
@@ -146,7 +196,7 @@ pub fn write_whole(path: &Path, bytes: &[u8]) -> io::Result<()> {
 /// at all and never over an input; the number of rows.
 pub fn merge_tables(inputs: &[&Path], out: &Path) -> io::Result<usize> {
     super::output::check_file(out, inputs)?;
-    let (merged, rows) = concat_tables(inputs)?;
+    let (merged, rows) = concat_tables(inputs, true)?;
     write_whole(out, merged.as_bytes())?;
     Ok(rows)
 }

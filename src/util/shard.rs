@@ -7,7 +7,8 @@
 //!
 //! Each shard's output also carries its job's identity ([`JobId`]: the command, its options and
 //! its inputs' bytes, with I/N): a scene set in its metadata (`shard`, `job`), a table, and a
-//! render directory's `index.csv`, in a first line `# shard I/N of job HEX` ([`table_line`]).
+//! render directory's `index.csv`, in a first line `# shard I/N of job HEX: R rows, digest HEX`
+//! ([`Stamp`], which also counts a render's images and digests them).
 //! `merge` joins only the N shards of one job, in order, and drops the identity, so the merged
 //! output is the single run's.
 
@@ -138,16 +139,76 @@ impl JobId {
     }
 }
 
-/// The first line of a shard's table: `# shard I/N of job HEX`.
-pub fn table_line(shard: Shard, job: &str) -> String {
-    format!("# shard {shard} of job {job}")
+/// What the first line of a shard's table (or render `index.csv`) records: its shard and job,
+/// and what its body holds, so that `merge` refuses a shard that lost, gained or changed a
+/// row or an image since it was written.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Stamp {
+    pub shard: Shard,
+    pub job: String,
+    /// Rows after the header line.
+    pub rows: usize,
+    /// A render shard's images (beside its index).
+    pub images: Option<usize>,
+    /// [`JobId`] digest of the body (everything after this line) and of each image's name and
+    /// bytes, in name order.
+    pub digest: String,
 }
 
-/// The shard and job a table's first line names, if it is such a line.
-pub fn parse_table_line(line: &str) -> Option<(Shard, String)> {
+/// The digest a [`Stamp`] records of `body`, continued over `images` (name, bytes).
+pub fn body_digest<'a>(body: &[u8], images: impl IntoIterator<Item = (&'a str, &'a [u8])>) -> String {
+    let mut id = JobId::new("body");
+    id.bytes(body);
+    for (name, bytes) in images {
+        id.bytes(name.as_bytes());
+        id.bytes(bytes);
+    }
+    id.hex()
+}
+
+impl fmt::Display for Stamp {
+    /// `# shard I/N of job HEX: R rows[, K images], digest HEX`.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "# shard {} of job {}: {} rows", self.shard, self.job, self.rows)?;
+        if let Some(k) = self.images {
+            write!(f, ", {k} images")?;
+        }
+        write!(f, ", digest {}", self.digest)
+    }
+}
+
+/// The stamp a table's first line records, if it is such a line: `Err` for a shard line that
+/// does not say what its body holds (an older writer's, or a damaged one).
+pub fn parse_table_line(line: &str) -> Option<Result<Stamp, String>> {
     let rest = line.trim_end().strip_prefix("# shard ")?;
-    let (spec, job) = rest.split_once(" of job ")?;
-    Some((spec.parse().ok()?, job.to_owned()))
+    let parsed = || -> Option<Stamp> {
+        let (spec, rest) = rest.split_once(" of job ")?;
+        let (job, rest) = rest.split_once(": ")?;
+        let mut parts = rest.split(", ");
+        let rows = parts.next()?.strip_suffix(" rows")?.parse().ok()?;
+        let (mut images, mut next) = (None, parts.next()?);
+        if let Some(k) = next.strip_suffix(" images") {
+            images = Some(k.parse().ok()?);
+            next = parts.next()?;
+        }
+        let digest = next.strip_prefix("digest ")?.to_owned();
+        if parts.next().is_some() || digest.len() != 16 {
+            return None;
+        }
+        Some(Stamp { shard: spec.parse().ok()?, job: job.to_owned(), rows, images, digest })
+    };
+    Some(parsed().ok_or_else(|| {
+        format!("its first line '{}' does not say its row count and digest: a damaged shard, or one from an older feasibleflow (run that shard again)", line.trim_end())
+    }))
+}
+
+/// A shard's table: the stamp of `body` (the header line and the rows, as they will be
+/// written) followed by `body`; `body` alone for a whole run.
+pub fn stamped_table(shard: Shard, job: Option<&str>, body: Vec<u8>) -> Vec<u8> {
+    let Some(job) = job else { return body };
+    let rows = body.iter().filter(|&&b| b == b'\n').count().saturating_sub(1);
+    let stamp = Stamp { shard, job: job.to_owned(), rows, images: None, digest: body_digest(&body, []) };
+    [format!("{stamp}\n").into_bytes(), body].concat()
 }
 
 #[cfg(test)]
@@ -194,10 +255,19 @@ mod tests {
         }
         // Fields do not run together: "ab" + "c" is not "a" + "bc".
         assert_ne!(JobId::new("x").option("ab", "c").hex(), JobId::new("x").option("a", "bc").hex());
-        let line = table_line(Shard { index: 1, count: 3 }, &base);
-        assert_eq!(line, format!("# shard 1/3 of job {base}"));
-        assert_eq!(parse_table_line(&line), Some((Shard { index: 1, count: 3 }, base)));
+        let body = b"a,b\n1,2\n3,4\n".to_vec();
+        let table = String::from_utf8(stamped_table(Shard { index: 1, count: 3 }, Some(&base), body.clone())).unwrap();
+        let (line, rest) = table.split_once('\n').unwrap();
+        let digest = body_digest(&body, []);
+        assert_eq!(line, format!("# shard 1/3 of job {base}: 2 rows, digest {digest}"));
+        assert_eq!(rest.as_bytes(), body);
+        let stamp = Stamp { shard: Shard { index: 1, count: 3 }, job: base.clone(), rows: 2, images: None, digest };
+        assert_eq!(parse_table_line(line), Some(Ok(stamp.clone())));
+        let with_images = Stamp { images: Some(5), ..stamp };
+        assert_eq!(parse_table_line(&with_images.to_string()), Some(Ok(with_images)));
+        assert!(matches!(parse_table_line(&format!("# shard 1/3 of job {base}")), Some(Err(_))));
         assert_eq!(parse_table_line("scene,step,x,y,heading"), None);
+        assert_ne!(body_digest(b"a", []), body_digest(b"a", [("x.png", &b""[..])]));
         std::fs::remove_dir_all(&d).unwrap();
     }
 }
