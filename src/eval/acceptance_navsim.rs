@@ -300,7 +300,8 @@ fn the_logged_lateral_velocity_and_acceleration_enter_speed_and_jerk_at_t0() {
 }
 
 /// `straight_road` with its route replaced by two joined lanes (issue 17): A from (0, 0) to
-/// (10, 0) and on to (20, 10), B from (20, 10) to (20, 20).
+/// (10, 0) and on to (20, 10), B from (20, 10) to (20, 20), no neighbours (so that the route's
+/// roadblocks hold A and B alone and the search of issue 24 starts on A).
 fn bent_route() -> EvalScene {
     let mut s = straight_road(5.0, 15.0);
     let lane = |id: u64, pts: Vec<Point>| Lane {
@@ -308,6 +309,8 @@ fn bent_route() -> EvalScene {
         left_boundary: pts.iter().map(|p| [p[0], p[1] + LANE_WIDTH / 2.0]).collect(),
         right_boundary: pts.iter().map(|p| [p[0], p[1] - LANE_WIDTH / 2.0]).collect(),
         centerline: pts,
+        left_neighbor: None,
+        right_neighbor: None,
         ..s.map.lanes[0].clone()
     };
     let (mut a, mut b) =
@@ -325,22 +328,22 @@ fn assert_pose(p: Pose, x: f64, y: f64, heading: f64, what: &str) {
 
 #[test]
 fn path_headings_are_vertex_headings_interpolated_along_the_path() {
-    // The route's points in turn, the join once: (0, 0), (10, 0), (20, 10), (20, 20) at arc
-    // lengths 0, 10, 10 + 10√2, 20 + 10√2. Each vertex has its outgoing segment's heading, the
-    // last the one before (nuPlan's `compute_linestring_heading`): 0, π/4, π/2, π/2.
+    // NAVSIM concatenates each lane's discrete path (issue 24): A's (0, 0), (10, 0), (20, 10)
+    // then B's (20, 10), (20, 20), the join twice, at arc lengths 0, 10, 10 + 10√2 (twice),
+    // 20 + 10√2. Within a lane each vertex has its outgoing segment's heading, the last the one
+    // before (nuPlan's `compute_linestring_heading`): 0, π/4, π/4, then B's π/2, π/2.
     // `PDMPath.interpolate` clips s to [1e-5, length] and interpolates x, y and the unwrapped
     // heading linearly in s, so the heading at s on a segment is h_i + (s - s_i)/len (h_i+1 - h_i).
     use std::f64::consts::{FRAC_PI_4, FRAC_PI_8, PI};
     let route = bent_route().route;
     let join = 10.0 + 10.0 * 2f64.sqrt();
-    assert_eq!(route.headings.len(), 4, "the join's repeated point once");
+    assert_eq!(route.headings.len(), 5, "each lane's points, the join's twice");
     // Halfway along the first segment: halfway from 0 to π/4 (a heading per segment said 0).
     assert_pose(route.pose_at_clamped(5.0), 5.0, 0.0, FRAC_PI_8, "s 5");
-    assert_pose(route.pose_at_clamped(10.0 + 5.0 * 2f64.sqrt()), 15.0, 5.0, 3.0 * FRAC_PI_8, "mid A");
-    // 1 m before the join, 1/(10√2) of the way short of π/2 (a heading per segment said π/4).
+    // A's last segment keeps π/4 to its end (joined as one line, the join's π/2 bent it).
+    assert_pose(route.pose_at_clamped(10.0 + 5.0 * 2f64.sqrt()), 15.0, 5.0, FRAC_PI_4, "mid A");
     let r = std::f64::consts::FRAC_1_SQRT_2;
-    let before = FRAC_PI_2 - FRAC_PI_4 / (10.0 * 2f64.sqrt());
-    assert_pose(route.pose_at_clamped(join - 1.0), 20.0 - r, 10.0 - r, before, "1 m before the join");
+    assert_pose(route.pose_at_clamped(join - 1.0), 20.0 - r, 10.0 - r, FRAC_PI_4, "1 m before the join");
     assert_pose(route.pose_at_clamped(join + 5.0), 20.0, 15.0, FRAC_PI_2, "on B");
     assert_pose(route.pose_at_clamped(-3.0), 1e-5, 0.0, FRAC_PI_4 * 1e-6, "clipped to 1e-5");
     assert_pose(route.pose_at_clamped(100.0), 20.0, 20.0, FRAC_PI_2, "clipped to the end");
@@ -354,27 +357,27 @@ fn path_headings_are_vertex_headings_interpolated_along_the_path() {
 #[test]
 fn offset_paths_move_each_vertex_along_its_headings_normal_and_keep_the_heading() {
     // NAVSIM's `parallel_discrete_path`: (x, y, θ) → (x + d cos(θ + π/2), y + d sin(θ + π/2), θ).
-    // With d = 1 on `bent_route` (headings 0, π/4, π/2, π/2; r = √2/2): (0, 1), (10 - r, r),
-    // (19, 10), (19, 20). The bisector rule put (10, 0) at (10 - sin π/8, cos π/8) = (9.617,
-    // 0.924) and (20, 10) at (20 - sin 3π/8, 10 + cos 3π/8) = (19.076, 10.383).
-    use std::f64::consts::{FRAC_PI_4, FRAC_PI_8};
+    // With d = 1 on `bent_route` (headings 0, π/4, π/4, π/2, π/2; r = √2/2): (0, 1), (10 - r, r),
+    // (20 - r, 10 + r), (19, 10), (19, 20). The bisector rule put (10, 0) at (10 - sin π/8,
+    // cos π/8) = (9.617, 0.924).
+    use std::f64::consts::FRAC_PI_4;
     let offset = bent_route().route.offset(1.0);
     let r = std::f64::consts::FRAC_1_SQRT_2;
-    let want = [[0.0, 1.0], [10.0 - r, r], [19.0, 10.0], [19.0, 20.0]];
+    let want = [[0.0, 1.0], [10.0 - r, r], [20.0 - r, 10.0 + r], [19.0, 10.0], [19.0, 20.0]];
     assert_eq!(offset.points.len(), want.len());
     for (p, w) in offset.points.iter().zip(want) {
         assert!((p[0] - w[0]).abs() < 1e-12 && (p[1] - w[1]).abs() < 1e-12, "{p:?} against {w:?}");
     }
-    let headings = [0.0, FRAC_PI_4, FRAC_PI_2, FRAC_PI_2];
+    let headings = [0.0, FRAC_PI_4, FRAC_PI_4, FRAC_PI_2, FRAC_PI_2];
     assert!(offset.headings.iter().zip(headings).all(|(h, w)| (h - w).abs() < 1e-12), "{:?}", offset.headings);
     // The offset path's own arc lengths (Python: math.dist of consecutive points above):
-    // 9.297507774339097, then 13.438221103912039. Halfway along each of these segments the
-    // heading is halfway between its vertices': π/8, then 3π/8.
+    // 9.297507774339097, then 10√2. Halfway along the first the heading is halfway between its
+    // vertices' (π/8); along the second both vertices hold π/4.
     let mid = |a: Point, b: Point| [(a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0];
     let [x, y] = mid(want[0], want[1]);
-    assert_pose(offset.pose_at_clamped(9.297507774339097 / 2.0), x, y, FRAC_PI_8, "first segment");
+    assert_pose(offset.pose_at_clamped(9.297507774339097 / 2.0), x, y, std::f64::consts::FRAC_PI_8, "first segment");
     let [x, y] = mid(want[1], want[2]);
-    assert_pose(offset.pose_at_clamped(16.016618326295117), x, y, 3.0 * FRAC_PI_8, "second segment");
+    assert_pose(offset.pose_at_clamped(9.297507774339097 + 5.0 * 2f64.sqrt()), x, y, FRAC_PI_4, "second segment");
     // To the right, (10, 0) moves to (10 + r, -r).
     let right = bent_route().route.offset(-1.0);
     assert!((right.points[1][0] - 10.0 - r).abs() < 1e-12 && (right.points[1][1] + r).abs() < 1e-12);

@@ -18,6 +18,7 @@ mod acceptance_epdms;
 mod acceptance_navsim;
 pub mod batch;
 pub mod bench;
+pub mod centerline;
 pub mod csv;
 pub mod epdms;
 pub mod fixtures;

@@ -31,7 +31,12 @@ pub struct Projection {
 }
 
 /// A polyline's discrete path: repeated points dropped, each point its outgoing segment's
-/// heading, the last the one before. Empty below 2 distinct points.
+/// heading, the last the one before. Empty below 2 distinct points. (A lane's, nuPlan's
+/// `baseline_path.discrete_path`.)
+pub fn lane_poses(points: &[Point]) -> Vec<(Point, f64)> {
+    discrete_poses(points.iter().copied())
+}
+
 fn discrete_poses(points: impl IntoIterator<Item = Point>) -> Vec<(Point, f64)> {
     let mut pts: Vec<Point> = Vec::new();
     for p in points {
@@ -74,6 +79,12 @@ impl Path {
     /// once), dropping repeated points. `None` with fewer than 2 distinct.
     pub fn new(points: impl IntoIterator<Item = Point>) -> Option<Self> {
         Self::from_poses(discrete_poses(points))
+    }
+
+    /// A path through `poses` as given, each with its own heading (NAVSIM's `PDMPath` of a
+    /// discrete path: the lanes' poses concatenated, a join's point twice). `None` below 2.
+    pub fn from_discrete(poses: Vec<(Point, f64)>) -> Option<Self> {
+        Self::from_poses(poses)
     }
 
     fn from_poses(poses: Vec<(Point, f64)>) -> Option<Self> {

@@ -73,8 +73,9 @@ pub struct EvalScene {
     pub lanes: Vec<LanePolygon>,
     /// Intersection areas: NAVSIM's `SemanticMapLayer.INTERSECTION`.
     pub intersections: Region,
+    /// The route centreline as NAVSIM builds it (`centerline`).
     pub route: Path,
-    /// Speed limit of the route lane at the ego, m/s (PDM-Closed's target).
+    /// Speed limit of the starting lane (`centerline`), m/s (PDM-Closed's target).
     pub speed_limit: f64,
     /// The logged future everything is scored against.
     pub truth: Observation,
@@ -104,19 +105,9 @@ impl EvalScene {
     pub fn with_options(sample: &Sample, options: EvalOptions) -> Result<Self, SceneError> {
         sample.validate().map_err(|e| SceneError::Invalid(sample.token.clone(), e.to_string()))?;
         let map = &sample.map;
-        let route_lanes: Vec<&Lane> =
-            map.route.iter().filter_map(|id| map.lanes.iter().find(|l| l.id == *id)).collect();
-        let route = Path::new(route_lanes.iter().flat_map(|l| l.centerline.iter().copied()))
-            .ok_or_else(|| SceneError::NoRoute(sample.token.clone(), map.route.clone()))?;
         let init = SimState::from_log(&sample.ego[T0]);
-        let origin = [init.pose.x, init.pose.y];
-        let speed_limit = route_lanes
-            .iter()
-            .filter_map(|l| LanePolygon::new(l, true))
-            .find(|l| l.contains(origin))
-            .map(|l| l.speed_limit)
-            .or_else(|| route_lanes.first().map(|l| l.speed_limit))
-            .unwrap_or(0.0);
+        let (route, speed_limit) = super::centerline::route_centerline(map, init.pose)
+            .ok_or_else(|| SceneError::NoRoute(sample.token.clone(), map.route.clone()))?;
         let on_route = map.route_roadblock_lanes();
         let detections = sample
             .agents

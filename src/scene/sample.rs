@@ -118,6 +118,15 @@ impl Map {
     /// the lanes driven the same way beside them (neighbour links, transitively), and the
     /// connectors that join the same roadblocks as a route connector does.
     pub fn route_roadblock_lanes(&self) -> Vec<u64> {
+        let all: std::collections::BTreeSet<u64> = self.route_roadblocks().into_iter().flatten().collect();
+        all.into_iter().collect()
+    }
+
+    /// The route's roadblocks in driving order, each the set of its lanes (`route_roadblock_lanes`
+    /// is their union): a route lane's roadblock is it and the lanes driven the same way beside
+    /// it, a route connector's the connectors joining the same roadblocks; a roadblock that
+    /// repeats is kept at its first place (NAVSIM drops repeated roadblock ids the same way).
+    pub fn route_roadblocks(&self) -> Vec<std::collections::BTreeSet<u64>> {
         use std::collections::{BTreeMap, BTreeSet};
         let by_id: BTreeMap<u64, &Lane> = self.lanes.iter().map(|l| (l.id, l)).collect();
         let block = |start: u64| -> BTreeSet<u64> {
@@ -133,31 +142,27 @@ impl Map {
             }
             seen
         };
-        let mut out: BTreeSet<u64> = BTreeSet::new();
+        let mut out: Vec<BTreeSet<u64>> = Vec::new();
         for &id in &self.route {
-            out.extend(block(id));
-        }
-        // Connectors: any lane joining a predecessor block of a route lane to its successor block.
-        let route_links: Vec<(BTreeSet<u64>, BTreeSet<u64>)> = self
-            .route
-            .iter()
-            .filter_map(|id| by_id.get(id))
-            .filter(|l| !l.predecessors.is_empty() && !l.successors.is_empty())
-            .map(|l| {
-                let pre = l.predecessors.iter().flat_map(|&p| block(p)).collect();
-                let suc = l.successors.iter().flat_map(|&s| block(s)).collect();
-                (pre, suc)
-            })
-            .collect();
-        for l in &self.lanes {
-            let joins = |(pre, suc): &(BTreeSet<u64>, BTreeSet<u64>)| {
-                l.predecessors.iter().any(|p| pre.contains(p)) && l.successors.iter().any(|s| suc.contains(s))
-            };
-            if l.in_intersection && route_links.iter().any(joins) {
-                out.insert(l.id);
+            let mut lanes = block(id);
+            // Connectors: any lane joining a predecessor block of a route lane to its successor
+            // block belongs to that route lane's roadblock.
+            if let Some(l) = by_id.get(&id).filter(|l| !l.predecessors.is_empty() && !l.successors.is_empty()) {
+                let pre: BTreeSet<u64> = l.predecessors.iter().flat_map(|&p| block(p)).collect();
+                let suc: BTreeSet<u64> = l.successors.iter().flat_map(|&s| block(s)).collect();
+                for c in &self.lanes {
+                    let joins =
+                        c.predecessors.iter().any(|p| pre.contains(p)) && c.successors.iter().any(|s| suc.contains(s));
+                    if c.in_intersection && joins {
+                        lanes.insert(c.id);
+                    }
+                }
+            }
+            if !out.iter().any(|b| b.contains(&id)) {
+                out.push(lanes);
             }
         }
-        out.into_iter().collect()
+        out
     }
 }
 

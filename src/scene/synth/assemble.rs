@@ -49,11 +49,13 @@ pub fn assemble(token: String, scene: &Scene, log: &[Vec<Logged>]) -> Sample {
     let tf = ToEgo { x: o.x, y: o.y, c: o.heading.cos(), s: o.heading.sin(), h: o.heading };
     let (mut lanes, drivable, route, intersections) = match &scene.layout {
         Layout::Road(road) => {
+            // The lane the ego drives at t = 0, through every section: a lane change stays on
+            // the route's roadblocks (the target lane is the route lane's neighbour) while the
+            // route itself follows lane successors, as NAVSIM's lane-graph search builds routes
+            // (a route that hopped to the neighbour lane had no successor link to search).
             let ego = &scene.vehicles[0];
-            let route = road.route(|j| {
-                let mid = 0.5 * (road.cuts[j] + road.cuts[j + 1]);
-                road.lane_at(ego.lat.at(mid).0, 1.0).unwrap_or(0)
-            });
+            let lane = road.lane_at(ego.lat.at(o.s).0, 1.0).unwrap_or(0);
+            let route = road.route(|_| lane);
             (road.map_lanes(), vec![road.drivable()], route, vec![])
         }
         Layout::Junction { junction, route, .. } => {

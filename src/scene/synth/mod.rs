@@ -25,8 +25,8 @@ use crate::util::Rng;
 /// The generator's name in scene-set metadata.
 pub const GENERATOR: &str = "feasibleflow-synth";
 /// Bumped whenever the same seed starts giving different scenes (2: agents to +5 s, signals,
-/// the red-light kind, intersection areas).
-pub const VERSION: u32 = 2;
+/// the red-light kind, intersection areas; 3: road routes follow lane successors, issue 24).
+pub const VERSION: u32 = 3;
 /// Attempts per sample before the kind is given up for a plain road scene.
 pub const MAX_ATTEMPTS: u64 = 64;
 
@@ -237,6 +237,23 @@ mod log_tests {
         })
     }
 
+    /// Lane successors only, as NAVSIM's lane-graph search builds a route (a lane change drives
+    /// into the route lane's neighbour, in the same roadblock).
+    fn routes_follow_successors(s: &Sample) -> bool {
+        let ids: std::collections::BTreeMap<u64, &crate::scene::sample::Lane> =
+            s.map.lanes.iter().map(|l| (l.id, l)).collect();
+        s.map.route.windows(2).all(|r| ids[&r[0]].successors.contains(&r[1]))
+    }
+
+    #[test]
+    fn every_route_follows_lane_successors() {
+        // 300 scenes hold some 30 lane changes, most of them across a section's end.
+        for i in 0..300 {
+            let s = generate(5, i);
+            assert!(routes_follow_successors(&s), "{}: route {:?}", s.token, s.map.route);
+        }
+    }
+
     #[test]
     fn logs_are_consistent_with_their_poses_and_maps_with_their_routes() {
         assert!(!simple(&[[0.0, 0.0], [1.0, 1.0], [1.0, 0.0], [0.0, 1.0]]), "a bow tie crosses itself");
@@ -274,14 +291,7 @@ mod log_tests {
             let ids: std::collections::BTreeMap<u64, &crate::scene::sample::Lane> =
                 s.map.lanes.iter().map(|l| (l.id, l)).collect();
             assert!(!s.map.route.is_empty());
-            for r in s.map.route.windows(2) {
-                let l = ids[&r[0]];
-                let linked = l.successors.contains(&r[1])
-                    || ids[&r[1]].predecessors.iter().any(|p| {
-                        l.left_neighbor.is_some_and(|n| n.id == *p) || l.right_neighbor.is_some_and(|n| n.id == *p)
-                    });
-                assert!(linked, "{}: route {} -> {} is not linked", s.token, r[0], r[1]);
-            }
+            assert!(routes_follow_successors(&s), "{}: a route lane is not its predecessor's successor", s.token);
             let turning = s.command != crate::scene::sample::DrivingCommand::Straight;
             if turning {
                 assert!(s.map.route.iter().any(|r| ids[r].in_intersection), "{}: a turn crosses a junction", s.token);
