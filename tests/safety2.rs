@@ -282,3 +282,86 @@ fn i4_merge_checks_each_shards_row_count_and_digest() {
     let o = merge_dirs();
     assert!(o.status.success(), "{}", stderr(&o));
 }
+
+fn cr_fixture(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/commonroad").join(name)
+}
+
+fn samples_in(set: &Path) -> usize {
+    feasibleflow::scene::SceneReader::open(set).unwrap().len()
+}
+
+/// `set` rewritten through the `mcap` crate with every sample's token made `token`: a set this
+/// crate's own writer refuses to make.
+fn with_one_token(set: &Path, out: &Path, token: &str) {
+    let bytes = std::fs::read(set).unwrap();
+    let mut w = mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(out).unwrap())).unwrap();
+    let mut channels = std::collections::BTreeMap::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let mut data = m.data.into_owned();
+        if m.channel.topic == "/feasibleflow/sample" {
+            let mut v: serde_json::Value = serde_json::from_slice(&data).unwrap();
+            v["token"] = token.into();
+            data = serde_json::to_vec(&v).unwrap();
+        }
+        let id = *channels.entry(m.channel.topic.clone()).or_insert_with(|| {
+            let s = m.channel.schema.as_ref().unwrap();
+            let schema = w.add_schema(&s.name, &s.encoding, &s.data).unwrap();
+            w.add_channel(schema, &m.channel.topic, &m.channel.message_encoding, &Default::default()).unwrap()
+        });
+        let header = mcap::records::MessageHeader {
+            channel_id: id,
+            sequence: m.sequence,
+            log_time: m.log_time,
+            publish_time: m.publish_time,
+        };
+        w.write_to_known_channel(&header, &data).unwrap();
+    }
+    w.finish().unwrap();
+}
+
+// 5. A symlink loop in an import folder imported one file 41 times; 6. duplicate tokens were
+// written (a file given twice, a file and its folder, a duplicated obstacle id) and read.
+#[test]
+fn i5_i6_each_real_file_once_and_tokens_unique_on_write_and_read() {
+    let d = workdir("i5");
+    let folder = d.join("cr");
+    std::fs::create_dir(&folder).unwrap();
+    let file = folder.join("minimal_2020a.xml");
+    std::fs::copy(cr_fixture("minimal_2020a.xml"), &file).unwrap();
+    std::os::unix::fs::symlink(".", folder.join("loop")).unwrap();
+    let out = d.join("s.mcap");
+    for a in [
+        args!["import", "commonroad", folder, "--out", out],
+        args!["import", "commonroad", file, file, "--out", out],
+        args!["import", "commonroad", file, folder, "--out", out],
+    ] {
+        let o = run(&a);
+        assert!(o.status.success(), "{a:?}: {}", stderr(&o));
+        assert_eq!(samples_in(&out), 4, "{a:?}: the one file's four samples");
+        assert!(stderr(&o).contains("each file is imported once"), "{}", stderr(&o));
+    }
+    // Two vehicles with one id give two samples with one token.
+    let twice = d.join("twice.xml");
+    let text = std::fs::read_to_string(&file).unwrap();
+    std::fs::write(&twice, text.replace("<dynamicObstacle id=\"201\">", "<dynamicObstacle id=\"200\">")).unwrap();
+    let o = run(&args!["import", "commonroad", twice, "--out", d.join("t.mcap")]);
+    assert_refused(&o, "tokens are unique within a set");
+    assert!(!d.join("t.mcap").exists());
+    // A set whose samples share one token, made by another writer, is refused on reading.
+    let (d2, set) = with_set("i6", 4);
+    let same = d2.join("same.mcap");
+    with_one_token(&set, &same, "one");
+    assert_refused(&run(&args!["score", "--scenes", same, "--planner", "log"]), "tokens are unique within a set");
+    let o = run(&train_args(&same, &d2.join("run"), 1, &[]));
+    assert_refused(&o, "tokens are unique within a set");
+}
+
+// 17. `import commonroad /dev/zero` said "no such file or folder".
+#[test]
+fn i17_a_device_is_named_as_such() {
+    let d = workdir("i17");
+    let o = run(&args!["import", "commonroad", "/dev/zero", "--out", d.join("s.mcap")]);
+    assert_refused(&o, "not a regular file or folder");
+}

@@ -71,7 +71,13 @@ pub fn run(args: &Args) -> CliResult {
         ));
     }
     let shard = a.shard.get()?;
-    let all = commonroad::scenario_files(&a.paths)?;
+    let (all, repeats) = commonroad::scenario_files(&a.paths)?;
+    if repeats > 0 {
+        eprintln!(
+            "note: {} led to a file or folder already listed (a repeat, a link or a link loop, a file in a folder also given); each file is imported once",
+            count(repeats, "path", "paths")
+        );
+    }
     if all.is_empty() {
         return Err(fail!("no .xml files under {:?}", a.paths));
     }

@@ -51,6 +51,8 @@ pub struct SceneWriter {
     scene_channel: u16,
     tf_channel: u16,
     count: u64,
+    /// Every token written, with its sample's index: tokens are unique within a set.
+    tokens: std::collections::HashMap<String, usize>,
 }
 
 impl SceneWriter {
@@ -72,13 +74,24 @@ impl SceneWriter {
         let tf_channel = w.add_channel(s, TF_TOPIC, "json", &none).map_err(|e| err(&e))?;
         w.write_metadata(&mcap::records::Metadata { name: "feasibleflow".into(), metadata: metadata.clone() })
             .map_err(|e| err(&e))?;
-        Ok(Self { writer: Some(w), path, sample_channel, scene_channel, tf_channel, count: 0 })
+        Ok(Self {
+            writer: Some(w),
+            path,
+            sample_channel,
+            scene_channel,
+            tf_channel,
+            count: 0,
+            tokens: Default::default(),
+        })
     }
 
     /// Appends one sample (validated first) and its Foxglove view.
     pub fn write(&mut self, sample: &Sample) -> Result<(), SceneIoError> {
         let index = self.count as usize;
         sample.validate().map_err(|e| SceneIoError::Sample { path: self.path.clone(), index, msg: e.to_string() })?;
+        if let Some(msg) = repeated_token(&mut self.tokens, &sample.token, index) {
+            return Err(SceneIoError::Sample { path: self.path.clone(), index, msg });
+        }
         let t = self.count * SAMPLE_SPACING_NS;
         let json = serde_json::to_vec(sample).expect("samples serialize");
         let scene = serde_json::to_vec(&foxglove::scene_update(sample, t)).expect("scene updates serialize");
@@ -111,6 +124,16 @@ impl SceneWriter {
     pub fn finish(mut self) -> Result<usize, SceneIoError> {
         finish_mcap(self.writer.take().expect("finished once"), &self.path)?;
         Ok(self.count as usize)
+    }
+}
+
+/// Records `token` as sample `index`'s; the refusal when an earlier sample has it already.
+fn repeated_token(seen: &mut std::collections::HashMap<String, usize>, token: &str, index: usize) -> Option<String> {
+    match seen.insert(token.to_owned(), index) {
+        Some(first) => {
+            Some(format!("token '{token}' is sample {first}'s too; tokens are unique within a set (docs/FORMAT.md)"))
+        }
+        None => None,
     }
 }
 
@@ -151,6 +174,8 @@ pub struct SceneReader {
     len: usize,
     /// Whether `len` comes from the file's summary (then the messages must number as many).
     counted: bool,
+    /// The tokens of the samples decoded so far: a repeated one is refused.
+    tokens: std::collections::HashMap<String, usize>,
     metadata: BTreeMap<String, String>,
     /// Other topics seen (for files without a summary, whose topics are learnt on the way).
     other_topics: std::collections::BTreeSet<String>,
@@ -312,6 +337,7 @@ impl SceneReader {
             failed: false,
             len,
             counted,
+            tokens: Default::default(),
             metadata,
             other_topics: Default::default(),
         };
@@ -415,9 +441,11 @@ impl Iterator for SceneReader {
             Err(e) => return Some(Err(e)),
         };
         let index = self.index - 1;
+        let tokens = &mut self.tokens;
         let parsed = serde_json::from_slice::<Sample>(&data)
             .map_err(|e| e.to_string())
-            .and_then(|s| s.validate().map(|_| s).map_err(|e| e.to_string()));
+            .and_then(|s| s.validate().map(|_| s).map_err(|e| e.to_string()))
+            .and_then(|s| repeated_token(tokens, &s.token, index).map_or(Ok(s), Err));
         Some(parsed.map_err(|msg| {
             self.failed = true;
             SceneIoError::Sample { path: self.path.clone(), index, msg }

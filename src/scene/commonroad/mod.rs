@@ -106,33 +106,61 @@ impl FileImport {
 }
 
 /// The scenario files of `paths`: files as given, folders searched recursively for `.xml`
-/// (sorted), in the order listed.
-pub fn scenario_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>, ImportError> {
-    fn collect(path: &Path, out: &mut Vec<PathBuf>) -> Result<(), ImportError> {
-        if path.is_dir() {
-            let mut entries: Vec<PathBuf> = std::fs::read_dir(path)
-                .map_err(|e| ImportError(format!("{}: {e}", path.display())))?
-                .filter_map(|e| e.ok().map(|e| e.path()))
-                .collect();
-            entries.sort();
-            for e in entries {
-                if e.is_dir() || e.extension().is_some_and(|x| x.eq_ignore_ascii_case("xml")) {
-                    collect(&e, out)?;
+/// (sorted), in the order listed; each real file once (a link, a repeat or a file inside a folder
+/// also given is not read twice) and each real folder once (a link loop ends); how many paths
+/// led to a file or folder already listed.
+pub fn scenario_files(paths: &[PathBuf]) -> Result<(Vec<PathBuf>, usize), ImportError> {
+    use std::collections::BTreeSet;
+    struct Walk {
+        out: Vec<PathBuf>,
+        files: BTreeSet<PathBuf>,
+        dirs: BTreeSet<PathBuf>,
+        repeats: usize,
+    }
+    fn collect(path: &Path, w: &mut Walk) -> Result<(), ImportError> {
+        let real = std::fs::canonicalize(path);
+        let meta = std::fs::metadata(path);
+        match (&real, &meta) {
+            (Ok(real), Ok(m)) if m.is_dir() => {
+                if !w.dirs.insert(real.clone()) {
+                    w.repeats += 1;
+                    return Ok(());
                 }
+                let mut entries: Vec<PathBuf> = std::fs::read_dir(path)
+                    .map_err(|e| ImportError(format!("{}: {e}", path.display())))?
+                    .filter_map(|e| e.ok().map(|e| e.path()))
+                    .collect();
+                entries.sort();
+                for e in entries {
+                    if e.is_dir() || e.extension().is_some_and(|x| x.eq_ignore_ascii_case("xml")) {
+                        collect(&e, w)?;
+                    }
+                }
+                Ok(())
             }
-            Ok(())
-        } else if path.is_file() {
-            out.push(path.to_path_buf());
-            Ok(())
-        } else {
-            Err(ImportError(format!("{}: no such file or folder", path.display())))
+            (Ok(real), Ok(m)) if m.is_file() => {
+                if w.files.insert(real.clone()) {
+                    w.out.push(path.to_path_buf());
+                } else {
+                    w.repeats += 1;
+                }
+                Ok(())
+            }
+            (_, Ok(_)) => Err(ImportError(format!(
+                "{}: not a regular file or folder (a device, FIFO or socket); give CommonRoad XML files or folders of them",
+                path.display()
+            ))),
+            (_, Err(e)) if e.kind() == std::io::ErrorKind::NotFound => {
+                Err(ImportError(format!("{}: no such file or folder", path.display())))
+            }
+            (_, Err(e)) => Err(ImportError(format!("{}: {e}", path.display()))),
         }
     }
-    let mut all = Vec::new();
+    let mut w = Walk { out: Vec::new(), files: BTreeSet::new(), dirs: BTreeSet::new(), repeats: 0 };
     for p in paths {
-        collect(p, &mut all)?;
+        collect(p, &mut w)?;
     }
-    Ok(all)
+    Ok((w.out, w.repeats))
 }
 
 /// An imported set's metadata: the importer, its options and the number of files.
