@@ -16,7 +16,7 @@ use crate::eval::set::{Plans, SetScores, score_set};
 use crate::eval::table::{epdms_table, pdms_table};
 use crate::fail;
 use crate::scene::io::SceneReader;
-use crate::util::shard::{JobId, table_line};
+use crate::util::shard::{JobId, stamped_table};
 use crate::util::{AtomicFile, count as count_of, output};
 
 /// Score plans with the PDM score (NAVSIM v1.1) or NAVSIM v2's extended score: each plan is
@@ -104,9 +104,10 @@ pub fn run(args: &Args) -> CliResult {
         (None, None) => unreachable!("clap requires --trajectories or --planner"),
     };
     let set_scores =
-        score_set(reader.take(range.len()), range.start, plans, metric, options, args.threads.count(), |n| {
+        score_set((&mut reader).take(range.len()), range.start, plans, metric, options, args.threads.count(), |n| {
             pb.inc(n as u64)
         })?;
+    reader.check_rest()?;
     pb.finish_and_clear();
     let what = match (&args.trajectories, args.planner) {
         (Some(p), _) => p.display().to_string(),
@@ -128,14 +129,13 @@ pub fn run(args: &Args) -> CliResult {
     }
     if let (Some(out), Some(mut f)) = (&args.out, file.take()) {
         let names = tokens.iter().enumerate().map(|(i, t)| (range.start + i, t.as_str()));
-        if let Some(job) = &job {
-            writeln!(f, "{}", table_line(shard, job)).map_err(|e| fail!("{}: {e}", out.display()))?;
-        }
-        let written = match metric {
-            Metric::Pdms => write_scores(&mut f, names.zip(&scores).map(|((i, t), s)| (i, t, s))),
-            Metric::Epdms => write_epdms_scores(&mut f, names.zip(&extended).map(|((i, t), s)| (i, t, s))),
+        let mut body = Vec::new();
+        match metric {
+            Metric::Pdms => write_scores(&mut body, names.zip(&scores).map(|((i, t), s)| (i, t, s)))?,
+            Metric::Epdms => write_epdms_scores(&mut body, names.zip(&extended).map(|((i, t), s)| (i, t, s)))?,
         };
-        written.map_err(|e| fail!("{}: {}", out.display(), crate::util::error_chain(&e)))?;
+        f.write_all(&stamped_table(shard, job.as_deref(), body))
+            .map_err(|e| fail!("{}: {}", out.display(), crate::util::error_chain(&e)))?;
         f.commit().map_err(|e| fail!("{}: {e}", out.display()))?;
         eprintln!("wrote {} to {}", count_of(scores.len(), "row", "rows"), out.display());
     }

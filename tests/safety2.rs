@@ -1,0 +1,367 @@
+//! Nothing silently wrong, part 2 (issue 24): one test per item, numbered as there. Each failed
+//! on the code before its fix; every refusal is one `error:` line, exit 1.
+
+use std::path::{Path, PathBuf};
+
+#[macro_use]
+mod cli_common;
+use cli_common::*;
+
+/// The byte range of the first chunk's compressed records and the sample channel's id, read
+/// through the `mcap` crate's own summary reader.
+fn first_chunk_and_sample_channel(bytes: &[u8]) -> (std::ops::Range<usize>, u16) {
+    let summary = mcap::Summary::read(bytes).unwrap().expect("a summary");
+    let c = &summary.chunk_indexes[0];
+    let (start, len) = (c.chunk_start_offset as usize, c.chunk_length as usize);
+    let id = summary.channels.values().find(|c| c.topic == "/feasibleflow/sample").unwrap().id;
+    // The records sit at the chunk's end, after its header (about 40 bytes): the middle third.
+    (start + len / 3..start + 2 * len / 3, id)
+}
+
+/// Where the summary's Statistics record keeps `channel`'s message count: found as the
+/// record's opcode and length followed by the set's total message count.
+fn sample_count_offset(bytes: &[u8], channel: u16, messages: u64) -> usize {
+    let summary_start = u64::from_le_bytes(bytes[bytes.len() - 8 - 20..][..8].try_into().unwrap()) as usize;
+    let at = (summary_start..bytes.len() - 20)
+        .find(|&i| bytes[i] == 0x0b && bytes[i + 9..i + 17] == messages.to_le_bytes())
+        .expect("the statistics record");
+    // opcode, length, message_count, schema, channel, attachment, metadata, chunk counts, two
+    // times, then the map's byte length.
+    let map = at + 1 + 8 + 8 + 2 + 4 + 4 + 4 + 4 + 8 + 8 + 4;
+    let map_len = u32::from_le_bytes(bytes[map - 4..map].try_into().unwrap()) as usize;
+    (map..map + map_len)
+        .step_by(10)
+        .find(|&e| u16::from_le_bytes([bytes[e], bytes[e + 1]]) == channel)
+        .map(|e| e + 2)
+        .expect("the sample channel's count")
+}
+
+fn shipped() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/planner/planner.safetensors")
+}
+
+fn label_queries(d: &Path, scenes: u32) -> PathBuf {
+    let q = d.join("q.csv");
+    let rows: Vec<(u32, u8, f64, f64, f64)> = (0..scenes).map(|s| (s, 1, 2.0, 0.0, 0.0)).collect();
+    queries(&q, &rows);
+    q
+}
+
+// 1. A flipped bit inside a compressed chunk, and a sample count changed in the summary.
+#[test]
+fn i1_chunk_and_summary_crcs_are_checked_and_every_command_counts_samples_alike() {
+    let (d, set) = with_set("i1", 20);
+    let q = label_queries(&d, 20);
+    let good = std::fs::read(&set).unwrap();
+    let (chunk, channel) = first_chunk_and_sample_channel(&good);
+    // Any flipped bit of the chunk: the records are compressed, so which field it hits varies.
+    let mut flipped = good.clone();
+    flipped[(chunk.start + chunk.end) / 2] ^= 0x10;
+    let bad = d.join("flipped.mcap");
+    std::fs::write(&bad, &flipped).unwrap();
+    for a in [
+        args!["label", "--scenes", bad, "--queries", q, "--out", d.join("l.csv")],
+        args!["score", "--scenes", bad, "--planner", "log", "--out", d.join("s.csv")],
+    ] {
+        assert_refused(&run(&a), "Chunk CRC failed");
+        assert!(!d.join("l.csv").exists() && !d.join("s.csv").exists());
+    }
+    // The summary says 10 samples of 20: refused by its CRC, and with that CRC zeroed (MCAP's
+    // "not computed") by the count of the messages, in every command alike.
+    let mut recount = good.clone();
+    let at = sample_count_offset(&recount, channel, 60);
+    assert_eq!(u64::from_le_bytes(recount[at..at + 8].try_into().unwrap()), 20);
+    recount[at..at + 8].copy_from_slice(&10u64.to_le_bytes());
+    let miscounted = d.join("miscounted.mcap");
+    std::fs::write(&miscounted, &recount).unwrap();
+    let score = |set: &Path| run(&args!["score", "--scenes", set, "--planner", "log", "--out", d.join("s.csv")]);
+    assert_refused(&score(&miscounted), "summary's CRC");
+    let n = recount.len();
+    recount[n - 8 - 4..n - 8].copy_from_slice(&0u32.to_le_bytes());
+    std::fs::write(&miscounted, &recount).unwrap();
+    for o in [
+        score(&miscounted),
+        run(&args!["label", "--scenes", miscounted, "--queries", label_queries(&d, 10), "--out", d.join("l.csv")]),
+        run(&args!["plan", "--model", shipped(), "--scenes", miscounted, "--out", d.join("p.csv")]),
+    ] {
+        assert_refused(&o, "summary counts 10 samples, its messages 20");
+    }
+    assert!(!d.join("s.csv").exists() && !d.join("l.csv").exists() && !d.join("p.csv").exists());
+    // The untouched set still scores.
+    assert!(score(&set).status.success());
+}
+
+// 16. A scene set through a pipe or a FIFO was called "truncated".
+#[test]
+fn i16_a_scene_set_must_be_a_seekable_file() {
+    let (d, set) = with_set("i16", 3);
+    let fifo = d.join("set.fifo");
+    assert!(std::process::Command::new("mkfifo").arg(&fifo).status().unwrap().success());
+    let o = run(&args!["score", "--scenes", fifo, "--planner", "log"]);
+    assert_refused(&o, "a scene set must be a seekable file");
+    let piped = bin()
+        .args(args!["score", "--scenes", "/dev/stdin", "--planner", "log"])
+        .stdin(std::fs::File::open(&set).map(|_| std::process::Stdio::piped()).unwrap())
+        .output()
+        .unwrap();
+    assert_refused(&piped, "a scene set must be a seekable file");
+}
+
+fn train_args(set: &Path, out: &Path, seed: u64, extra: &[&str]) -> Vec<String> {
+    let mut a = args![
+        "train",
+        "--scenes",
+        set,
+        "--out",
+        out,
+        "--preset",
+        "tiny",
+        "--seed",
+        seed.to_string(),
+        "--set",
+        "train.epochs=1"
+    ];
+    a.extend(extra.iter().map(|s| s.to_string()));
+    a
+}
+
+/// Polls until `cond` holds (at most a minute).
+fn wait_for(cond: impl Fn() -> bool) {
+    let t = std::time::Instant::now();
+    while !cond() {
+        assert!(t.elapsed().as_secs() < 60, "timed out");
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+}
+
+// 2. A run directory has one owner: a second writer is refused at once, and what a dead run
+// left before its first checkpoint is recognised and replaced.
+#[test]
+fn i2_one_writer_per_run_and_a_dead_runs_leftovers_are_replaced() {
+    let (d, set) = with_set("i2", 128);
+    let out = d.join("run");
+    let first = bin().args(train_args(&set, &out, 1, &[])).spawn().unwrap();
+    wait_for(|| out.is_dir());
+    let second = run(&train_args(&set, &out, 2, &[]));
+    let first = first.wait_with_output().unwrap();
+    let (won, lost, seed) = match first.status.success() {
+        true => (first, second, 1),
+        false => (second, first, 2),
+    };
+    assert!(won.status.success(), "{}", stderr(&won));
+    assert_refused(&lost, "another process is writing this run now");
+    let config = std::fs::read_to_string(out.join("config.toml")).unwrap();
+    assert!(config.lines().any(|l| l.trim() == format!("seed = {seed}")), "the winner's config: {config}");
+
+    // SIGKILL after config.toml, before the first checkpoint.
+    let dead = d.join("dead");
+    let mut child = bin().args(train_args(&set, &dead, 3, &[])).spawn().unwrap();
+    wait_for(|| dead.join("scenes.digest").exists());
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(!dead.join("checkpoint.safetensors").exists(), "killed before its first checkpoint");
+    let o = run(&train_args(&set, &dead, 3, &["--resume"]));
+    assert_refused(&o, "start it again without --resume");
+    let o = run(&train_args(&set, &dead, 3, &[]));
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("stopped before its first checkpoint left"), "{}", stderr(&o));
+    assert!(dead.join("checkpoint.safetensors").exists());
+    // A directory holding anything else is still refused, and kept.
+    let other = d.join("other");
+    std::fs::create_dir(&other).unwrap();
+    std::fs::write(other.join("config.toml"), "x").unwrap();
+    std::fs::write(other.join("notes.txt"), "mine").unwrap();
+    assert_refused(&run(&train_args(&set, &other, 3, &[])), "is not empty");
+    assert_eq!(listing(&other), ["config.toml", "notes.txt"]);
+}
+
+// 3. A weights-only export copied in as the checkpoint is not resumable; nor is a checkpoint
+// whose step is not a number (item 25).
+#[test]
+fn i3_resume_refuses_a_weights_only_file_and_a_bad_step() {
+    let (d, set) = with_set("i3", 32);
+    let out = d.join("run");
+    let o = run(&train_args(&set, &out, 1, &["--set", "train.epochs=2", "--stop-after", "1"]));
+    assert!(o.status.success(), "{}", stderr(&o));
+    let ckpt = out.join("checkpoint.safetensors");
+    let full = std::fs::read(&ckpt).unwrap();
+    let w = d.join("w.safetensors");
+    let o = run(&args!["export", "--model", out, "--out", w]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    std::fs::copy(&w, &ckpt).unwrap();
+    let resume = || run(&args!["train", "--scenes", set, "--out", out, "--resume"]);
+    assert_refused(&resume(), "a weights-only file");
+    assert_eq!(std::fs::read(&ckpt).unwrap(), std::fs::read(&w).unwrap(), "left as it was");
+    // The step's first digit made a letter, the header's length unchanged.
+    let mut bad = full.clone();
+    let key = b"\"step\":\"";
+    let at = bad.windows(key.len()).position(|w| w == key).unwrap() + key.len();
+    bad[at] = b'x';
+    std::fs::write(&ckpt, &bad).unwrap();
+    assert_refused(&resume(), "is not a whole number");
+    std::fs::write(&ckpt, &full).unwrap();
+    let o = resume();
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
+// 21. `train` made missing parents of --out; every other output refuses them.
+#[test]
+fn i21_train_refuses_a_missing_parent_folder() {
+    let (d, set) = with_set("i21", 32);
+    let out = d.join("no/such/run");
+    assert_refused(&run(&train_args(&set, &out, 1, &[])), "does not exist");
+    assert!(!d.join("no").exists());
+}
+
+// 4. `merge` checked shard headers, not contents.
+#[test]
+fn i4_merge_checks_each_shards_row_count_and_digest() {
+    let (d, set) = with_set("i4", 6);
+    let q = label_queries(&d, 6);
+    let shard = |i: usize| {
+        let out = d.join(format!("l{i}.csv"));
+        let o = run(&args!["label", "--scenes", set, "--queries", q, "--shard", format!("{i}/2"), "--out", out]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        out
+    };
+    let (a, b) = (shard(0), shard(1));
+    let merge = |inputs: &[&Path]| {
+        let mut a = args!["merge", "--out", d.join("m.csv")];
+        a.extend(inputs.iter().map(|p| p.display().to_string()));
+        run(&a)
+    };
+    let good = std::fs::read_to_string(&b).unwrap();
+    let lines: Vec<&str> = good.lines().collect();
+    assert!(lines[0].contains(": 3 rows, digest "), "{}", lines[0]);
+    for (what, text) in [
+        ("a deleted row", format!("{}\n", [&lines[..3], &lines[4..]].concat().join("\n"))),
+        ("a header-only shard", format!("{}\n{}\n", lines[0], lines[1])),
+        ("an appended row", format!("{good}5,1,2,0,0,9.0,4\n")),
+        ("a changed value", good.replacen(",2\n", ",3\n", 1)),
+    ] {
+        assert_ne!(text, good, "{what}");
+        std::fs::write(&b, &text).unwrap();
+        assert_refused(&merge(&[&a, &b]), "changed since");
+        assert!(!d.join("m.csv").exists(), "{what}");
+    }
+    std::fs::write(&b, &good).unwrap();
+    assert!(merge(&[&a, &b]).status.success());
+
+    // A render shard missing one image, or with one changed.
+    let render = |i: usize| {
+        let out = d.join(format!("r{i}"));
+        let o = run(&args![
+            "render",
+            "--scenes",
+            set,
+            "--resolution",
+            "16",
+            "--steps",
+            "1-2",
+            "--shard",
+            format!("{i}/2"),
+            "--out",
+            out
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        out
+    };
+    let (r0, r1) = (render(0), render(1));
+    let out = d.join("merged");
+    let merge_dirs = || run(&args!["merge", "--out", out, r0, r1]);
+    let png = r1.join(pngs(&r1).pop().unwrap());
+    let bytes = std::fs::read(&png).unwrap();
+    std::fs::remove_file(&png).unwrap();
+    assert_refused(&merge_dirs(), "changed since");
+    let mut changed = bytes.clone();
+    *changed.last_mut().unwrap() ^= 1;
+    std::fs::write(&png, &changed).unwrap();
+    assert_refused(&merge_dirs(), "changed since");
+    assert!(!out.exists());
+    std::fs::write(&png, &bytes).unwrap();
+    let o = merge_dirs();
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
+fn cr_fixture(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/commonroad").join(name)
+}
+
+fn samples_in(set: &Path) -> usize {
+    feasibleflow::scene::SceneReader::open(set).unwrap().len()
+}
+
+/// `set` rewritten through the `mcap` crate with every sample's token made `token`: a set this
+/// crate's own writer refuses to make.
+fn with_one_token(set: &Path, out: &Path, token: &str) {
+    let bytes = std::fs::read(set).unwrap();
+    let mut w = mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(out).unwrap())).unwrap();
+    let mut channels = std::collections::BTreeMap::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let mut data = m.data.into_owned();
+        if m.channel.topic == "/feasibleflow/sample" {
+            let mut v: serde_json::Value = serde_json::from_slice(&data).unwrap();
+            v["token"] = token.into();
+            data = serde_json::to_vec(&v).unwrap();
+        }
+        let id = *channels.entry(m.channel.topic.clone()).or_insert_with(|| {
+            let s = m.channel.schema.as_ref().unwrap();
+            let schema = w.add_schema(&s.name, &s.encoding, &s.data).unwrap();
+            w.add_channel(schema, &m.channel.topic, &m.channel.message_encoding, &Default::default()).unwrap()
+        });
+        let header = mcap::records::MessageHeader {
+            channel_id: id,
+            sequence: m.sequence,
+            log_time: m.log_time,
+            publish_time: m.publish_time,
+        };
+        w.write_to_known_channel(&header, &data).unwrap();
+    }
+    w.finish().unwrap();
+}
+
+// 5. A symlink loop in an import folder imported one file 41 times; 6. duplicate tokens were
+// written (a file given twice, a file and its folder, a duplicated obstacle id) and read.
+#[test]
+fn i5_i6_each_real_file_once_and_tokens_unique_on_write_and_read() {
+    let d = workdir("i5");
+    let folder = d.join("cr");
+    std::fs::create_dir(&folder).unwrap();
+    let file = folder.join("minimal_2020a.xml");
+    std::fs::copy(cr_fixture("minimal_2020a.xml"), &file).unwrap();
+    std::os::unix::fs::symlink(".", folder.join("loop")).unwrap();
+    let out = d.join("s.mcap");
+    for a in [
+        args!["import", "commonroad", folder, "--out", out],
+        args!["import", "commonroad", file, file, "--out", out],
+        args!["import", "commonroad", file, folder, "--out", out],
+    ] {
+        let o = run(&a);
+        assert!(o.status.success(), "{a:?}: {}", stderr(&o));
+        assert_eq!(samples_in(&out), 4, "{a:?}: the one file's four samples");
+        assert!(stderr(&o).contains("each file is imported once"), "{}", stderr(&o));
+    }
+    // Two vehicles with one id give two samples with one token.
+    let twice = d.join("twice.xml");
+    let text = std::fs::read_to_string(&file).unwrap();
+    std::fs::write(&twice, text.replace("<dynamicObstacle id=\"201\">", "<dynamicObstacle id=\"200\">")).unwrap();
+    let o = run(&args!["import", "commonroad", twice, "--out", d.join("t.mcap")]);
+    assert_refused(&o, "tokens are unique within a set");
+    assert!(!d.join("t.mcap").exists());
+    // A set whose samples share one token, made by another writer, is refused on reading.
+    let (d2, set) = with_set("i6", 4);
+    let same = d2.join("same.mcap");
+    with_one_token(&set, &same, "one");
+    assert_refused(&run(&args!["score", "--scenes", same, "--planner", "log"]), "tokens are unique within a set");
+    let o = run(&train_args(&same, &d2.join("run"), 1, &[]));
+    assert_refused(&o, "tokens are unique within a set");
+}
+
+// 17. `import commonroad /dev/zero` said "no such file or folder".
+#[test]
+fn i17_a_device_is_named_as_such() {
+    let d = workdir("i17");
+    let o = run(&args!["import", "commonroad", "/dev/zero", "--out", d.join("s.mcap")]);
+    assert_refused(&o, "not a regular file or folder");
+}
