@@ -458,9 +458,12 @@ impl CrateFiles {
         self.files.get(&m)
     }
 
-    /// (line, file) of every file of the same top-level module that `file` (module `m`) uses.
+    /// (line, file) of every file of the same top-level module that `file` (module `m`) uses,
+    /// in the file's own code (its `#[cfg(test)]` module, at the end by convention, may use
+    /// anything).
     fn uses(&self, m: &[String], file: &Path) -> Vec<(usize, PathBuf)> {
-        let text = std::fs::read_to_string(file).unwrap();
+        let full = std::fs::read_to_string(file).unwrap();
+        let text: String = full.lines().take_while(|l| l.trim() != "#[cfg(test)]").map(|l| format!("{l}\n")).collect();
         let mut paths: Vec<(usize, Vec<String>)> = Vec::new();
         for (n, is_use, public, s) in pieces(&text) {
             if is_use {

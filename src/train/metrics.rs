@@ -5,8 +5,8 @@
 
 use std::io::Write;
 
-use super::Validation;
 use super::error::TrainError;
+use super::report::Validation;
 use super::run_dir::RunDir;
 use crate::render::plot::line_chart;
 use crate::util::AtomicFile;

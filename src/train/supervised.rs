@@ -4,10 +4,10 @@
 
 use std::time::Instant;
 
-use super::Event;
 use super::data::{self, CandidateCache, Item, QueryCache, salt};
 use super::epochs::Step;
 use super::error::TrainError;
+use super::report::Event;
 use crate::feasibility::labeler::Labeler;
 use crate::model::action::{ACTION_DIM, ActionNorm};
 use crate::model::arr::{Outcome, RankInputs};
