@@ -9,7 +9,8 @@ use nn_common::*;
 
 use feasibleflow::gpu::{AdapterRequest, GpuContext};
 use feasibleflow::nn::ops::linear::{
-    BackwardIn, ForwardOut, LinearConfig, LinearKernels, record_linear_backward, record_linear_forward, vec4_path,
+    BackwardIn, ForwardOut, LinearConfig, LinearKernels, SPLIT_MIN_ROWS, record_linear_backward, record_linear_forward,
+    row_splits, vec4_path,
 };
 use feasibleflow::nn::ref_cpu::{self, dot, to_f64};
 use feasibleflow::nn::tape::check::Check;
@@ -160,6 +161,75 @@ fn every_kernel_variant_and_blocking_matches_cpu() {
             }
         }
     }
+}
+
+/// The split of a reduction over rows: every row in exactly one split, none of fewer than the
+/// minimum rows, one split when the grid is already large enough or the rows too few.
+#[test]
+fn row_splits_cover_the_rows_once() {
+    assert_eq!(row_splits(0, 1, 16, SPLIT_MIN_ROWS), (0, 1));
+    assert_eq!(row_splits(1, 1, 16, SPLIT_MIN_ROWS), (1, 1));
+    assert_eq!(row_splits(127, 1, 16, SPLIT_MIN_ROWS), (127, 1));
+    assert_eq!(row_splits(5000, 16, 16, SPLIT_MIN_ROWS), (5000, 1));
+    assert_eq!(row_splits(27_648, 1, 16, SPLIT_MIN_ROWS), (1728, 16));
+    for (rows, groups, target) in
+        [(128, 1, 16), (1001, 1, 16), (27_648, 1, 264), (300, 3, 16), (4099, 2, 264), (777, 5, 16)]
+    {
+        let (per, splits) = row_splits(rows, groups, target, SPLIT_MIN_ROWS);
+        assert!(splits > 1 && per >= SPLIT_MIN_ROWS, "{rows} rows, {groups} groups: {per} x {splits}");
+        assert!(per * splits >= rows && (splits - 1) * per < rows, "{rows} rows: {per} x {splits}");
+        assert!(groups * splits <= target + groups, "{rows} rows, {groups} groups: {splits} splits");
+    }
+}
+
+/// Tall inputs into small layers split dW and db over the rows (partials, then split_sum.wgsl in
+/// split order), on every kernel variant the adapter runs: against the reference with rows that
+/// are not multiples of the split or the blocks (and 1 row, which does not split), odd and vec4
+/// widths, every gradient accumulated twice; and the same bytes on a rerun.
+#[test]
+fn split_weight_and_bias_gradients_match_cpu_and_rerun_bit_identically() {
+    let mut rng = Rng::new(17);
+    let probe = nn();
+    for kernels in LinearKernels::ALL {
+        if !kernels.runs_on(&probe.ctx) {
+            eprintln!("skipping the {} kernels: this adapter has no 8-lane subgroups", kernels.name());
+            continue;
+        }
+        let nn = Nn::with_linear(GpuContext::new(&AdapterRequest::default()).unwrap(), LinearConfig::new(kernels));
+        for (rows, ni, no) in [(1, 4, 8), (1, 3, 5), (301, 8, 4), (1001, 12, 64), (777, 7, 9), (4099, 20, 68)] {
+            for act in [Activation::Silu, Activation::Identity] {
+                check_layer(&nn, &mut rng, Case { act, residual: false, rows, ni, no, tangent: true });
+            }
+        }
+        rerun_bit_identical(&nn, &mut rng, 2053, 16, 12);
+    }
+}
+
+/// A split backward (act_bias and dW each with their split sum) run twice from cleared
+/// gradients gives the same bytes.
+fn rerun_bit_identical(nn: &Nn, rng: &mut Rng, rows: usize, ni: usize, no: usize) {
+    let ctx = &nn.ctx;
+    let mut layout = ParamLayout::new();
+    let l = layer(&mut layout, Activation::Gelu, false, ni, no, rng);
+    let store = ParamStore::upload(ctx, &layout).unwrap();
+    let t = |n, r, c, v: &[f64]| Tensor::from_host(ctx, n, r, c, &f32v(v)).unwrap();
+    let (x, z, dy) = (
+        t("x", rows, ni, &randn(rng, rows * ni)),
+        t("z", rows, no, &randn(rng, rows * no)),
+        t("dy", rows, no, &randn(rng, rows * no)),
+    );
+    let (dz, dx) = (Tensor::zeros(ctx, "dz", rows, no), Tensor::zeros(ctx, "dx", rows, ni));
+    let mut prog = Program::new();
+    let inp = BackwardIn { dy: &dy, x: &x, z: &z };
+    record_linear_backward(nn, &mut prog, Some(&dx), &store.grads, &dz, inp, &store.params, &l).unwrap();
+    assert_eq!(prog.len(), 5, "{}: act_bias, db sum, dW, dW sum, dx", nn.linear.kernels.name());
+    let mut runs = Vec::new();
+    for _ in 0..2 {
+        store.grads.write(ctx, &vec![0.0; store.grads.len()]).unwrap();
+        prog.submit(ctx);
+        runs.push(store.grads.read(ctx).unwrap().iter().map(|v| v.to_bits()).collect::<Vec<u32>>());
+    }
+    assert!(runs[0] == runs[1], "{}: a rerun changed the gradient bytes", nn.linear.kernels.name());
 }
 
 struct Case {

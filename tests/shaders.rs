@@ -72,6 +72,18 @@ fn every_generated_linear_kernel_validates_in_naga() {
     }
 }
 
+/// The linear backward's act_bias is built once per activation: every one validates.
+#[test]
+fn every_act_bias_kernel_validates_in_naga() {
+    use feasibleflow::nn::Activation;
+    use feasibleflow::nn::ops::linear::act_bias_source;
+    for act in Activation::ALL {
+        let src = act_bias_source(act);
+        assert!(src.contains(&format!("const ACT: u32 = {}u;", act.code())), "{act:?}");
+        shaders::validate(&format!("act_bias {act:?}"), &src).unwrap_or_else(|e| panic!("{e}"));
+    }
+}
+
 /// Size in bytes of the WGSL struct `name` in `source`.
 fn wgsl_struct_size(source: &str, name: &str) -> u32 {
     let module = shaders::validate("inline", source).expect("valid");

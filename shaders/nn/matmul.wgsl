@@ -2,8 +2,8 @@
 //   A(m, k) = a[a_off + m a_sm + k a_sk], B(k, n) = b[b_off + k b_sk + n b_sn],
 //   C [m, n] row-major at c[c_off], D [m, n] row-major. Entry point: main.
 // Used for dW += x^T dz and dx = dz W^T (+ dy for a residual layer). Each invocation owns one
-// column n for ROWS rows, summing k in order (deterministic). CPU reference: the products
-// of nn::ref_cpu::linear_backward.
+// column n for ROWS rows, summing k in order (deterministic); workgroup z is the split of k
+// (matmul_dims.wgsl). CPU reference: the products of nn::ref_cpu::linear_backward.
 
 // The uniform struct MatmulDims is matmul_dims.wgsl, prepended (nn::ops::linear).
 @group(0) @binding(0) var<storage, read_write> c: array<f32>;
@@ -29,7 +29,9 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(workgroup_id) wi
         acc[r] = 0.0;
     }
     let bn = d.b_off + n * d.b_sn;
-    for (var k = 0u; k < d.k; k++) {
+    let k0 = wid.z * d.k_split;
+    let k1 = min(k0 + d.k_split, d.k);
+    for (var k = k0; k < k1; k++) {
         let bv = b[bn + k * d.b_sk];
         let ak = k * d.a_sk;
         for (var r = 0u; r < ROWS; r++) {
@@ -39,7 +41,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(workgroup_id) wi
     for (var r = 0u; r < ROWS; r++) {
         let m = m0 + r;
         if m < d.m {
-            let o = d.c_off + m * d.n + n;
+            let o = d.c_off + (wid.z * d.m + m) * d.n + n;
             var v = acc[r];
             if d.add != 0u {
                 v += dadd[m * d.n + n];

@@ -2,7 +2,8 @@
 //   dw: C[i, o] (+)= sum_b a[b, i] b[b, o]      (dW += x^T dz; a = x [k, m], b = dz [k, n])
 //   dx: C[r, i] = sum_o a[r, o] b[i, o] (+ D)    (dx = dz W^T (+ dy); a = dz [m, k], b = W [n, k])
 // with m, n, k, accumulate, b_off, c_off, add of MatmulDims (the strides are implied). Entry
-// points: dw, dx. Each invocation owns a 4 x 4 block; k is summed in order (deterministic).
+// points: dw, dx. Each invocation owns a 4 x 4 block; k is summed in order (deterministic), dw
+// over the split of k that workgroup z names (matmul_dims.wgsl).
 // CPU reference: nn::ref_cpu::linear_backward.
 
 // The uniform struct MatmulDims is matmul_dims.wgsl, prepended (nn::ops::linear).
@@ -36,7 +37,9 @@ fn dw(@builtin(global_invocation_id) gid: vec3<u32>) {
     var c1 = vec4(0.0);
     var c2 = vec4(0.0);
     var c3 = vec4(0.0);
-    for (var k = 0u; k < d.k; k++) {
+    let k0 = gid.z * d.k_split;
+    let k1 = min(k0 + d.k_split, d.k);
+    for (var k = k0; k < k1; k++) {
         let av = a[k * m4 + p];
         let bv = b[k * n4 + q];
         c0 = fma(vec4(av.x), bv, c0);
@@ -44,7 +47,7 @@ fn dw(@builtin(global_invocation_id) gid: vec3<u32>) {
         c2 = fma(vec4(av.z), bv, c2);
         c3 = fma(vec4(av.w), bv, c3);
     }
-    let o = d.c_off / 4u + 4u * p * n4 + q;
+    let o = d.c_off / 4u + gid.z * m4 * 4u * n4 + 4u * p * n4 + q;
     put(o, c0);
     put(o + n4, c1);
     put(o + 2u * n4, c2);

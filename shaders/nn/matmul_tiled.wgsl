@@ -4,7 +4,8 @@
 //   C [m, n] row-major at c[c_off], D [m, n] row-major. Entry point: main.
 // Used for dW += x^T dz and dx += dz W^T (+ dy). Tiling as linear_tiled.wgsl: 64 x 64 outputs
 // per workgroup of 16 x 16, 16-wide steps of k staged in workgroup memory; the A tile is read
-// along whichever of m and k is contiguous, so both products read memory in order.
+// along whichever of m and k is contiguous, so both products read memory in order. Workgroup z
+// is the split of k (matmul_dims.wgsl).
 // CPU reference: the products of nn::ref_cpu::linear_backward.
 
 // The uniform struct MatmulDims is matmul_dims.wgsl, prepended (nn::ops::linear).
@@ -27,7 +28,9 @@ fn main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid
     let n0 = wid.x * TS;
     let li = lid.y * WG + lid.x;
     var acc: array<array<f32, 4>, 4>;
-    for (var k0 = 0u; k0 < d.k; k0 += TK) {
+    let kb0 = wid.z * d.k_split;
+    let ke = min(kb0 + d.k_split, d.k);
+    for (var k0 = kb0; k0 < ke; k0 += TK) {
         for (var e = 0u; e < 4u; e++) {
             let idx = li + e * WG * WG;
             // A tile [TS][TK]: consecutive invocations step along m when m is contiguous.
@@ -40,7 +43,7 @@ fn main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid
             let m = m0 + r;
             let ka = k0 + kk;
             var v = 0.0;
-            if m < d.m && ka < d.k {
+            if m < d.m && ka < ke {
                 v = a[d.a_off + m * d.a_sm + ka * d.a_sk];
             }
             sa[r * TK + kk] = v;
@@ -54,7 +57,7 @@ fn main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid
             let kg = k0 + kb;
             let n = n0 + nb;
             var w = 0.0;
-            if kg < d.k && n < d.n {
+            if kg < ke && n < d.n {
                 w = b[d.b_off + kg * d.b_sk + n * d.b_sn];
             }
             sb[kb * TS + nb] = w;
@@ -79,7 +82,7 @@ fn main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid
         for (var j = 0u; j < 4u; j++) {
             let n = n0 + lid.x + WG * j;
             if m < d.m && n < d.n {
-                let o = d.c_off + m * d.n + n;
+                let o = d.c_off + (wid.z * d.m + m) * d.n + n;
                 var v = acc[i][j];
                 if d.add != 0u {
                     v += dadd[m * d.n + n];

@@ -10,7 +10,9 @@
 //! linear4.wgsl and matmul4.wgsl. The register-blocked and vec4 kernels need widths and
 //! parameter offsets that are multiples of 4; other layers take the scalar kernels (the tiled
 //! ones take any width). Every backward adds into its gradients (dW, db and dx alike): callers
-//! clear them once per step.
+//! clear them once per step. Reductions over the rows (dW, db) of a tall input whose output grid
+//! alone would leave the device idle are split over the rows ([`row_splits`]): each split writes
+//! its partial sum and shaders/nn/split_sum.wgsl adds them in split order (no atomics).
 
 use super::Shader;
 use super::linear_blocked::{self, Blocking, LANES};
@@ -18,7 +20,8 @@ use crate::gpu::{Binding, GpuContext, Kernel};
 use crate::nn::tape::cpu::{CpuBackward, CpuForward, CpuOut, Saved};
 use crate::nn::tape::gpu::{GpuBackward, GpuForward, GpuOut};
 use crate::nn::tape::{Tape, TapeOp, Var, Weights, shape_err};
-use crate::nn::{LinearLayer, Nn, NnError, ParamId, Program, Tensor, expect_shape};
+use crate::nn::{Activation, LinearLayer, Nn, NnError, ParamId, Program, Tensor, expect_shape};
+use std::sync::OnceLock;
 
 // act.wgsl holds the activations, prepended to every kernel that applies one; linear_dims.wgsl
 // and matmul_dims.wgsl the uniforms several kernels share.
@@ -26,12 +29,19 @@ macro_rules! wgsl {
     ($($file:literal),*) => { concat!($(include_str!(concat!("../../../shaders/nn/", $file))),*) };
 }
 pub const NN_LINEAR: &str = wgsl!("act.wgsl", "linear_dims.wgsl", "linear.wgsl");
-pub const NN_LINEAR_BACKWARD: &str = wgsl!("act.wgsl", "linear_backward.wgsl");
+/// act_bias for the identity; [`act_bias_source`] gives it for every activation.
+pub const NN_LINEAR_BACKWARD: &str = concat!(
+    "const ACT: u32 = 0u;\n",
+    include_str!("../../../shaders/nn/act.wgsl"),
+    include_str!("../../../shaders/nn/linear_backward.wgsl")
+);
+const ACT_IDENTITY: &str = "const ACT: u32 = 0u;\n";
 pub const NN_LINEAR4: &str = wgsl!("act.wgsl", "linear_dims.wgsl", "linear4_io.wgsl", "linear4.wgsl");
 pub const NN_LINEAR_TILED: &str = wgsl!("act.wgsl", "linear_dims.wgsl", "linear_tiled.wgsl");
 pub const NN_MATMUL: &str = wgsl!("matmul_dims.wgsl", "matmul.wgsl");
 pub const NN_MATMUL4: &str = wgsl!("matmul_dims.wgsl", "matmul4.wgsl");
 pub const NN_MATMUL_TILED: &str = wgsl!("matmul_dims.wgsl", "matmul_tiled.wgsl");
+pub const NN_SPLIT_SUM: &str = wgsl!("split_sum.wgsl");
 
 pub const SHADERS: &[Shader] = &[
     Shader::new("nn/linear.wgsl", NN_LINEAR, "LinearDims", size_of::<LinearDims>()),
@@ -41,6 +51,7 @@ pub const SHADERS: &[Shader] = &[
     Shader::new("nn/matmul4.wgsl", NN_MATMUL4, "MatmulDims", size_of::<MatmulDims>()),
     Shader::new("nn/linear_tiled.wgsl", NN_LINEAR_TILED, "LinearDims", size_of::<LinearDims>()),
     Shader::new("nn/matmul_tiled.wgsl", NN_MATMUL_TILED, "MatmulDims", size_of::<MatmulDims>()),
+    Shader::new("nn/split_sum.wgsl", NN_SPLIT_SUM, "SplitDims", size_of::<SplitDims>()),
 ];
 
 /// The generated register-blocked linear kernels of one [`LinearConfig`].
@@ -66,8 +77,10 @@ pub struct Kernels {
     pub forward4: Kernel,
     pub dw4: Kernel,
     pub dx4: Kernel,
-    pub act_bias: Kernel,
+    /// One per activation (by code), built when first recorded.
+    act_bias: [OnceLock<Kernel>; Activation::ALL.len()],
     pub matmul: Kernel,
+    pub split_sum: Kernel,
 }
 
 impl Kernels {
@@ -99,10 +112,27 @@ impl Kernels {
             forward4: k("nn.linear4.forward", NN_LINEAR4, "forward", &FWD7),
             dw4: k("nn.matmul4.dw", NN_MATMUL4, "dw", &MM5),
             dx4: k("nn.matmul4.dx", NN_MATMUL4, "dx", &MM5),
-            act_bias: k("nn.linear.act_bias", NN_LINEAR_BACKWARD, "act_bias", &[ReadWrite, ReadWrite, Read, Read, Uniform]),
+            act_bias: Default::default(),
             matmul: k("nn.matmul", NN_MATMUL, "main", &MM5),
+            split_sum: k("nn.split_sum", NN_SPLIT_SUM, "main", &[ReadWrite, Read, Uniform]),
         }
     }
+}
+
+impl Kernels {
+    /// The act_bias kernel of `act`.
+    pub fn act_bias(&self, ctx: &GpuContext, act: Activation) -> &Kernel {
+        use Binding::{Read, ReadWrite, Uniform};
+        self.act_bias[act.code() as usize].get_or_init(|| {
+            let src = act_bias_source(act);
+            Kernel::new(ctx, "nn.linear.act_bias", &src, "act_bias", &[ReadWrite, ReadWrite, Read, Read, Uniform])
+        })
+    }
+}
+
+/// linear_backward.wgsl with ACT = `act`'s code.
+pub fn act_bias_source(act: Activation) -> String {
+    NN_LINEAR_BACKWARD.replacen(ACT_IDENTITY, &format!("const ACT: u32 = {}u;\n", act.code()), 1)
 }
 
 /// Columns per workgroup (the WG of linear.wgsl, linear_backward.wgsl and matmul.wgsl).
@@ -130,8 +160,12 @@ pub struct LinearDims {
 pub struct ActGradDims {
     pub rows: u32,
     pub out: u32,
-    pub act: u32,
     pub b_off: u32,
+    pub split: u32,
+    pub accumulate: u32,
+    pub pad0: u32,
+    pub pad1: u32,
+    pub pad2: u32,
 }
 
 #[repr(C)]
@@ -149,6 +183,19 @@ pub struct MatmulDims {
     pub b_sn: u32,
     pub c_off: u32,
     pub add: u32,
+    pub k_split: u32,
+    pub pad0: u32,
+    pub pad1: u32,
+    pub pad2: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct SplitDims {
+    pub n: u32,
+    pub splits: u32,
+    pub off: u32,
+    pub accumulate: u32,
 }
 
 /// Workgroup shape of the vec4 kernels (linear4.wgsl, matmul4.wgsl): WG4_X column quads by
@@ -220,6 +267,24 @@ pub struct LinearConfig {
 /// Workgroups a forward should have before it takes a larger blocking (a few per core).
 pub const MIN_GROUPS: usize = 8;
 
+/// Fewest rows one split of a split reduction sums: below that the partials' traffic is not
+/// worth the parallelism.
+pub const SPLIT_MIN_ROWS: usize = 64;
+
+/// (rows per split, splits) of a reduction over `rows` whose grid has `groups` workgroups
+/// unsplit: one split when that already reaches `target`, else enough splits to reach it, none
+/// of fewer than `min_rows` rows. The splits depend only on the sizes, so reruns give the same
+/// bytes.
+pub fn row_splits(rows: usize, groups: usize, target: usize, min_rows: usize) -> (usize, usize) {
+    let most = rows / min_rows.max(1);
+    if groups >= target || most < 2 {
+        return (rows, 1);
+    }
+    let want = target.div_ceil(groups.max(1)).min(most);
+    let per = rows.div_ceil(want);
+    (per, rows.div_ceil(per))
+}
+
 impl LinearConfig {
     /// The measured blockings of `kernels` (docs/BENCHMARKS.md, nn section).
     pub fn new(kernels: LinearKernels) -> Self {
@@ -239,6 +304,12 @@ impl LinearConfig {
     pub fn for_context(ctx: &GpuContext) -> Self {
         let wanted = std::env::var("FEASIBLEFLOW_NN_KERNELS").ok().and_then(|s| LinearKernels::parse(s.trim()));
         Self::new(wanted.filter(|k| k.runs_on(ctx)).unwrap_or_else(|| LinearKernels::for_context(ctx)))
+    }
+
+    /// Workgroups a reduction over rows should launch before it is split over them: a few per
+    /// core of a CPU adapter; two per SM of a large GPU (132 SMs) for the tiled kernels.
+    pub fn split_groups(&self) -> usize {
+        if self.kernels == LinearKernels::Tiled { 264 } else { 16 }
     }
 
     /// Every generated WGSL source of this configuration, named, for naga validation.
@@ -352,7 +423,9 @@ pub struct BackwardIn<'a> {
 }
 
 /// Records dz = dy act'(z), db += sum dz, dW += x^T dz and, if `dx` is given,
-/// dx += dz W^T (+ dy for a residual layer). `dz` is scratch [B, O].
+/// dx += dz W^T (+ dy for a residual layer). `dz` is scratch [B, O]. db and dW are split over
+/// the rows when their grids alone are too small ([`row_splits`]); their partials are buffers of
+/// this recording.
 pub fn record_linear_backward(
     nn: &Nn,
     prog: &mut Program,
@@ -372,38 +445,66 @@ pub fn record_linear_backward(
     if let Some(dx) = dx {
         expect_shape("linear backward dx", (b, i), dx.shape())?;
     }
+    let k = nn.kernels::<Kernels>();
+    let target = nn.linear.split_groups();
+    // dz = dy act'(z) and db: WG columns by a split of the rows per workgroup.
+    let (per, splits) = row_splits(b, o.div_ceil(WG), target, SPLIT_MIN_ROWS);
+    let dbp = (splits > 1).then(|| Tensor::zeros(&nn.ctx, "db partials", splits, o));
     let u = nn.uniform(
         "act grad dims",
-        &ActGradDims { rows: b as u32, out: o as u32, act: layer.act.code(), b_off: layer.b.offset as u32 },
+        &ActGradDims {
+            rows: b as u32,
+            out: o as u32,
+            b_off: if dbp.is_some() { 0 } else { layer.b.offset as u32 },
+            split: per as u32,
+            accumulate: dbp.is_none() as u32,
+            pad0: 0,
+            pad1: 0,
+            pad2: 0,
+        },
     );
-    let k = nn.kernels::<Kernels>();
-    let bind = k.act_bias.bind(&nn.ctx, &[&dz.buf, &grads.buf, &inp.dy.buf, &inp.z.buf, &u]);
-    prog.push(&k.act_bias, bind, (o.div_ceil(WG) as u32, 1, 1));
+    let db_out = dbp.as_ref().map_or(&grads.buf, |t| &t.buf);
+    let act_bias = k.act_bias(&nn.ctx, layer.act);
+    let bind = act_bias.bind(&nn.ctx, &[&dz.buf, db_out, &inp.dy.buf, &inp.z.buf, &u]);
+    prog.push(act_bias, bind, (o.div_ceil(WG) as u32, splits as u32, 1));
+    if let Some(p) = &dbp {
+        record_split_sum(nn, prog, grads, p, layer.b.offset)?;
+    }
     let fast = vec4_path(layer);
-    // dW[i, o] += sum_b x[b, i] dz[b, o]
-    let dw = MatmulDims {
-        m: i as u32,
-        n: o as u32,
-        k: b as u32,
-        accumulate: 1,
-        a_off: 0,
-        a_sm: 1,
-        a_sk: i as u32,
-        b_off: 0,
-        b_sk: o as u32,
-        b_sn: 1,
-        c_off: layer.w.offset as u32,
-        add: 0,
-    };
-    let u = nn.uniform("dW dims", &dw);
+    // dW[i, o] += sum_b x[b, i] dz[b, o], split over b when the [I, O] grid is small.
     let (kernel, grid) = match (&k.tiled, &k.blocked) {
         (Some(t), _) => (&t.matmul, tiles(o, i)),
         (None, _) if !fast => (&k.matmul, groups(o, i)),
         (None, Some(bk)) => (&bk.dw.1, bk.dw.0.groups(i, o / 4)),
         (None, None) => (&k.dw4, groups4(o, i)),
     };
-    let bind = kernel.bind(&nn.ctx, &[&grads.buf, &inp.x.buf, &dz.buf, &nn.dummy, &u]);
-    prog.push(kernel, bind, grid);
+    let (per, splits) = row_splits(b, (grid.0 * grid.1) as usize, target, SPLIT_MIN_ROWS);
+    let dwp = (splits > 1).then(|| Tensor::zeros(&nn.ctx, "dW partials", splits, i * o));
+    let dw = MatmulDims {
+        m: i as u32,
+        n: o as u32,
+        k: b as u32,
+        accumulate: dwp.is_none() as u32,
+        a_off: 0,
+        a_sm: 1,
+        a_sk: i as u32,
+        b_off: 0,
+        b_sk: o as u32,
+        b_sn: 1,
+        c_off: if dwp.is_some() { 0 } else { layer.w.offset as u32 },
+        add: 0,
+        k_split: per as u32,
+        pad0: 0,
+        pad1: 0,
+        pad2: 0,
+    };
+    let u = nn.uniform("dW dims", &dw);
+    let dw_out = dwp.as_ref().map_or(&grads.buf, |t| &t.buf);
+    let bind = kernel.bind(&nn.ctx, &[dw_out, &inp.x.buf, &dz.buf, &nn.dummy, &u]);
+    prog.push(kernel, bind, (grid.0, grid.1, splits as u32));
+    if let Some(p) = &dwp {
+        record_split_sum(nn, prog, grads, p, layer.w.offset)?;
+    }
     if let Some(dx) = dx {
         // dx[b, i] += sum_o dz[b, o] W[i, o] (+ dy[b, i])
         let d = MatmulDims {
@@ -419,6 +520,10 @@ pub fn record_linear_backward(
             b_sn: o as u32,
             c_off: 0,
             add: layer.residual as u32,
+            k_split: o as u32,
+            pad0: 0,
+            pad1: 0,
+            pad2: 0,
         };
         let u = nn.uniform("dx dims", &d);
         let add = if layer.residual { &inp.dy.buf } else { &nn.dummy };
@@ -431,6 +536,24 @@ pub fn record_linear_backward(
         let bind = kernel.bind(&nn.ctx, &[&dx.buf, &dz.buf, &params.buf, add, &u]);
         prog.push(kernel, bind, grid);
     }
+    Ok(())
+}
+
+/// Records out[off + e] += sum_s part[s, e] over the rows of `part` [splits, n], in split order.
+pub fn record_split_sum(nn: &Nn, prog: &mut Program, out: &Tensor, part: &Tensor, off: usize) -> Result<(), NnError> {
+    let n = part.cols;
+    if off + n > out.len() {
+        return Err(NnError::Shape {
+            what: "split sum output".into(),
+            expected: format!("at least {} values", off + n),
+            got: out.len().to_string(),
+        });
+    }
+    let dims = SplitDims { n: n as u32, splits: part.rows as u32, off: off as u32, accumulate: 1 };
+    let u = nn.uniform("split sum dims", &dims);
+    let k = &nn.kernels::<Kernels>().split_sum;
+    let bind = k.bind(&nn.ctx, &[&out.buf, &part.buf, &u]);
+    prog.push(k, bind, (n.div_ceil(WG) as u32, 1, 1));
     Ok(())
 }
 
@@ -493,8 +616,7 @@ impl TapeOp for Linear {
 
     fn cpu_forward(&self, cx: &CpuForward) -> Result<CpuOut, NnError> {
         let w = cx.weights(self.weights);
-        let (y, z, ty) =
-            reference::linear_forward(&self.layer, w, cx.value(self.x), cx.tangent(self.x), cx.node.rows);
+        let (y, z, ty) = reference::linear_forward(&self.layer, w, cx.value(self.x), cx.tangent(self.x), cx.node.rows);
         Ok(CpuOut::new(y, ty).saving(Saved::Values(z)))
     }
 

@@ -158,12 +158,13 @@ const MATMUL_BINDINGS: &str = "\
 @group(0) @binding(3) var<storage, read> dadd: array<vec4<f32>>;
 @group(0) @binding(4) var<uniform> d: MatmulDims;
 
-fn put(m: u32, q: u32, v: vec4<f32>) {
+// Split s of k writes its partial product at c_off + s m n (matmul_dims.wgsl; dx: s = 0).
+fn put(m: u32, q: u32, v: vec4<f32>, s: u32) {
     let n4 = d.n / 4u;
     if m >= d.m || q >= n4 {
         return;
     }
-    let o = d.c_off / 4u + m * n4 + q;
+    let o = d.c_off / 4u + (s * d.m + m) * n4 + q;
     var r = v;
     if d.add != 0u {
         r += dadd[m * n4 + q];
@@ -296,7 +297,7 @@ fn dots(av: vec4<f32>, w0: vec4<f32>, w1: vec4<f32>, w2: vec4<f32>, w3: vec4<f32
     s += "    }\n";
     for r in 0..rows {
         for c in 0..quads {
-            let _ = writeln!(s, "    put(m0 + {r}u, qb + {c}u, c{r}_{c});");
+            let _ = writeln!(s, "    put(m0 + {r}u, qb + {c}u, c{r}_{c}, 0u);");
         }
     }
     s += "}\n";
@@ -307,7 +308,9 @@ fn dots(av: vec4<f32>, w0: vec4<f32>, w1: vec4<f32>, w2: vec4<f32>, w3: vec4<f32
 /// C[m, n] = sum_k a[k, m] b[k, n], a = x [k = B, m = I], b = dz [k = B, n = O]. Rows here are
 /// weight rows (inputs i); the sum runs over the batch, two rows of it per step. With subgroups
 /// lane l loads x[k + l / 4, 16 j + 4 (l % 4) ..] for each 16-row slice j and row i is
-/// component i % 4 of lane (i % 16) / 4 (+ 4 for the second batch row).
+/// component i % 4 of lane (i % 16) / 4 (+ 4 for the second batch row). Workgroup z sums only
+/// its split of the batch (matmul_dims.wgsl), so a tall batch into a small weight still fills
+/// the device.
 pub fn dw(blk: &Blocking) -> String {
     blk.check();
     let (rows, quads) = (blk.rows, blk.quads);
@@ -339,8 +342,9 @@ pub fn dw(blk: &Blocking) -> String {
             let _ = writeln!(s, "    var c{r}_{c} = vec4(0.0);");
         }
     }
-    s += "    for (var k = 0u; k < d.k; k += 2u) {\n";
-    // Batch rows past the end read the last row with a zero input, so they add nothing.
+    s += "    let kb = wid.z * d.k_split;\n    let ke = min(kb + d.k_split, d.k);\n";
+    s += "    for (var k = kb; k < ke; k += 2u) {\n";
+    // Batch rows past the split's end read a clamped row with a zero input, so they add nothing.
     for h in 0..2 {
         let _ = writeln!(s, "        let k{h} = min(k + {h}u, lastk);");
         for c in 0..quads {
@@ -348,7 +352,7 @@ pub fn dw(blk: &Blocking) -> String {
         }
     }
     if blk.subgroup {
-        s += "        let kl = k + l / 4u;\n        let live = kl < d.k;\n        let kr = min(kl, lastk) * m4;\n";
+        s += "        let kl = k + l / 4u;\n        let live = kl < ke;\n        let kr = min(kl, lastk) * m4;\n";
         for j in 0..rows / 16 {
             let _ = writeln!(s, "        let xl{j} = select(vec4(0.0), a[kr + iq{j}], live);");
         }
@@ -364,7 +368,7 @@ pub fn dw(blk: &Blocking) -> String {
             }
         }
     } else {
-        s += "        let live1 = k + 1u < d.k;\n";
+        s += "        let live1 = k + 1u < ke;\n";
         for h in 0..2 {
             for j in 0..rows.div_ceil(4) {
                 if h == 0 {
@@ -384,7 +388,7 @@ pub fn dw(blk: &Blocking) -> String {
     s += "    }\n";
     for r in 0..rows {
         for c in 0..quads {
-            let _ = writeln!(s, "    put(m0 + {r}u, qb + {c}u, c{r}_{c});");
+            let _ = writeln!(s, "    put(m0 + {r}u, qb + {c}u, c{r}_{c}, wid.z);");
         }
     }
     s += "}\n";
