@@ -10,7 +10,7 @@ use feasibleflow::nn::ops::classify::{record_cross_entropy, record_focal_bce, re
 use feasibleflow::nn::ops::embed::{Embedding, record_embed_backward, record_embed_forward};
 use feasibleflow::nn::ops::loss::record_reduce;
 use feasibleflow::nn::ops::norm::{LayerNorm, record_layernorm_backward, record_layernorm_forward};
-use feasibleflow::nn::ops::pool::{record_pool_backward, record_pool_forward};
+use feasibleflow::nn::ops::pool::{pool_splits, record_pool_backward, record_pool_forward};
 use feasibleflow::nn::ref_cpu::{self, dot, to_f64};
 use feasibleflow::nn::{ParamLayout, ParamStore, Program, Tensor};
 use feasibleflow::util::Rng;
@@ -161,6 +161,51 @@ fn gpu_pooling_matches_cpu() {
             &ref_cpu::pool_backward(&dy, &rarg, &mask, n, c, max),
             GPU_TOL,
         );
+    }
+}
+
+/// Few sets of many elements split the pooling over the elements (partials, then
+/// pool_combine.wgsl in split order; the mean backward split the same way): both modes, with
+/// and without tangent, against the reference, on one set, an empty set, ties within and across
+/// splits (the first maximum wins) and element counts that are not multiples of the split.
+#[test]
+fn gpu_split_pooling_matches_cpu() {
+    let nn = nn();
+    let ctx = &nn.ctx;
+    let mut rng = Rng::new(35);
+    for (sets, n, c) in [(1, 1000, 3), (3, 517, 5), (2, 64, 1), (1, 1, 1), (1, 40, 2)] {
+        let mut mask: Vec<f64> = (0..sets * n).map(|_| rng.chance(0.6) as u8 as f64).collect();
+        if sets > 1 {
+            mask[n..2 * n].fill(0.0);
+        }
+        // Half-integers: many ties, so the first maximum must win across splits too.
+        let x: Vec<f64> = (0..sets * n * c).map(|_| (rng.normal() * 2.0).round() / 2.0).collect();
+        let (tx, dy) = (randn(&mut rng, sets * n * c), randn(&mut rng, sets * c));
+        let t = |name, r, cc, v: &[f64]| Tensor::from_host(ctx, name, r, cc, &f32v(v)).unwrap();
+        let (gx, gtx, gm, gdy) =
+            (t("x", sets * n, c, &x), t("tx", sets * n, c, &tx), t("m", sets, n, &mask), t("dy", sets, c, &dy));
+        let splits = pool_splits(&nn, &gm, c).1;
+        assert_eq!(splits > 1, n >= 32, "{sets}x{n}x{c}: {splits} splits");
+        for (max, tangent) in [(false, true), (true, true), (false, false), (true, false)] {
+            let what = format!("pool {sets}x{n}x{c} ({splits} splits) max={max} tangent={tangent}");
+            let z = |name, r, cc| Tensor::zeros(ctx, name, r, cc);
+            let (y, ty, arg, dx) = (z("y", sets, c), z("ty", sets, c), z("arg", sets, c), z("dx", sets * n, c));
+            let mut prog = Program::new();
+            record_pool_forward(&nn, &mut prog, &y, &ty, &arg, &gx, tangent.then_some(&gtx), &gm, max).unwrap();
+            record_pool_backward(&nn, &mut prog, &dx, &gdy, &arg, &gm, max).unwrap();
+            prog.submit(ctx);
+            let (ry, rty, rarg) = ref_cpu::pool_forward(&x, tangent.then_some(&tx[..]), &mask, n, c, max);
+            close(&format!("{what} y"), &read(&nn, &y), &ry, GPU_TOL);
+            if tangent {
+                close(&format!("{what} ty"), &read(&nn, &ty), &rty, GPU_TOL);
+            }
+            close(
+                &format!("{what} dx"),
+                &read(&nn, &dx),
+                &ref_cpu::pool_backward(&dy, &rarg, &mask, n, c, max),
+                GPU_TOL,
+            );
+        }
     }
 }
 

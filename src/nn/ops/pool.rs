@@ -1,10 +1,13 @@
 //! Masked mean / max pooling over sets with tangent (shaders/nn/pool.wgsl) and its backward
 //! (shaders/nn/pool_backward.wgsl). Shapes: x, tx, dx [S N, C]; mask [S, N]; y, ty, dy, arg
-//! [S, C]. CPU reference: [`reference`]. On the tape: [`Pool`], which keeps arg for its
+//! [S, C]. When S x C alone gives the device too few workgroups, the N elements of each set are
+//! split too ([`pool_splits`]): the forward writes partials and shaders/nn/pool_combine.wgsl
+//! combines them in split order; the mean backward walks the same splits. CPU reference:
+//! [`reference`]. On the tape: [`Pool`], which keeps arg (max positions, or mean counts) for its
 //! backward.
 
 use super::Shader;
-use super::linear::LinearConfig;
+use super::linear::{LinearConfig, row_splits};
 use crate::gpu::{Binding, GpuContext, Kernel};
 use crate::nn::tape::cpu::{CpuBackward, CpuForward, CpuOut, Saved};
 use crate::nn::tape::gpu::{GpuBackward, GpuForward, GpuOut};
@@ -13,26 +16,42 @@ use crate::nn::{Nn, NnError, Program, Tensor, expect_shape};
 
 pub const WG: usize = 64;
 
+/// Fewest elements of a set one split of the pooling walks.
+pub const SPLIT_MIN_ELEMENTS: usize = 16;
+
 pub const NN_POOL: &str = include_str!("../../../shaders/nn/pool.wgsl");
+pub const NN_POOL_COMBINE: &str = include_str!("../../../shaders/nn/pool_combine.wgsl");
 pub const NN_POOL_BACKWARD: &str = include_str!("../../../shaders/nn/pool_backward.wgsl");
 
 pub const SHADERS: &[Shader] = &[
     Shader::new("nn/pool.wgsl", NN_POOL, "PoolDims", size_of::<PoolDims>()),
+    Shader::new("nn/pool_combine.wgsl", NN_POOL_COMBINE, "PoolDims", size_of::<PoolDims>()),
     Shader::new("nn/pool_backward.wgsl", NN_POOL_BACKWARD, "PoolDims", size_of::<PoolDims>()),
 ];
 
+/// Each kernel in the order (mean, max).
 pub struct Kernels {
-    pub forward: Kernel,
-    pub backward: Kernel,
+    pub forward: [Kernel; 2],
+    pub combine: [Kernel; 2],
+    pub backward: [Kernel; 2],
 }
 
 impl Kernels {
     pub fn new(ctx: &GpuContext, _: &LinearConfig) -> Self {
         use Binding::{Read, ReadWrite, Uniform};
         let fwd = [ReadWrite, ReadWrite, ReadWrite, Read, Read, Read, Uniform];
+        let bwd = [ReadWrite, Read, Read, Read, Uniform];
+        let k = |label, src, entry, b: &[Binding]| Kernel::new(ctx, label, src, entry, b);
         Self {
-            forward: Kernel::new(ctx, "nn.pool", NN_POOL, "forward", &fwd),
-            backward: Kernel::new(ctx, "nn.pool.backward", NN_POOL_BACKWARD, "backward", &[ReadWrite, Read, Read, Read, Uniform]),
+            forward: [k("nn.pool", NN_POOL, "pool_mean", &fwd), k("nn.pool", NN_POOL, "pool_max", &fwd)],
+            combine: [
+                k("nn.pool.combine", NN_POOL_COMBINE, "combine_mean", &fwd),
+                k("nn.pool.combine", NN_POOL_COMBINE, "combine_max", &fwd),
+            ],
+            backward: [
+                k("nn.pool.backward", NN_POOL_BACKWARD, "backward_mean", &bwd),
+                k("nn.pool.backward", NN_POOL_BACKWARD, "backward_max", &bwd),
+            ],
         }
     }
 }
@@ -43,27 +62,35 @@ pub struct PoolDims {
     pub sets: u32,
     pub n: u32,
     pub cols: u32,
-    pub max_mode: u32,
     pub tangent: u32,
+    /// Elements of a set per split (workgroup y).
+    pub split: u32,
+    pub splits: u32,
     pub pad0: u32,
     pub pad1: u32,
-    pub pad2: u32,
 }
 
-fn dims(mask: &Tensor, cols: usize, max: bool, tangent: bool) -> PoolDims {
+/// (elements per split, splits) of a pooling over `mask`'s sets of `cols` columns on `nn`.
+pub fn pool_splits(nn: &Nn, mask: &Tensor, cols: usize) -> (usize, usize) {
+    let groups = (mask.rows * cols).div_ceil(WG);
+    row_splits(mask.cols, groups, nn.linear.split_groups(), SPLIT_MIN_ELEMENTS)
+}
+
+fn dims(mask: &Tensor, cols: usize, tangent: bool, (split, splits): (usize, usize)) -> PoolDims {
     PoolDims {
         sets: mask.rows as u32,
         n: mask.cols as u32,
         cols: cols as u32,
-        max_mode: max as u32,
         tangent: tangent as u32,
+        split: split as u32,
+        splits: splits as u32,
         pad0: 0,
         pad1: 0,
-        pad2: 0,
     }
 }
 
-/// `arg` (u32 bits in an f32 tensor [S, C]) keeps the max positions for the backward.
+/// `arg` (u32 bits in an f32 tensor [S, C]) keeps what the backward needs: the max positions,
+/// or each set's count of kept elements (mean).
 #[allow(clippy::too_many_arguments)]
 pub fn record_pool_forward(
     nn: &Nn,
@@ -84,14 +111,29 @@ pub fn record_pool_forward(
         expect_shape("pool input tangent", (s * n, c), t.shape())?;
         expect_shape("pool output tangent", (s, c), ty.shape())?;
     }
-    let u = nn.uniform("pool dims", &dims(mask, c, max, tx.is_some()));
-    let k = &nn.kernels::<Kernels>().forward;
-    let bind = k.bind(&nn.ctx, &[&y.buf, &ty.buf, &arg.buf, &x.buf, tx.map_or(&nn.dummy, |t| &t.buf), &mask.buf, &u]);
-    prog.push(k, bind, ((s * c).div_ceil(WG) as u32, 1, 1));
+    let split = pool_splits(nn, mask, c);
+    let u = nn.uniform("pool dims", &dims(mask, c, tx.is_some(), split));
+    let k = nn.kernels::<Kernels>();
+    let (txb, grid) = (tx.map_or(&nn.dummy, |t| &t.buf), (s * c).div_ceil(WG) as u32);
+    if split.1 == 1 {
+        let fwd = &k.forward[max as usize];
+        let bind = fwd.bind(&nn.ctx, &[&y.buf, &ty.buf, &arg.buf, &x.buf, txb, &mask.buf, &u]);
+        prog.push(fwd, bind, (grid, 1, 1));
+        return Ok(());
+    }
+    // Several splits: partials [splits, S C] of this recording, then their combination.
+    let part = |what| Tensor::zeros(&nn.ctx, what, split.1, s * c);
+    let (py, pty, parg) = (part("pool partial values"), part("pool partial tangents"), part("pool partial counts"));
+    let fwd = &k.forward[max as usize];
+    let bind = fwd.bind(&nn.ctx, &[&py.buf, &pty.buf, &parg.buf, &x.buf, txb, &mask.buf, &u]);
+    prog.push(fwd, bind, (grid, split.1 as u32, 1));
+    let comb = &k.combine[max as usize];
+    let bind = comb.bind(&nn.ctx, &[&y.buf, &ty.buf, &arg.buf, &py.buf, &pty.buf, &parg.buf, &u]);
+    prog.push(comb, bind, (grid, 1, 1));
     Ok(())
 }
 
-/// dx += the pooling backward of dy (accumulates).
+/// dx += the pooling backward of dy (accumulates); `arg` is what the forward left there.
 pub fn record_pool_backward(
     nn: &Nn,
     prog: &mut Program,
@@ -105,10 +147,12 @@ pub fn record_pool_backward(
     expect_shape("pool input gradient", (s * n, c), dx.shape())?;
     expect_shape("pool output gradient", (s, c), dy.shape())?;
     expect_shape("pool argmax", (s, c), arg.shape())?;
-    let u = nn.uniform("pool dims", &dims(mask, c, max, false));
-    let k = &nn.kernels::<Kernels>().backward;
+    // Max adds one value per (set, column); mean walks the sets' elements, split like the forward.
+    let split = if max { (n, 1) } else { pool_splits(nn, mask, c) };
+    let u = nn.uniform("pool dims", &dims(mask, c, false, split));
+    let k = &nn.kernels::<Kernels>().backward[max as usize];
     let bind = k.bind(&nn.ctx, &[&dx.buf, &dy.buf, &arg.buf, &mask.buf, &u]);
-    prog.push(k, bind, ((s * c).div_ceil(WG) as u32, 1, 1));
+    prog.push(k, bind, ((s * c).div_ceil(WG) as u32, split.1 as u32, 1));
     Ok(())
 }
 
