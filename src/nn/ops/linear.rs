@@ -15,7 +15,7 @@
 //! its partial sum and shaders/nn/split_sum.wgsl adds them in split order (no atomics).
 
 use super::Shader;
-use super::linear_blocked::{self, Blocking, LANES};
+use super::linear_blocked::{self, Blocking, ForwardSpec, LANES};
 use crate::gpu::{Binding, GpuContext, Kernel};
 use crate::nn::tape::cpu::{CpuBackward, CpuForward, CpuOut, Saved};
 use crate::nn::tape::gpu::{GpuBackward, GpuForward, GpuOut};
@@ -56,10 +56,27 @@ pub const SHADERS: &[Shader] = &[
 
 /// The generated register-blocked linear kernels of one [`LinearConfig`].
 pub struct BlockedKernels {
-    /// Forward kernels, largest blocking first.
-    pub forward: Vec<(Blocking, Kernel)>,
+    /// Forward blockings, largest first, each with its kernels by [`ForwardSpec::index`], built
+    /// when first recorded.
+    pub forward: Vec<(Blocking, Vec<OnceLock<Kernel>>)>,
     pub dx: (Blocking, Kernel),
     pub dw: (Blocking, Kernel),
+    /// dW with one group of 8 lanes per workgroup, for weights with fewer rows than a workgroup
+    /// of `dw` covers (whose other groups would repeat the clamped last rows).
+    pub dw_narrow: (Blocking, Kernel),
+}
+
+impl BlockedKernels {
+    /// The forward of blocking `i` for `spec`.
+    pub fn forward(&self, ctx: &GpuContext, i: usize, spec: ForwardSpec) -> &Kernel {
+        use Binding::{Read, ReadWrite, Uniform};
+        let (b, built) = &self.forward[i];
+        built[spec.index()].get_or_init(|| {
+            let src = linear_blocked::forward(b, spec);
+            let fwd7 = [ReadWrite, ReadWrite, ReadWrite, Read, Read, Read, Uniform];
+            Kernel::new(ctx, "nn.linear.blocked.forward", &src, "forward", &fwd7)
+        })
+    }
 }
 
 /// The workgroup-tiled linear kernels (hardware GPUs).
@@ -91,14 +108,13 @@ impl Kernels {
         let k = |label, src, entry, b: &[Binding]| Kernel::new(ctx, label, src, entry, b);
         let blocked = matches!(linear.kernels, LinearKernels::Blocked | LinearKernels::Subgroup).then(|| {
             let built = |label, src: String, entry, b: &[Binding]| Kernel::new(ctx, label, &src, entry, b);
-            let fwd = linear
-                .forward
-                .iter()
-                .map(|&b| (b, built("nn.linear.blocked.forward", linear_blocked::forward(&b), "forward", &FWD7)));
+            let fwd = linear.forward.iter().map(|&b| (b, (0..ForwardSpec::COUNT).map(|_| OnceLock::new()).collect()));
+            let narrow = linear.dw_narrow();
             BlockedKernels {
                 forward: fwd.collect(),
                 dx: (linear.dx, built("nn.linear.blocked.dx", linear_blocked::dx(&linear.dx), "dx", &MM5)),
                 dw: (linear.dw, built("nn.linear.blocked.dw", linear_blocked::dw(&linear.dw), "dw", &MM5)),
+                dw_narrow: (narrow, built("nn.linear.blocked.dw", linear_blocked::dw(&narrow), "dw", &MM5)),
             }
         });
         let tiled = (linear.kernels == LinearKernels::Tiled).then(|| TiledKernels {
@@ -312,13 +328,24 @@ impl LinearConfig {
         if self.kernels == LinearKernels::Tiled { 264 } else { 16 }
     }
 
+    /// The dW blocking with one group of 8 lanes per workgroup (weights with few rows).
+    pub fn dw_narrow(&self) -> Blocking {
+        Blocking { wg: LANES, ..self.dw }
+    }
+
     /// Every generated WGSL source of this configuration, named, for naga validation.
     pub fn generated_sources(&self) -> Vec<(String, String)> {
         use super::linear_blocked::{dw, dx, forward};
-        let mut v: Vec<(String, String)> =
-            self.forward.iter().map(|b| (format!("linear_blocked forward {b:?}"), forward(b))).collect();
+        let mut v: Vec<(String, String)> = self
+            .forward
+            .iter()
+            .flat_map(|b| {
+                ForwardSpec::all().map(move |f| (format!("linear_blocked forward {b:?} {f:?}"), forward(b, f)))
+            })
+            .collect();
         v.push((format!("linear_blocked dx {:?}", self.dx), dx(&self.dx)));
         v.push((format!("linear_blocked dw {:?}", self.dw), dw(&self.dw)));
+        v.push((format!("linear_blocked dw {:?}", self.dw_narrow()), dw(&self.dw_narrow())));
         v
     }
 }
@@ -340,8 +367,8 @@ pub fn vec4_path(layer: &LinearLayer) -> bool {
     layer.inp % 4 == 0 && layer.out % 4 == 0 && layer.w.offset % 4 == 0 && layer.b.offset % 4 == 0
 }
 
-/// The forward kernel and grid for `rows` x `out` outputs of `layer`.
-fn forward_kernel<'a>(nn: &'a Nn, layer: &LinearLayer, rows: usize) -> (&'a Kernel, (u32, u32, u32)) {
+/// The forward kernel and grid for `rows` x `out` outputs of `layer` (with tangent or not).
+fn forward_kernel<'a>(nn: &'a Nn, layer: &LinearLayer, rows: usize, tangent: bool) -> (&'a Kernel, (u32, u32, u32)) {
     let o = layer.out;
     let k = nn.kernels::<Kernels>();
     if let Some(t) = &k.tiled {
@@ -355,9 +382,9 @@ fn forward_kernel<'a>(nn: &'a Nn, layer: &LinearLayer, rows: usize) -> (&'a Kern
             let g = b.groups(rows, o / 4);
             (g.0 * g.1) as usize >= MIN_GROUPS
         };
-        let (blk, k) =
-            bk.forward.iter().find(|(b, _)| fits(b)).unwrap_or_else(|| bk.forward.last().expect("a blocking"));
-        return (k, blk.groups(rows, o / 4));
+        let i = bk.forward.iter().position(|(b, _)| fits(b)).unwrap_or(bk.forward.len() - 1);
+        let spec = ForwardSpec { act: layer.act, tangent, residual: layer.residual };
+        return (bk.forward(&nn.ctx, i, spec), bk.forward[i].0.groups(rows, o / 4));
     }
     (&k.forward4, groups4(o, rows))
 }
@@ -406,7 +433,7 @@ pub fn record_linear_forward(
     };
     let u = nn.uniform("linear dims", &dims);
     // Without tangents `ty` is bound but never written.
-    let (kernel, grid) = forward_kernel(nn, layer, b);
+    let (kernel, grid) = forward_kernel(nn, layer, b, tx.is_some());
     let bind = kernel.bind(
         &nn.ctx,
         &[&out.y.buf, &out.z.buf, &out.ty.buf, &x.buf, tx.map_or(&nn.dummy, |t| &t.buf), &params.buf, &u],
@@ -475,7 +502,10 @@ pub fn record_linear_backward(
     let (kernel, grid) = match (&k.tiled, &k.blocked) {
         (Some(t), _) => (&t.matmul, tiles(o, i)),
         (None, _) if !fast => (&k.matmul, groups(o, i)),
-        (None, Some(bk)) => (&bk.dw.1, bk.dw.0.groups(i, o / 4)),
+        (None, Some(bk)) => {
+            let (blk, kernel) = if i < bk.dw.0.rows * bk.dw.0.wg / LANES { &bk.dw_narrow } else { &bk.dw };
+            (kernel, blk.groups(i, o / 4))
+        }
         (None, None) => (&k.dw4, groups4(o, i)),
     };
     let (per, splits) = row_splits(b, (grid.0 * grid.1) as usize, target, SPLIT_MIN_ROWS);

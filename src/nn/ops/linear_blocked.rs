@@ -1,4 +1,5 @@
-//! WGSL of the register-blocked linear kernels for CPU adapters, generated per blocking: the
+//! WGSL of the register-blocked linear kernels for CPU adapters, generated per blocking (the
+//! forward also per [`ForwardSpec`]: activation, tangent, residual as constants): the
 //! forward with tangent, dW += x^T dz and dx += dz W^T, the same formulas and bindings as
 //! linear4.wgsl and matmul4.wgsl (vec4 widths only). CPU reference: nn::ref_cpu::{linear_forward,
 //! linear_backward}.
@@ -20,6 +21,7 @@
 //! `(wid.y * wg / 8 + g) * rows + r`, `r < rows`; out-of-range quads and rows are clamped on load
 //! and skipped on store, so every lane stays active for the broadcasts.
 
+use crate::nn::Activation;
 use std::fmt::Write;
 
 /// Lanes in a group: the subgroup size the broadcast variants need.
@@ -126,6 +128,45 @@ impl RowLoads {
     }
 }
 
+/// What a generated forward is built for: constants, not the uniform's flags, because a CPU
+/// adapter runs every side of a branch on a uniform (every activation's exp and tanh, the
+/// tangent loop beside the plain one). The engine builds each one it records, once.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ForwardSpec {
+    pub act: Activation,
+    pub tangent: bool,
+    pub residual: bool,
+}
+
+impl ForwardSpec {
+    /// Number of distinct specs (the length of an index over them).
+    pub const COUNT: usize = Activation::ALL.len() * 4;
+
+    /// Every spec, in [`ForwardSpec::index`] order.
+    pub fn all() -> impl Iterator<Item = ForwardSpec> {
+        Activation::ALL.into_iter().flat_map(|act| {
+            [(false, false), (false, true), (true, false), (true, true)].map(|(tangent, residual)| ForwardSpec {
+                act,
+                tangent,
+                residual,
+            })
+        })
+    }
+
+    pub fn index(&self) -> usize {
+        self.act.code() as usize * 4 + 2 * self.tangent as usize + self.residual as usize
+    }
+
+    fn constants(&self) -> String {
+        format!(
+            "const ACT: u32 = {}u;\nconst TANGENT: bool = {};\nconst RESIDUAL: bool = {};\n",
+            self.act.code(),
+            self.tangent,
+            self.residual
+        )
+    }
+}
+
 /// The forward's store (linear4_io.wgsl has the bindings and the multiply-add).
 const LINEAR_STORE: &str = "\
 fn store(m: u32, q: u32, acc: vec4<f32>, tacc: vec4<f32>) {
@@ -135,15 +176,15 @@ fn store(m: u32, q: u32, acc: vec4<f32>, tacc: vec4<f32>) {
     }
     let o = m * o4 + q;
     let i = m * (d.inp / 4u) + q;
-    var yv = act4(d.act, acc);
-    if d.residual != 0u {
+    var yv = act4(ACT, acc);
+    if RESIDUAL {
         yv += x[i];
     }
     z[o] = acc;
     y[o] = yv;
-    if d.tangent != 0u {
-        var tv = dact4(d.act, acc) * tacc;
-        if d.residual != 0u {
+    if TANGENT {
+        var tv = dact4(ACT, acc) * tacc;
+        if RESIDUAL {
             tv += tx[i];
         }
         ty[o] = tv;
@@ -186,12 +227,14 @@ fn header(what: &str, blk: &Blocking) -> String {
 }
 
 /// Forward with optional tangent (entry `forward`, the bindings of linear4.wgsl):
-/// z = x W + b, y = act(z) (+ x), ty = act'(z) (tx W) (+ tx).
-pub fn forward(blk: &Blocking) -> String {
+/// z = x W + b, y = act(z) (+ x), ty = act'(z) (tx W) (+ tx), for `spec`'s activation, tangent
+/// and residual (the uniform's act, tangent and residual are not read).
+pub fn forward(blk: &Blocking, spec: ForwardSpec) -> String {
     blk.check();
     let (rows, quads) = (blk.rows, blk.quads);
     let loads = RowLoads { subgroup: blk.subgroup, rows };
     let mut s = header("linear forward", blk);
+    s += &spec.constants();
     s += include_str!("../../../shaders/nn/act.wgsl");
     s += include_str!("../../../shaders/nn/linear_dims.wgsl");
     s += include_str!("../../../shaders/nn/linear4_io.wgsl");
@@ -213,8 +256,8 @@ pub fn forward(blk: &Blocking) -> String {
         }
     }
     s += "    let wb = d.w_off / 4u;\n";
-    for tangent in [true, false] {
-        s += if tangent { "    if d.tangent != 0u {\n" } else { "    } else {\n" };
+    {
+        let tangent = spec.tangent;
         s += "    for (var kq = 0u; kq < i4; kq++) {\n";
         s += "        let w = wb + 4u * kq * o4;\n";
         for c in 0..quads {
@@ -240,7 +283,6 @@ pub fn forward(blk: &Blocking) -> String {
         }
         s += "    }\n";
     }
-    s += "    }\n";
     for r in 0..rows {
         for c in 0..quads {
             let _ = writeln!(s, "    store(m0 + {r}u, qb + {c}u, a{r}_{c}, t{r}_{c});");
