@@ -334,14 +334,28 @@ pub fn time_steps(nn: &Nn, samples: &[Sample], cfg: &Config, reps: usize) -> Res
     Ok((times[times.len() / 2], s.trainer.dispatches()))
 }
 
-/// Per kernel label, the device time of the training step (FEASIBLEFLOW_PROFILE), on stderr.
+/// The device time of the training step's dispatches, each alone (FEASIBLEFLOW_PROFILE), on
+/// stderr: the slowest twenty with their grids, then the total per kernel label. The optimizer's
+/// dispatches are included; the weights afterwards are not meaningful.
 fn profile(nn: &Nn, trainer: &Trainer) -> Result<(), TrainError> {
     let mut by: Vec<(&str, f64, usize)> = Vec::new();
-    let each = trainer.tape.profile(nn, 3)?;
+    let mut each = trainer.tape.profile(nn, 3)?;
+    // The optimizer's dispatches (global norm, AdamW, EMA) follow the tape's, numbered on.
+    let opt = trainer.programs()[2];
+    for (i, (label, _)) in opt.dispatches().enumerate() {
+        opt.submit_one(&nn.ctx, i, 1);
+        nn.ctx.wait()?;
+        let t = Instant::now();
+        opt.submit_one(&nn.ctx, i, 3);
+        nn.ctx.wait()?;
+        each.push((label, t.elapsed().as_secs_f64() / 3.0));
+    }
     let mut top: Vec<(usize, &str, f64)> = each.iter().enumerate().map(|(i, (l, s))| (i, *l, *s)).collect();
     top.sort_by(|a, b| b.2.total_cmp(&a.2));
-    for (i, l, s) in top.iter().take(16) {
-        eprintln!("dispatch {i} {l}: {:.2} ms", s * 1e3);
+    let grids: Vec<(u32, u32, u32)> = trainer.programs().iter().flat_map(|p| p.dispatches().map(|d| d.1)).collect();
+    for (i, l, s) in top.iter().take(20) {
+        let g = grids[*i];
+        eprintln!("dispatch {i} {l} ({}x{}x{} workgroups): {:.2} ms", g.0, g.1, g.2, s * 1e3);
     }
     for (label, s) in each {
         match by.iter_mut().find(|b| b.0 == label) {
