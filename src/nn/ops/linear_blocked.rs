@@ -1,4 +1,5 @@
-//! WGSL of the register-blocked linear kernels for CPU adapters, generated per blocking: the
+//! WGSL of the register-blocked linear kernels for CPU adapters, generated per blocking (the
+//! forward also per [`ForwardSpec`]: activation, tangent, residual as constants): the
 //! forward with tangent, dW += x^T dz and dx += dz W^T, the same formulas and bindings as
 //! linear4.wgsl and matmul4.wgsl (vec4 widths only). CPU reference: nn::ref_cpu::{linear_forward,
 //! linear_backward}.
@@ -20,6 +21,7 @@
 //! `(wid.y * wg / 8 + g) * rows + r`, `r < rows`; out-of-range quads and rows are clamped on load
 //! and skipped on store, so every lane stays active for the broadcasts.
 
+use crate::nn::Activation;
 use std::fmt::Write;
 
 /// Lanes in a group: the subgroup size the broadcast variants need.
@@ -126,6 +128,45 @@ impl RowLoads {
     }
 }
 
+/// What a generated forward is built for: constants, not the uniform's flags, because a CPU
+/// adapter runs every side of a branch on a uniform (every activation's exp and tanh, the
+/// tangent loop beside the plain one). The engine builds each one it records, once.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ForwardSpec {
+    pub act: Activation,
+    pub tangent: bool,
+    pub residual: bool,
+}
+
+impl ForwardSpec {
+    /// Number of distinct specs (the length of an index over them).
+    pub const COUNT: usize = Activation::ALL.len() * 4;
+
+    /// Every spec, in [`ForwardSpec::index`] order.
+    pub fn all() -> impl Iterator<Item = ForwardSpec> {
+        Activation::ALL.into_iter().flat_map(|act| {
+            [(false, false), (false, true), (true, false), (true, true)].map(|(tangent, residual)| ForwardSpec {
+                act,
+                tangent,
+                residual,
+            })
+        })
+    }
+
+    pub fn index(&self) -> usize {
+        self.act.code() as usize * 4 + 2 * self.tangent as usize + self.residual as usize
+    }
+
+    fn constants(&self) -> String {
+        format!(
+            "const ACT: u32 = {}u;\nconst TANGENT: bool = {};\nconst RESIDUAL: bool = {};\n",
+            self.act.code(),
+            self.tangent,
+            self.residual
+        )
+    }
+}
+
 /// The forward's store (linear4_io.wgsl has the bindings and the multiply-add).
 const LINEAR_STORE: &str = "\
 fn store(m: u32, q: u32, acc: vec4<f32>, tacc: vec4<f32>) {
@@ -135,15 +176,15 @@ fn store(m: u32, q: u32, acc: vec4<f32>, tacc: vec4<f32>) {
     }
     let o = m * o4 + q;
     let i = m * (d.inp / 4u) + q;
-    var yv = act4(d.act, acc);
-    if d.residual != 0u {
+    var yv = act4(ACT, acc);
+    if RESIDUAL {
         yv += x[i];
     }
     z[o] = acc;
     y[o] = yv;
-    if d.tangent != 0u {
-        var tv = dact4(d.act, acc) * tacc;
-        if d.residual != 0u {
+    if TANGENT {
+        var tv = dact4(ACT, acc) * tacc;
+        if RESIDUAL {
             tv += tx[i];
         }
         ty[o] = tv;
@@ -158,12 +199,13 @@ const MATMUL_BINDINGS: &str = "\
 @group(0) @binding(3) var<storage, read> dadd: array<vec4<f32>>;
 @group(0) @binding(4) var<uniform> d: MatmulDims;
 
-fn put(m: u32, q: u32, v: vec4<f32>) {
+// Split s of k writes its partial product at c_off + s m n (matmul_dims.wgsl; dx: s = 0).
+fn put(m: u32, q: u32, v: vec4<f32>, s: u32) {
     let n4 = d.n / 4u;
     if m >= d.m || q >= n4 {
         return;
     }
-    let o = d.c_off / 4u + m * n4 + q;
+    let o = d.c_off / 4u + (s * d.m + m) * n4 + q;
     var r = v;
     if d.add != 0u {
         r += dadd[m * n4 + q];
@@ -185,12 +227,14 @@ fn header(what: &str, blk: &Blocking) -> String {
 }
 
 /// Forward with optional tangent (entry `forward`, the bindings of linear4.wgsl):
-/// z = x W + b, y = act(z) (+ x), ty = act'(z) (tx W) (+ tx).
-pub fn forward(blk: &Blocking) -> String {
+/// z = x W + b, y = act(z) (+ x), ty = act'(z) (tx W) (+ tx), for `spec`'s activation, tangent
+/// and residual (the uniform's act, tangent and residual are not read).
+pub fn forward(blk: &Blocking, spec: ForwardSpec) -> String {
     blk.check();
     let (rows, quads) = (blk.rows, blk.quads);
     let loads = RowLoads { subgroup: blk.subgroup, rows };
     let mut s = header("linear forward", blk);
+    s += &spec.constants();
     s += include_str!("../../../shaders/nn/act.wgsl");
     s += include_str!("../../../shaders/nn/linear_dims.wgsl");
     s += include_str!("../../../shaders/nn/linear4_io.wgsl");
@@ -212,8 +256,8 @@ pub fn forward(blk: &Blocking) -> String {
         }
     }
     s += "    let wb = d.w_off / 4u;\n";
-    for tangent in [true, false] {
-        s += if tangent { "    if d.tangent != 0u {\n" } else { "    } else {\n" };
+    {
+        let tangent = spec.tangent;
         s += "    for (var kq = 0u; kq < i4; kq++) {\n";
         s += "        let w = wb + 4u * kq * o4;\n";
         for c in 0..quads {
@@ -239,7 +283,6 @@ pub fn forward(blk: &Blocking) -> String {
         }
         s += "    }\n";
     }
-    s += "    }\n";
     for r in 0..rows {
         for c in 0..quads {
             let _ = writeln!(s, "    store(m0 + {r}u, qb + {c}u, a{r}_{c}, t{r}_{c});");
@@ -296,7 +339,7 @@ fn dots(av: vec4<f32>, w0: vec4<f32>, w1: vec4<f32>, w2: vec4<f32>, w3: vec4<f32
     s += "    }\n";
     for r in 0..rows {
         for c in 0..quads {
-            let _ = writeln!(s, "    put(m0 + {r}u, qb + {c}u, c{r}_{c});");
+            let _ = writeln!(s, "    put(m0 + {r}u, qb + {c}u, c{r}_{c}, 0u);");
         }
     }
     s += "}\n";
@@ -307,7 +350,9 @@ fn dots(av: vec4<f32>, w0: vec4<f32>, w1: vec4<f32>, w2: vec4<f32>, w3: vec4<f32
 /// C[m, n] = sum_k a[k, m] b[k, n], a = x [k = B, m = I], b = dz [k = B, n = O]. Rows here are
 /// weight rows (inputs i); the sum runs over the batch, two rows of it per step. With subgroups
 /// lane l loads x[k + l / 4, 16 j + 4 (l % 4) ..] for each 16-row slice j and row i is
-/// component i % 4 of lane (i % 16) / 4 (+ 4 for the second batch row).
+/// component i % 4 of lane (i % 16) / 4 (+ 4 for the second batch row). Workgroup z sums only
+/// its split of the batch (matmul_dims.wgsl), so a tall batch into a small weight still fills
+/// the device.
 pub fn dw(blk: &Blocking) -> String {
     blk.check();
     let (rows, quads) = (blk.rows, blk.quads);
@@ -339,8 +384,9 @@ pub fn dw(blk: &Blocking) -> String {
             let _ = writeln!(s, "    var c{r}_{c} = vec4(0.0);");
         }
     }
-    s += "    for (var k = 0u; k < d.k; k += 2u) {\n";
-    // Batch rows past the end read the last row with a zero input, so they add nothing.
+    s += "    let kb = wid.z * d.k_split;\n    let ke = min(kb + d.k_split, d.k);\n";
+    s += "    for (var k = kb; k < ke; k += 2u) {\n";
+    // Batch rows past the split's end read a clamped row with a zero input, so they add nothing.
     for h in 0..2 {
         let _ = writeln!(s, "        let k{h} = min(k + {h}u, lastk);");
         for c in 0..quads {
@@ -348,7 +394,7 @@ pub fn dw(blk: &Blocking) -> String {
         }
     }
     if blk.subgroup {
-        s += "        let kl = k + l / 4u;\n        let live = kl < d.k;\n        let kr = min(kl, lastk) * m4;\n";
+        s += "        let kl = k + l / 4u;\n        let live = kl < ke;\n        let kr = min(kl, lastk) * m4;\n";
         for j in 0..rows / 16 {
             let _ = writeln!(s, "        let xl{j} = select(vec4(0.0), a[kr + iq{j}], live);");
         }
@@ -364,7 +410,7 @@ pub fn dw(blk: &Blocking) -> String {
             }
         }
     } else {
-        s += "        let live1 = k + 1u < d.k;\n";
+        s += "        let live1 = k + 1u < ke;\n";
         for h in 0..2 {
             for j in 0..rows.div_ceil(4) {
                 if h == 0 {
@@ -384,7 +430,7 @@ pub fn dw(blk: &Blocking) -> String {
     s += "    }\n";
     for r in 0..rows {
         for c in 0..quads {
-            let _ = writeln!(s, "    put(m0 + {r}u, qb + {c}u, c{r}_{c});");
+            let _ = writeln!(s, "    put(m0 + {r}u, qb + {c}u, c{r}_{c}, wid.z);");
         }
     }
     s += "}\n";
