@@ -9,8 +9,8 @@ use feasibleflow::model::action::ACTION_DIM;
 use feasibleflow::model::arr::{
     Component, FIELD_FEATURES, OUTCOMES, Outcome, OutcomeRanker, RankInputs, RankWeights, batch_component_loss,
 };
+use feasibleflow::nn::check::Check;
 use feasibleflow::nn::ref_cpu::to_f64;
-use feasibleflow::nn::tape::check::Check;
 use feasibleflow::nn::tape::cpu::{CpuTape, Feed};
 use feasibleflow::nn::{ParamLayout, Tape, Weights};
 use feasibleflow::util::Rng;

@@ -8,12 +8,12 @@ mod nn_common;
 use nn_common::*;
 
 use feasibleflow::gpu::{AdapterRequest, GpuContext};
+use feasibleflow::nn::check::Check;
 use feasibleflow::nn::ops::linear::{
     BackwardIn, ForwardOut, LinearConfig, LinearKernels, SPLIT_MIN_ROWS, record_linear_backward, record_linear_forward,
     row_splits, vec4_path,
 };
 use feasibleflow::nn::ref_cpu::{self, dot, to_f64};
-use feasibleflow::nn::tape::check::Check;
 use feasibleflow::nn::tape::cpu::Feed;
 use feasibleflow::nn::tape::gpu::{GpuTape, Mode};
 use feasibleflow::nn::{Activation, LinearLayer, Mlp, Nn, ParamLayout, ParamStore, Program, Tape, Tensor, Weights};
@@ -222,14 +222,14 @@ fn rerun_bit_identical(nn: &Nn, rng: &mut Rng, rows: usize, ni: usize, no: usize
     let mut prog = Program::new();
     let inp = BackwardIn { dy: &dy, x: &x, z: &z };
     record_linear_backward(nn, &mut prog, Some(&dx), store.grads.gpu(), &dz, inp, store.params.gpu(), &l).unwrap();
-    assert_eq!(prog.len(), 5, "{}: act_bias, db sum, dW, dW sum, dx", nn.linear.kernels.name());
+    assert_eq!(prog.len(), 5, "{}: act_bias, db sum, dW, dW sum, dx", nn.options.linear.kernels.name());
     let mut runs = Vec::new();
     for _ in 0..2 {
         store.grads.write(ctx, &vec![0.0; store.grads.len()]).unwrap();
         prog.submit(ctx);
         runs.push(store.grads.read(ctx).unwrap().iter().map(|v| v.to_bits()).collect::<Vec<u32>>());
     }
-    assert!(runs[0] == runs[1], "{}: a rerun changed the gradient bytes", nn.linear.kernels.name());
+    assert!(runs[0] == runs[1], "{}: a rerun changed the gradient bytes", nn.options.linear.kernels.name());
 }
 
 struct Case {
@@ -275,8 +275,8 @@ fn check_layer(nn: &Nn, rng: &mut Rng, c: Case) {
     let twice = |v: &[f64]| v.iter().map(|g| 2.0 * g).collect::<Vec<f64>>();
     let what = format!(
         "{} kernels {:?}: {act:?} {rows}x{ni}->{o} residual={residual}",
-        nn.linear.kernels.name(),
-        nn.linear.forward
+        nn.options.linear.kernels.name(),
+        nn.options.linear.forward
     );
     assert_eq!(vec4_path(&l), ni % 4 == 0 && o % 4 == 0, "{what}: vec4 path");
     close(&format!("{what} y"), &read(nn, &y), &ry, GPU_TOL);

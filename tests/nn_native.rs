@@ -8,8 +8,8 @@
 mod nn_common;
 
 use feasibleflow::gpu::{AdapterRequest, GpuContext};
+use feasibleflow::nn::check::Check;
 use feasibleflow::nn::ref_cpu::to_f64;
-use feasibleflow::nn::tape::check::Check;
 use feasibleflow::nn::tape::cpu::Feed;
 use feasibleflow::nn::{
     Activation, AdamWConfig, Executor, LinearLayer, Mlp, MlpOptions, Nn, OptimConfig, ParamLayout, ParamStore,

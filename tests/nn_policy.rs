@@ -9,13 +9,13 @@ mod nn_common;
 
 use nn_common::*;
 
+use feasibleflow::nn::check::Check;
 use feasibleflow::nn::ops::loss::record_reduce;
 use feasibleflow::nn::ops::policy::{
     self, GaussianBounds, PPO_EPS, record_gaussian_log_prob, record_gaussian_log_prob_backward, record_ppo_loss,
     reference,
 };
 use feasibleflow::nn::ref_cpu::{dot, to_f64};
-use feasibleflow::nn::tape::check::Check;
 use feasibleflow::nn::tape::cpu::{CpuTape, Feed};
 use feasibleflow::nn::{
     Activation, AdamWConfig, GroupSetting, Mlp, OptimConfig, ParamLayout, ParamStore, Program, Tape, Tensor, Trainer,

@@ -4,8 +4,8 @@
 
 mod nn_common;
 
+use feasibleflow::nn::check::Check;
 use feasibleflow::nn::ref_cpu::to_f64;
-use feasibleflow::nn::tape::check::Check;
 use feasibleflow::nn::tape::cpu::Feed;
 use feasibleflow::nn::{Activation, MlpOptions, ParamLayout, SetEncoder, Tape, Weights};
 use feasibleflow::util::Rng;

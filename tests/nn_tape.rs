@@ -6,9 +6,9 @@
 
 mod nn_common;
 
+use feasibleflow::nn::check::Check;
 use feasibleflow::nn::ops::embed::Embedding;
 use feasibleflow::nn::ref_cpu::to_f64;
-use feasibleflow::nn::tape::check::Check;
 use feasibleflow::nn::tape::cpu::{CpuTape, Feed};
 use feasibleflow::nn::{Activation, LinearLayer, Mlp, MlpOptions, ParamLayout, SetEncoder, Tape, Weights};
 

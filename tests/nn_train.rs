@@ -48,7 +48,7 @@ fn uniform_structs_match_their_wgsl_twins_and_all_shaders_validate() {
     let cases: [(&str, &str, usize); 27] = [
         (rows::NN_ROWS, "RowDims", size_of::<RowDims>()),
         (join::NN_ADD, "AddDims", size_of::<join::AddDims>()),
-        (join::NN_COLUMNS, "ColumnDims", size_of::<join::ColumnDims>()),
+        (feasibleflow::nn::shared::NN_COLUMNS, "ColumnDims", size_of::<join::ColumnDims>()),
         (embed::NN_EMBED, "EmbedDims", size_of::<embed::EmbedDims>()),
         (embed::NN_EMBED_BACKWARD, "EmbedDims", size_of::<embed::EmbedDims>()),
         (norm::NN_LAYERNORM, "NormDims", size_of::<norm::NormDims>()),
@@ -68,7 +68,7 @@ fn uniform_structs_match_their_wgsl_twins_and_all_shaders_validate() {
         (meanflow_loss::NN_MEANFLOW_LOSS, "LossDims", size_of::<LossDims>()),
         (linear::NN_LINEAR_TILED, "LinearDims", size_of::<LinearDims>()),
         (linear::NN_MATMUL_TILED, "MatmulDims", size_of::<MatmulDims>()),
-        (loss::NN_REDUCE, "ReduceDims", size_of::<ReduceDims>()),
+        (feasibleflow::nn::shared::NN_REDUCE, "ReduceDims", size_of::<ReduceDims>()),
         (elementwise::NN_ADAMW, "AdamDims", size_of::<AdamDims>()),
         (elementwise::NN_EMA, "EmaDims", size_of::<EmaDims>()),
         (elementwise::NN_SCALED_ADD, "ScaledAddDims", size_of::<ScaledAddDims>()),

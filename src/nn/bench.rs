@@ -7,7 +7,7 @@
 
 use std::time::Instant;
 
-use super::ops::Shader;
+use super::kernels::Shader;
 use super::ops::linear::{LinearConfig, LinearKernels};
 use super::tape::Compiled;
 use super::{

@@ -64,14 +64,6 @@ impl ExecutorArgs {
     pub fn resolve(&self, ctx: &GpuContext) -> Result<Executor, ExecutorError> {
         Ok(ExecutorChoice::from_flag_or_env(self.executor).map_err(ExecutorError)?.resolve(ctx))
     }
-
-    /// The network engine on `ctx` with the chosen executor, saying on stderr what runs it.
-    pub fn engine(&self, ctx: GpuContext) -> Result<crate::nn::Nn, ExecutorError> {
-        let executor = self.resolve(&ctx)?;
-        let nn = crate::nn::Nn::with_executor(ctx, executor);
-        eprintln!("networks: {}", nn.describe());
-        Ok(nn)
-    }
 }
 
 /// The environment variable that sets the executor when `--executor` is not given.

@@ -1,13 +1,31 @@
-//! The engine's context: the GPU context, the linear layer's kernel variant (chosen per adapter,
-//! nn::ops::linear::LinearConfig) and every op family's kernel set, built once
-//! (nn::ops::build_kernels); an op reads its own with [`Nn::kernels`].
+//! The engine's context: the GPU context, the executor, the kernel options (chosen per adapter,
+//! nn::kernel_options) and every kernel set, built once by the constructors in nn::ops (which
+//! list the families); an op reads its own with [`Nn::kernels`]. Also the [`Shader`] descriptor
+//! every family lists its WGSL sources with.
 
 use std::any::{Any, TypeId};
 use std::collections::HashMap;
 
 use super::executor::Executor;
-use super::ops::{self, linear::LinearConfig};
+use super::kernel_options::KernelOptions;
 use crate::gpu::GpuContext;
+
+/// One WGSL source of a family and the uniform struct it declares, with the byte size of that
+/// struct's Rust twin (a test compares the two).
+#[derive(Clone, Copy, Debug)]
+pub struct Shader {
+    /// The file under `shaders/`.
+    pub file: &'static str,
+    pub source: &'static str,
+    pub uniform: &'static str,
+    pub uniform_size: usize,
+}
+
+impl Shader {
+    pub const fn new(file: &'static str, source: &'static str, uniform: &'static str, uniform_size: usize) -> Self {
+        Self { file, source, uniform, uniform_size }
+    }
+}
 
 /// Kernel sets by type: each family's `Kernels`.
 #[derive(Default)]
@@ -27,39 +45,18 @@ pub struct Nn {
     pub ctx: GpuContext,
     /// Where the networks' tapes run (stores made with `ParamStore::new` follow it).
     pub executor: Executor,
-    /// Which linear kernels `record_linear_*` use.
-    pub linear: LinearConfig,
+    /// What the kernels were built with (the linear variant `record_linear_*` use).
+    pub options: KernelOptions,
     kernels: KernelSets,
     /// Bound where a kernel's optional input is unused.
     pub dummy: wgpu::Buffer,
 }
 
 impl Nn {
-    /// The engine on `ctx` with the linear kernels its adapter should use
-    /// ([`LinearConfig::for_context`]; `FEASIBLEFLOW_NN_KERNELS` overrides the variant).
-    pub fn new(ctx: GpuContext) -> Self {
-        let linear = LinearConfig::for_context(&ctx);
-        Self::with_linear(ctx, linear)
-    }
-
-    /// The engine with the given linear kernels (tests and benches compare variants).
-    pub fn with_linear(ctx: GpuContext, linear: LinearConfig) -> Self {
-        let kernels = ops::build_kernels(&ctx, &linear);
+    /// The engine from its parts (nn::ops holds the constructors that build the kernel sets).
+    pub(crate) fn assemble(ctx: GpuContext, executor: Executor, options: KernelOptions, kernels: KernelSets) -> Self {
         let dummy = ctx.storage_buffer::<f32>("nn.dummy", &[0.0; 4], false);
-        Self { ctx, executor: Executor::Wgpu, linear, kernels, dummy }
-    }
-
-    /// The engine whose networks run on `executor`: the wgpu kernels are built only for wgpu
-    /// (the context stays for labels, rendering and scoring).
-    pub fn with_executor(ctx: GpuContext, executor: Executor) -> Self {
-        match executor {
-            Executor::Wgpu => Self::new(ctx),
-            Executor::Native => {
-                let linear = LinearConfig::for_context(&ctx);
-                let dummy = ctx.storage_buffer::<f32>("nn.dummy", &[0.0; 4], false);
-                Self { ctx, executor, linear, kernels: KernelSets::default(), dummy }
-            }
-        }
+        Self { ctx, executor, options, kernels, dummy }
     }
 
     /// One line naming the executor and what it runs on (the adapter, or the CPU).

@@ -11,9 +11,11 @@
 
 pub mod act;
 pub mod bench;
+pub mod check;
 pub mod checkpoint;
 pub mod error;
 pub mod executor;
+pub mod kernel_options;
 pub mod kernels;
 pub mod module;
 pub mod native;
@@ -23,6 +25,7 @@ pub mod params;
 pub mod program;
 pub mod ref_cpu;
 pub mod set_encoder;
+pub mod shared;
 pub mod tape;
 pub mod tensor;
 pub mod trainer;
@@ -41,6 +44,6 @@ pub use tensor::Tensor;
 pub use trainer::Trainer;
 
 /// Every WGSL source of the engine: its op families' and the FMA benchmark's.
-pub fn shaders() -> impl Iterator<Item = &'static ops::Shader> {
+pub fn shaders() -> impl Iterator<Item = &'static kernels::Shader> {
     ops::SHADERS.iter().flat_map(|s| s.iter()).chain(bench::SHADERS)
 }

@@ -1,48 +1,12 @@
-//! Modules written against the tape: a fused linear layer and an MLP of them, with optional
+//! Modules written against the tape: an MLP of fused linear layers (nn::ops::linear), with optional
 //! pre-LayerNorm residual blocks. A module holds only its parameter ids; `forward` records its
 //! ops on a [`Tape`] (values, tangents and, through the tape, backward and the CPU twin).
 
+pub use super::ops::linear::LinearLayer;
 use super::ops::norm::LayerNorm;
 use super::tape::{Tape, Var, Weights};
 use super::{Activation, ParamLayout};
 use crate::util::Rng;
-
-/// y = act(x W + b) (+ x if residual); W [inp, out], b [out] in the parameter store.
-#[derive(Clone, Debug, PartialEq)]
-pub struct LinearLayer {
-    pub inp: usize,
-    pub out: usize,
-    pub act: Activation,
-    pub residual: bool,
-    pub w: super::ParamId,
-    pub b: super::ParamId,
-}
-
-impl LinearLayer {
-    /// Adds `name.weight` ~ N(0, gain^2 / inp) and a zero `name.bias`.
-    #[allow(clippy::too_many_arguments)]
-    pub fn new(
-        layout: &mut ParamLayout,
-        name: &str,
-        inp: usize,
-        out: usize,
-        act: Activation,
-        residual: bool,
-        gain: f64,
-        rng: &mut Rng,
-    ) -> Self {
-        assert!(!residual || inp == out, "a residual layer keeps its width");
-        let std = gain / (inp as f64).sqrt();
-        let values = (0..inp * out).map(|_| (rng.normal() * std) as f32).collect();
-        let w = layout.add_linear_weight(&format!("{name}.weight"), [inp, out], values);
-        let b = layout.add(&format!("{name}.bias"), &[out], vec![0.0; out]);
-        Self { inp, out, act, residual, w, b }
-    }
-
-    pub fn forward(&self, tape: &mut Tape, x: Var, weights: Weights) -> Var {
-        tape.linear(x, self, weights, "linear")
-    }
-}
 
 /// How an MLP's hidden layers are built.
 #[derive(Clone, Copy, Debug, PartialEq)]

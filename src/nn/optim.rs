@@ -16,27 +16,11 @@ use std::sync::{Arc, RwLock};
 use rayon::prelude::*;
 
 use super::native::sum_squares;
+pub use super::ops::elementwise::AdamDims;
 use super::ops::elementwise::{EmaDims, Kernels, groups};
-use super::ops::loss::record_reduce;
 use super::params::{host_read, host_write};
+use super::shared::record_reduce;
 use super::{Nn, NnError, ParamId, ParamStore, Program, Tensor};
-
-#[repr(C)]
-#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
-pub struct AdamDims {
-    pub n: u32,
-    pub clip_on: u32,
-    pub off: u32,
-    pub pad1: u32,
-    pub lr: f32,
-    pub beta1: f32,
-    pub beta2: f32,
-    pub eps: f32,
-    pub wd: f32,
-    pub bc1: f32,
-    pub bc2: f32,
-    pub clip: f32,
-}
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct AdamWConfig {

@@ -3,8 +3,8 @@
 //! [`reference`]. On the tape: the losses [`CrossEntropy`] (rows reweighted by the host),
 //! [`Focal`] and [`Rank`].
 
-use super::Shader;
-use super::linear::LinearConfig;
+use crate::nn::kernels::Shader;
+use crate::nn::kernel_options::KernelOptions;
 use super::rows::record_combine;
 use crate::gpu::{Binding, GpuContext, Kernel};
 use crate::nn::tape::cpu::CpuLoss;
@@ -29,7 +29,7 @@ pub struct Kernels {
 }
 
 impl Kernels {
-    pub fn new(ctx: &GpuContext, _: &LinearConfig) -> Self {
+    pub fn new(ctx: &GpuContext, _: &KernelOptions) -> Self {
         use Binding::{Read, ReadWrite, Uniform};
         let cls = [ReadWrite, ReadWrite, Read, Read, Uniform];
         Self {

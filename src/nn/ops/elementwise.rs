@@ -3,10 +3,9 @@
 //! [`reference`] (AdamW's: nn::ref_cpu::adamw). Not on the tape: the tape's scaled add is
 //! rows.wgsl's combine.
 
-use super::Shader;
-use super::linear::LinearConfig;
+use crate::nn::kernels::Shader;
+use crate::nn::kernel_options::KernelOptions;
 use crate::gpu::{Binding, GpuContext, Kernel, grid_2d};
-use crate::nn::optim::AdamDims;
 use crate::nn::{Nn, NnError, Program, Tensor, expect_shape};
 
 pub const NN_SCALED_ADD: &str = include_str!("../../../shaders/nn/scaled_add.wgsl");
@@ -26,7 +25,7 @@ pub struct Kernels {
 }
 
 impl Kernels {
-    pub fn new(ctx: &GpuContext, _: &LinearConfig) -> Self {
+    pub fn new(ctx: &GpuContext, _: &KernelOptions) -> Self {
         use Binding::{Read, ReadWrite, Uniform};
         let adamw = [ReadWrite, ReadWrite, ReadWrite, Read, Read, Uniform];
         Self {
@@ -39,6 +38,24 @@ impl Kernels {
 
 /// Invocations per workgroup of scaled_add.wgsl and ema.wgsl (and adamw.wgsl).
 pub const WG: usize = 256;
+
+/// adamw.wgsl's uniform (filled by nn::optim::AdamWConfig::dims).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct AdamDims {
+    pub n: u32,
+    pub clip_on: u32,
+    pub off: u32,
+    pub pad1: u32,
+    pub lr: f32,
+    pub beta1: f32,
+    pub beta2: f32,
+    pub eps: f32,
+    pub wd: f32,
+    pub bc1: f32,
+    pub bc2: f32,
+    pub clip: f32,
+}
 
 #[repr(C)]
 #[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]

@@ -2,8 +2,8 @@
 //! (shaders/nn/embed_backward.wgsl). Shapes: s, ts, ds [B, 1]; e, te, de [B, 2 half].
 //! CPU reference: [`reference`]. On the tape: [`Embed`].
 
-use super::Shader;
-use super::linear::LinearConfig;
+use crate::nn::kernels::Shader;
+use crate::nn::kernel_options::KernelOptions;
 use crate::gpu::{Binding, GpuContext, Kernel};
 use crate::nn::tape::cpu::{CpuBackward, CpuForward, CpuOut};
 use crate::nn::ref_cpu::{narrow, narrow_into, to_f64};
@@ -28,7 +28,7 @@ pub struct Kernels {
 }
 
 impl Kernels {
-    pub fn new(ctx: &GpuContext, _: &LinearConfig) -> Self {
+    pub fn new(ctx: &GpuContext, _: &KernelOptions) -> Self {
         use Binding::{Read, ReadWrite, Uniform};
         Self {
             forward: Kernel::new(ctx, "nn.embed", NN_EMBED, "forward", &[ReadWrite, ReadWrite, Read, Read, Uniform]),

@@ -9,8 +9,9 @@
 //! On the tape: [`Add`] (forward by rows.wgsl's combine, backward by column copies), [`Concat`]
 //! and [`Columns`], and `pad_columns` (a concat with zeros).
 
-use super::Shader;
-use super::linear::LinearConfig;
+use crate::nn::kernel_options::KernelOptions;
+use crate::nn::kernels::Shader;
+pub use crate::nn::shared::{ColumnDims, record_columns};
 use super::rows::combine_forward;
 use super::rows::reference::combine;
 use crate::gpu::{Binding, GpuContext, Kernel, grid_2d};
@@ -25,24 +26,20 @@ use crate::nn::{Nn, NnError, Program, Tensor, expect_shape};
 pub const WG: usize = 256;
 
 pub const NN_ADD: &str = include_str!("../../../shaders/nn/add.wgsl");
-pub const NN_COLUMNS: &str = include_str!("../../../shaders/nn/columns.wgsl");
 
 pub const SHADERS: &[Shader] = &[
     Shader::new("nn/add.wgsl", NN_ADD, "AddDims", size_of::<AddDims>()),
-    Shader::new("nn/columns.wgsl", NN_COLUMNS, "ColumnDims", size_of::<ColumnDims>()),
 ];
 
 pub struct Kernels {
     pub add: Kernel,
-    pub columns: Kernel,
 }
 
 impl Kernels {
-    pub fn new(ctx: &GpuContext, _: &LinearConfig) -> Self {
+    pub fn new(ctx: &GpuContext, _: &KernelOptions) -> Self {
         use Binding::{Read, ReadWrite, Uniform};
         Self {
             add: Kernel::new(ctx, "nn.add", NN_ADD, "main", &[ReadWrite, Read, Read, Uniform]),
-            columns: Kernel::new(ctx, "nn.columns", NN_COLUMNS, "main", &[ReadWrite, Read, Uniform]),
         }
     }
 }
@@ -54,19 +51,6 @@ pub struct AddDims {
     pub pad0: u32,
     pub pad1: u32,
     pub pad2: u32,
-}
-
-#[repr(C)]
-#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
-pub struct ColumnDims {
-    pub rows: u32,
-    pub width: u32,
-    pub src_cols: u32,
-    pub src_off: u32,
-    pub dst_cols: u32,
-    pub dst_off: u32,
-    pub accumulate: u32,
-    pub pad0: u32,
 }
 
 fn groups(n: usize) -> (u32, u32, u32) {
@@ -125,55 +109,6 @@ pub fn record_add_backward(
             record_columns(nn, prog, d, 0, dy, 0, cols, true)?;
         }
     }
-    Ok(())
-}
-
-/// The column block `src[:, src_off..src_off + width]` copied (or, with `accumulate`, added)
-/// into `dst[:, dst_off..dst_off + width]`.
-#[allow(clippy::too_many_arguments)]
-pub fn record_columns(
-    nn: &Nn,
-    prog: &mut Program,
-    dst: &Tensor,
-    dst_off: usize,
-    src: &Tensor,
-    src_off: usize,
-    width: usize,
-    accumulate: bool,
-) -> Result<(), NnError> {
-    if src.rows != dst.rows {
-        return Err(NnError::Shape {
-            what: "column block target".to_owned(),
-            expected: format!("{} rows", src.rows),
-            got: format!("{} rows", dst.rows),
-        });
-    }
-    for (what, off, cols) in [("column block source", src_off, src.cols), ("column block target", dst_off, dst.cols)] {
-        if off + width > cols {
-            return Err(NnError::Shape {
-                what: what.to_owned(),
-                expected: format!("columns {off}..{} within the matrix", off + width),
-                got: format!("{cols} columns"),
-            });
-        }
-    }
-    if width == 0 || src.rows == 0 {
-        return Ok(());
-    }
-    let dims = ColumnDims {
-        rows: src.rows as u32,
-        width: width as u32,
-        src_cols: src.cols as u32,
-        src_off: src_off as u32,
-        dst_cols: dst.cols as u32,
-        dst_off: dst_off as u32,
-        accumulate: accumulate as u32,
-        pad0: 0,
-    };
-    let u = nn.uniform("column dims", &dims);
-    let k = &nn.kernels::<Kernels>().columns;
-    let bind = k.bind(&nn.ctx, &[&dst.buf, &src.buf, &u]);
-    prog.push(k, bind, groups(src.rows * width));
     Ok(())
 }
 

@@ -14,7 +14,8 @@
 //! alone would leave the device idle are split over the rows ([`row_splits`]): each split writes
 //! its partial sum and shaders/nn/split_sum.wgsl adds them in split order (no atomics).
 
-use super::Shader;
+use crate::nn::kernels::Shader;
+pub use crate::nn::kernel_options::{KernelOptions, LinearConfig, LinearKernels, MIN_GROUPS, SPLIT_MIN_ROWS, row_splits};
 use super::linear_blocked::{self, Blocking, ForwardSpec, LANES};
 use crate::gpu::{Binding, GpuContext, Kernel};
 use crate::nn::tape::cpu::{CpuBackward, CpuForward, CpuOut, Saved};
@@ -22,7 +23,7 @@ use crate::nn::native::{Operand, add_column_sums, matmul, par_rows, par_rows2};
 use crate::nn::tape::native::{NativeBackward, NativeForward, NativeOut};
 use crate::nn::tape::gpu::{GpuBackward, GpuForward, GpuOut};
 use crate::nn::tape::{Tape, TapeOp, Var, Weights, shape_err};
-use crate::nn::{Activation, LinearLayer, Nn, NnError, ParamId, Program, Tensor, expect_shape};
+use crate::nn::{Activation, Nn, NnError, ParamId, Program, Tensor, expect_shape};
 use std::sync::OnceLock;
 
 // act.wgsl holds the activations, prepended to every kernel that applies one; linear_dims.wgsl
@@ -103,7 +104,8 @@ pub struct Kernels {
 }
 
 impl Kernels {
-    pub fn new(ctx: &GpuContext, linear: &LinearConfig) -> Self {
+    pub fn new(ctx: &GpuContext, options: &KernelOptions) -> Self {
+        let linear = &options.linear;
         use Binding::{Read, ReadWrite, Uniform};
         const FWD7: [Binding; 7] = [ReadWrite, ReadWrite, ReadWrite, Read, Read, Read, Uniform];
         const MM5: [Binding; 5] = [ReadWrite, Read, Read, Read, Uniform];
@@ -220,137 +222,6 @@ pub struct SplitDims {
 /// WG4_Y row quads.
 pub const WG4_X: usize = 16;
 pub const WG4_Y: usize = 4;
-
-/// The kernel family of the linear products.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum LinearKernels {
-    /// linear4.wgsl and matmul4.wgsl: 4 x 4 blocks per invocation.
-    Vec4,
-    /// Generated register blocks, every lane loading its own rows (CPU adapters without
-    /// 8-lane subgroups).
-    Blocked,
-    /// Generated register blocks whose row loads are shared through `subgroupBroadcast` (CPU
-    /// adapters with 8-lane subgroups: lavapipe on 256-bit SIMD).
-    Subgroup,
-    /// Workgroup tiles staged in workgroup memory (hardware GPUs).
-    Tiled,
-}
-
-impl LinearKernels {
-    pub const ALL: [LinearKernels; 4] =
-        [LinearKernels::Vec4, LinearKernels::Blocked, LinearKernels::Subgroup, LinearKernels::Tiled];
-
-    /// The variant an adapter should get: CPU adapters register blocks (with subgroups when
-    /// their subgroups have 8 lanes), anything else workgroup tiles.
-    pub fn for_context(ctx: &GpuContext) -> Self {
-        if ctx.adapter.device_type != wgpu::DeviceType::Cpu {
-            LinearKernels::Tiled
-        } else if ctx.subgroup_size == Some(LANES as u32) {
-            LinearKernels::Subgroup
-        } else {
-            LinearKernels::Blocked
-        }
-    }
-
-    /// Whether `ctx` can run this variant.
-    pub fn runs_on(self, ctx: &GpuContext) -> bool {
-        self != LinearKernels::Subgroup || ctx.subgroup_size == Some(LANES as u32)
-    }
-
-    pub fn name(self) -> &'static str {
-        match self {
-            LinearKernels::Vec4 => "vec4",
-            LinearKernels::Blocked => "blocked",
-            LinearKernels::Subgroup => "subgroup",
-            LinearKernels::Tiled => "tiled",
-        }
-    }
-
-    pub fn parse(s: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|k| k.name() == s)
-    }
-}
-
-/// The linear kernels of an engine: the variant and, for the generated ones, their blockings.
-#[derive(Clone, Debug, PartialEq)]
-pub struct LinearConfig {
-    pub kernels: LinearKernels,
-    /// Forward blockings, largest first: a forward takes the first that still gives every core
-    /// several workgroups ([`MIN_GROUPS`]), else the last.
-    pub forward: Vec<Blocking>,
-    pub dx: Blocking,
-    pub dw: Blocking,
-}
-
-/// Workgroups a forward should have before it takes a larger blocking (a few per core).
-pub const MIN_GROUPS: usize = 8;
-
-/// Fewest rows one split of a split reduction sums: below that the partials' traffic is not
-/// worth the parallelism.
-pub const SPLIT_MIN_ROWS: usize = 64;
-
-/// (rows per split, splits) of a reduction over `rows` whose grid has `groups` workgroups
-/// unsplit: one split when that already reaches `target`, else enough splits to reach it, none
-/// of fewer than `min_rows` rows. The splits depend only on the sizes, so reruns give the same
-/// bytes.
-pub fn row_splits(rows: usize, groups: usize, target: usize, min_rows: usize) -> (usize, usize) {
-    let most = rows / min_rows.max(1);
-    if groups >= target || most < 2 {
-        return (rows, 1);
-    }
-    let want = target.div_ceil(groups.max(1)).min(most);
-    let per = rows.div_ceil(want);
-    (per, rows.div_ceil(per))
-}
-
-impl LinearConfig {
-    /// The measured blockings of `kernels` (docs/BENCHMARKS.md, nn section).
-    pub fn new(kernels: LinearKernels) -> Self {
-        let b = |rows, quads, subgroup| Blocking { rows, quads, subgroup, wg: 32 };
-        match kernels {
-            LinearKernels::Subgroup => {
-                Self { kernels, forward: vec![b(32, 2, true), b(16, 1, true)], dx: b(16, 2, true), dw: b(16, 2, true) }
-            }
-            _ => {
-                Self { kernels, forward: vec![b(16, 2, false), b(8, 1, false)], dx: b(8, 4, false), dw: b(8, 4, false) }
-            }
-        }
-    }
-
-    /// [`LinearKernels::for_context`], unless `FEASIBLEFLOW_NN_KERNELS` names a variant the
-    /// adapter runs (vec4, blocked, subgroup, tiled).
-    pub fn for_context(ctx: &GpuContext) -> Self {
-        let wanted = std::env::var("FEASIBLEFLOW_NN_KERNELS").ok().and_then(|s| LinearKernels::parse(s.trim()));
-        Self::new(wanted.filter(|k| k.runs_on(ctx)).unwrap_or_else(|| LinearKernels::for_context(ctx)))
-    }
-
-    /// Workgroups a reduction over rows should launch before it is split over them: a few per
-    /// core of a CPU adapter; two per SM of a large GPU (132 SMs) for the tiled kernels.
-    pub fn split_groups(&self) -> usize {
-        if self.kernels == LinearKernels::Tiled { 264 } else { 16 }
-    }
-
-    /// The dW blocking with one group of 8 lanes per workgroup (weights with few rows).
-    pub fn dw_narrow(&self) -> Blocking {
-        Blocking { wg: LANES, ..self.dw }
-    }
-
-    /// Every generated WGSL source of this configuration, named, for naga validation.
-    pub fn generated_sources(&self) -> Vec<(String, String)> {
-        use super::linear_blocked::{dw, dx, forward};
-        let mut v: Vec<(String, String)> = self
-            .forward
-            .iter()
-            .flat_map(|b| {
-                ForwardSpec::all().map(move |f| (format!("linear_blocked forward {b:?} {f:?}"), forward(b, f)))
-            })
-            .collect();
-        v.push((format!("linear_blocked dx {:?}", self.dx), dx(&self.dx)));
-        v.push((format!("linear_blocked dw {:?}", self.dw), dw(&self.dw)));
-        v.push((format!("linear_blocked dw {:?}", self.dw_narrow()), dw(&self.dw_narrow())));
-        v
-    }
-}
 
 fn groups(cols: usize, rows: usize) -> (u32, u32, u32) {
     (cols.div_ceil(WG) as u32, rows.div_ceil(ROWS) as u32, 1)
@@ -475,7 +346,7 @@ pub fn record_linear_backward(
         expect_shape("linear backward dx", (b, i), dx.shape())?;
     }
     let k = nn.kernels::<Kernels>();
-    let target = nn.linear.split_groups();
+    let target = nn.options.split_groups();
     // dz = dy act'(z) and db: WG columns by a split of the rows per workgroup.
     let (per, splits) = row_splits(b, o.div_ceil(WG), target, SPLIT_MIN_ROWS);
     let dbp = (splits > 1).then(|| Tensor::zeros(&nn.ctx, "db partials", splits, o));
@@ -587,6 +458,43 @@ pub fn record_split_sum(nn: &Nn, prog: &mut Program, out: &Tensor, part: &Tensor
     let bind = k.bind(&nn.ctx, &[&out.buf, &part.buf, &u]);
     prog.push(k, bind, (n.div_ceil(WG) as u32, 1, 1));
     Ok(())
+}
+
+/// y = act(x W + b) (+ x if residual); W [inp, out], b [out] in the parameter store.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LinearLayer {
+    pub inp: usize,
+    pub out: usize,
+    pub act: Activation,
+    pub residual: bool,
+    pub w: ParamId,
+    pub b: ParamId,
+}
+
+impl LinearLayer {
+    /// Adds `name.weight` ~ N(0, gain^2 / inp) and a zero `name.bias`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        layout: &mut crate::nn::ParamLayout,
+        name: &str,
+        inp: usize,
+        out: usize,
+        act: Activation,
+        residual: bool,
+        gain: f64,
+        rng: &mut crate::util::Rng,
+    ) -> Self {
+        assert!(!residual || inp == out, "a residual layer keeps its width");
+        let std = gain / (inp as f64).sqrt();
+        let values = (0..inp * out).map(|_| (rng.normal() * std) as f32).collect();
+        let w = layout.add_linear_weight(&format!("{name}.weight"), [inp, out], values);
+        let b = layout.add(&format!("{name}.bias"), &[out], vec![0.0; out]);
+        Self { inp, out, act, residual, w, b }
+    }
+
+    pub fn forward(&self, tape: &mut Tape, x: Var, weights: Weights) -> Var {
+        tape.linear(x, self, weights, "linear")
+    }
 }
 
 // ---- on the tape ----

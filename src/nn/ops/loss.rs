@@ -2,8 +2,9 @@
 //! Shapes: y, target, dy [B, D]; row_loss [B]. CPU reference: [`reference`]. On the tape: the
 //! loss [`Regression`]; every loss's items are summed into the loss ring by `record_reduce`.
 
-use super::Shader;
-use super::linear::LinearConfig;
+use crate::nn::kernel_options::KernelOptions;
+use crate::nn::kernels::Shader;
+pub use crate::nn::shared::{ReduceDims, record_reduce};
 use crate::gpu::{Binding, GpuContext, Kernel};
 use crate::nn::tape::cpu::CpuLoss;
 use crate::nn::tape::gpu::GpuLoss;
@@ -15,24 +16,20 @@ pub const WG: usize = 64;
 
 pub const NN_LOSS: &str =
     concat!(include_str!("../../../shaders/nn/loss_dims.wgsl"), include_str!("../../../shaders/nn/loss.wgsl"));
-pub const NN_REDUCE: &str = include_str!("../../../shaders/nn/reduce.wgsl");
 
 pub const SHADERS: &[Shader] = &[
     Shader::new("nn/loss.wgsl", NN_LOSS, "LossDims", size_of::<LossDims>()),
-    Shader::new("nn/reduce.wgsl", NN_REDUCE, "ReduceDims", size_of::<ReduceDims>()),
 ];
 
 pub struct Kernels {
     pub loss: Kernel,
-    pub reduce: Kernel,
 }
 
 impl Kernels {
-    pub fn new(ctx: &GpuContext, _: &LinearConfig) -> Self {
+    pub fn new(ctx: &GpuContext, _: &KernelOptions) -> Self {
         use Binding::{Read, ReadWrite, Uniform};
         Self {
             loss: Kernel::new(ctx, "nn.loss", NN_LOSS, "per_row", &[ReadWrite, ReadWrite, Read, Read, Uniform]),
-            reduce: Kernel::new(ctx, "nn.reduce", NN_REDUCE, "main", &[ReadWrite, Read, Uniform]),
         }
     }
 }
@@ -48,15 +45,6 @@ pub struct LossDims {
     pub c: f32,
     pub scale: f32,
     pub pad1: f32,
-}
-
-#[repr(C)]
-#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
-pub struct ReduceDims {
-    pub n: u32,
-    pub square: u32,
-    pub index: u32,
-    pub pad0: u32,
 }
 
 /// The loss formula of loss.wgsl: `kind` 0 MSE, 1 L1; adaptive weight 1 / (e + c)^p per row.
@@ -102,33 +90,6 @@ pub fn record_regression_loss(
     let bind = k.bind(&nn.ctx, &[&dy.buf, &row_loss.buf, &y.buf, &target.buf, &u]);
     prog.push(k, bind, (b.div_ceil(WG) as u32, 1, 1));
     Ok(())
-}
-
-/// Records out[index] = sum (or sum of squares) of `inp`; returns the uniform so `index` can be
-/// rewritten before each submit.
-pub fn record_reduce(
-    nn: &Nn,
-    prog: &mut Program,
-    out: &Tensor,
-    inp: &Tensor,
-    square: bool,
-    index: usize,
-) -> Result<wgpu::Buffer, NnError> {
-    if index >= out.len() {
-        return Err(NnError::Shape {
-            what: "reduce output".into(),
-            expected: format!("more than {index} slots"),
-            got: format!("{}", out.len()),
-        });
-    }
-    let u = nn.uniform(
-        "reduce dims",
-        &ReduceDims { n: inp.len() as u32, square: square as u32, index: index as u32, pad0: 0 },
-    );
-    let k = &nn.kernels::<Kernels>().reduce;
-    let bind = k.bind(&nn.ctx, &[&out.buf, &inp.buf, &u]);
-    prog.push(k, bind, (1, 1, 1));
-    Ok(u)
 }
 
 // ---- on the tape ----

@@ -4,8 +4,8 @@
 //! formula and uniform are those of nn::ops::loss (LossDims, RegressionLoss). CPU reference:
 //! [`reference`]. On the tape: the loss [`MeanFlow`].
 
-use super::Shader;
-use super::linear::LinearConfig;
+use crate::nn::kernels::Shader;
+use crate::nn::kernel_options::KernelOptions;
 use super::loss::{LossDims, RegressionLoss, mean_count};
 use crate::gpu::{Binding, GpuContext, Kernel};
 use crate::nn::tape::cpu::CpuLoss;
@@ -27,7 +27,7 @@ pub struct Kernels {
 }
 
 impl Kernels {
-    pub fn new(ctx: &GpuContext, _: &LinearConfig) -> Self {
+    pub fn new(ctx: &GpuContext, _: &KernelOptions) -> Self {
         use Binding::{Read, ReadWrite, Uniform};
         let b = [ReadWrite, ReadWrite, Read, Read, Read, Read, Uniform];
         Self { loss: Kernel::new(ctx, "nn.meanflow_loss", NN_MEANFLOW_LOSS, "main", &b) }

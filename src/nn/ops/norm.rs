@@ -3,8 +3,8 @@
 //! gain and bias [C] in the parameter store. CPU reference: [`reference`]. On the tape:
 //! [`Norm`], which keeps the row statistics for its backward.
 
-use super::Shader;
-use super::linear::LinearConfig;
+use crate::nn::kernels::Shader;
+use crate::nn::kernel_options::KernelOptions;
 use crate::gpu::{Binding, GpuContext, Kernel};
 use crate::nn::tape::cpu::{CpuBackward, CpuForward, CpuOut, slice};
 use rayon::prelude::*;
@@ -32,7 +32,7 @@ pub struct Kernels {
 }
 
 impl Kernels {
-    pub fn new(ctx: &GpuContext, _: &LinearConfig) -> Self {
+    pub fn new(ctx: &GpuContext, _: &KernelOptions) -> Self {
         use Binding::{Read, ReadWrite, Uniform};
         let fwd = [ReadWrite, ReadWrite, ReadWrite, Read, Read, Read, Uniform];
         let bwd = [ReadWrite, Read, Read, Read, Read, Uniform];

@@ -14,8 +14,8 @@
 //!   dL/dlogp = -rho adv / M where the unclipped term is the minimum, 0 where the clipped one
 //!   is. The advantages and the behaviour log-probabilities are constants.
 
-use super::Shader;
-use super::linear::LinearConfig;
+use crate::nn::kernels::Shader;
+use crate::nn::kernel_options::KernelOptions;
 use crate::gpu::{Binding, GpuContext, Kernel};
 use crate::nn::tape::cpu::{CpuBackward, CpuForward, CpuLoss, CpuOut};
 use crate::nn::ref_cpu::{narrow, narrow_into, to_f64};
@@ -43,7 +43,7 @@ pub struct Kernels {
 }
 
 impl Kernels {
-    pub fn new(ctx: &GpuContext, _: &LinearConfig) -> Self {
+    pub fn new(ctx: &GpuContext, _: &KernelOptions) -> Self {
         use Binding::{Read, ReadWrite, Uniform};
         let gauss = [ReadWrite, Read, Read, Read, Read, Uniform];
         let k = |label, entry| Kernel::new(ctx, label, NN_GAUSSIAN, entry, &gauss);

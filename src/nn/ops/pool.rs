@@ -6,8 +6,8 @@
 //! [`reference`]. On the tape: [`Pool`], which keeps arg (max positions, or mean counts) for its
 //! backward.
 
-use super::Shader;
-use super::linear::{LinearConfig, row_splits};
+use crate::nn::kernels::Shader;
+use crate::nn::kernel_options::{KernelOptions, row_splits};
 use crate::gpu::{Binding, GpuContext, Kernel};
 use crate::nn::tape::cpu::{CpuBackward, CpuForward, CpuOut, Saved};
 use rayon::prelude::*;
@@ -40,7 +40,7 @@ pub struct Kernels {
 }
 
 impl Kernels {
-    pub fn new(ctx: &GpuContext, _: &LinearConfig) -> Self {
+    pub fn new(ctx: &GpuContext, _: &KernelOptions) -> Self {
         use Binding::{Read, ReadWrite, Uniform};
         let fwd = [ReadWrite, ReadWrite, ReadWrite, Read, Read, Read, Uniform];
         let bwd = [ReadWrite, Read, Read, Read, Uniform];
@@ -76,7 +76,7 @@ pub struct PoolDims {
 /// (elements per split, splits) of a pooling over `mask`'s sets of `cols` columns on `nn`.
 pub fn pool_splits(nn: &Nn, mask: &Tensor, cols: usize) -> (usize, usize) {
     let groups = (mask.rows * cols).div_ceil(WG);
-    row_splits(mask.cols, groups, nn.linear.split_groups(), SPLIT_MIN_ELEMENTS)
+    row_splits(mask.cols, groups, nn.options.split_groups(), SPLIT_MIN_ELEMENTS)
 }
 
 fn dims(mask: &Tensor, cols: usize, tangent: bool, (split, splits): (usize, usize)) -> PoolDims {

@@ -15,8 +15,7 @@
 use std::cell::OnceCell;
 
 use super::{Node, Tape, Var, Weights};
-use crate::nn::ops::loss::{ReduceDims, record_reduce};
-use crate::nn::ops::rows::record_combine;
+use crate::nn::shared::{ReduceDims, record_combine, record_reduce};
 use crate::nn::{Nn, NnError, ParamId, ParamStore, Program, Tensor};
 
 /// What a compiled tape does.

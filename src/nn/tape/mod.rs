@@ -28,10 +28,10 @@
 //! ([`rule::TapeOp`]) and the `Tape` method that records it; this file holds what every op
 //! shares: the recording, its checks, and which nodes get gradients.
 
-pub mod check;
 pub mod cpu;
 pub mod exec;
 pub mod gpu;
+pub mod leaf;
 pub mod native;
 pub mod rule;
 
@@ -40,8 +40,15 @@ use std::sync::Arc;
 pub use exec::Compiled;
 pub use rule::{TapeLoss, TapeOp};
 
-use super::ops::leaf::Input;
 use super::{NnError, ParamId};
+
+/// A leaf the tape records itself: written by the host before a step (its tangent too, when it has one). Its rules
+/// for every executor are in [`leaf`].
+#[derive(Clone, Debug)]
+pub struct Input {
+    /// The input gets a gradient (tests and input-sensitivity work).
+    pub grad: bool,
+}
 
 /// A value on the tape: a [rows, cols] f32 matrix.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]

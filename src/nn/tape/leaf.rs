@@ -1,19 +1,14 @@
 //! The tape's leaves: inputs the host writes, constant zeros, and parameter tensors read as
 //! values. No kernels of their own: a parameter read is a column copy (nn::ops::join).
 
-use super::join::record_columns;
+use crate::nn::shared::record_columns;
 use crate::nn::tape::cpu::{CpuBackward, CpuForward, CpuOut, slice};
 use crate::nn::tape::gpu::{GpuBackward, GpuForward, GpuOut};
 use crate::nn::tape::native::{NativeBackward, NativeForward, NativeOut};
 use crate::nn::tape::{Tape, TapeOp, Var, Weights, shape_err};
 use crate::nn::{NnError, ParamId, Program};
 
-/// Written by the host before a step (its tangent too, when it has one).
-#[derive(Clone, Debug)]
-pub struct Input {
-    /// The input gets a gradient (tests and input-sensitivity work).
-    pub grad: bool,
-}
+pub use super::Input;
 
 /// A constant zero matrix (padding columns up to a kernel-friendly width).
 #[derive(Clone, Debug)]

@@ -5,10 +5,10 @@
 //! by node (values, tangents, gradients, parameter gradients, losses). Each failure names the
 //! node or parameter, the index, both values and the difference.
 
-use super::cpu::{CpuTape, Feed, Forward};
-use super::exec::Compiled;
-use super::gpu::Mode;
-use super::{Tape, Var};
+use super::tape::cpu::{CpuTape, Feed, Forward};
+use super::tape::exec::Compiled;
+use super::tape::gpu::Mode;
+use super::tape::{Tape, Var};
 use crate::nn::ops::view::{View, ViewKind};
 use crate::nn::ref_cpu::{dot, to_f64};
 use crate::nn::{Nn, ParamId, ParamLayout, ParamStore};
