@@ -9,8 +9,8 @@ use nn_common::*;
 
 use feasibleflow::gpu::{AdapterRequest, GpuContext};
 use feasibleflow::nn::ops::linear::{
-    BackwardIn, ForwardOut, LinearConfig, LinearKernels, SPLIT_MIN_ROWS, record_linear_backward, record_linear_forward,
-    row_splits, vec4_path,
+    BackwardIn, ForwardOut, LinearConfig, LinearKernels, SPLIT_MIN_ROWS, SPLIT_MIN_WORK, record_linear_backward,
+    record_linear_forward, row_splits, vec4_path,
 };
 use feasibleflow::nn::ref_cpu::{self, dot, to_f64};
 use feasibleflow::nn::tape::check::Check;
@@ -164,18 +164,21 @@ fn every_kernel_variant_and_blocking_matches_cpu() {
 }
 
 /// The split of a reduction over rows: every row in exactly one split, none of fewer than the
-/// minimum rows, one split when the grid is already large enough or the rows too few.
+/// minimum rows; one split when the work is small, the grid already large enough or the rows
+/// too few.
 #[test]
 fn row_splits_cover_the_rows_once() {
-    assert_eq!(row_splits(0, 1, 16, SPLIT_MIN_ROWS), (0, 1));
-    assert_eq!(row_splits(1, 1, 16, SPLIT_MIN_ROWS), (1, 1));
-    assert_eq!(row_splits(127, 1, 16, SPLIT_MIN_ROWS), (127, 1));
-    assert_eq!(row_splits(5000, 16, 16, SPLIT_MIN_ROWS), (5000, 1));
-    assert_eq!(row_splits(27_648, 1, 16, SPLIT_MIN_ROWS), (1728, 16));
+    let big = SPLIT_MIN_WORK;
+    assert_eq!(row_splits(big, 0, 1, 16, SPLIT_MIN_ROWS), (0, 1));
+    assert_eq!(row_splits(big, 1, 1, 16, SPLIT_MIN_ROWS), (1, 1));
+    assert_eq!(row_splits(big, 127, 1, 16, SPLIT_MIN_ROWS), (127, 1));
+    assert_eq!(row_splits(big, 5000, 16, 16, SPLIT_MIN_ROWS), (5000, 1));
+    assert_eq!(row_splits(big - 1, 27_648, 1, 16, SPLIT_MIN_ROWS), (27_648, 1));
+    assert_eq!(row_splits(big, 27_648, 1, 16, SPLIT_MIN_ROWS), (1728, 16));
     for (rows, groups, target) in
         [(128, 1, 16), (1001, 1, 16), (27_648, 1, 264), (300, 3, 16), (4099, 2, 264), (777, 5, 16)]
     {
-        let (per, splits) = row_splits(rows, groups, target, SPLIT_MIN_ROWS);
+        let (per, splits) = row_splits(big, rows, groups, target, SPLIT_MIN_ROWS);
         assert!(splits > 1 && per >= SPLIT_MIN_ROWS, "{rows} rows, {groups} groups: {per} x {splits}");
         assert!(per * splits >= rows && (splits - 1) * per < rows, "{rows} rows: {per} x {splits}");
         assert!(groups * splits <= target + groups, "{rows} rows, {groups} groups: {splits} splits");
@@ -185,7 +188,8 @@ fn row_splits_cover_the_rows_once() {
 /// Tall inputs into small layers split dW and db over the rows (partials, then split_sum.wgsl in
 /// split order), on every kernel variant the adapter runs: against the reference with rows that
 /// are not multiples of the split or the blocks (and 1 row, which does not split), odd and vec4
-/// widths, every gradient accumulated twice; and the same bytes on a rerun.
+/// widths, dW split alone and with db, every gradient accumulated twice; and the same bytes on a
+/// rerun.
 #[test]
 fn split_weight_and_bias_gradients_match_cpu_and_rerun_bit_identically() {
     let mut rng = Rng::new(17);
@@ -196,12 +200,13 @@ fn split_weight_and_bias_gradients_match_cpu_and_rerun_bit_identically() {
             continue;
         }
         let nn = Nn::with_linear(GpuContext::new(&AdapterRequest::default()).unwrap(), LinearConfig::new(kernels));
-        for (rows, ni, no) in [(1, 4, 8), (1, 3, 5), (301, 8, 4), (1001, 12, 64), (777, 7, 9), (4099, 20, 68)] {
+        // (rows, in, out): db and dW split, db and dW split on the scalar path, dW alone split, 1 row.
+        for (rows, ni, no) in [(16_411, 8, 68), (20_003, 7, 53), (2053, 24, 24), (1, 4, 8), (1, 3, 5)] {
             for act in [Activation::Silu, Activation::Identity] {
                 check_layer(&nn, &mut rng, Case { act, residual: false, rows, ni, no, tangent: true });
             }
         }
-        rerun_bit_identical(&nn, &mut rng, 2053, 16, 12);
+        rerun_bit_identical(&nn, &mut rng, 20_203, 16, 52);
     }
 }
 

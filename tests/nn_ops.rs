@@ -8,6 +8,7 @@ use nn_common::*;
 
 use feasibleflow::nn::ops::classify::{record_cross_entropy, record_focal_bce, record_rank_loss};
 use feasibleflow::nn::ops::embed::{Embedding, record_embed_backward, record_embed_forward};
+use feasibleflow::nn::ops::linear::SPLIT_MIN_WORK;
 use feasibleflow::nn::ops::loss::record_reduce;
 use feasibleflow::nn::ops::norm::{LayerNorm, record_layernorm_backward, record_layernorm_forward};
 use feasibleflow::nn::ops::pool::{pool_splits, record_pool_backward, record_pool_forward};
@@ -173,7 +174,8 @@ fn gpu_split_pooling_matches_cpu() {
     let nn = nn();
     let ctx = &nn.ctx;
     let mut rng = Rng::new(35);
-    for (sets, n, c) in [(1, 1000, 3), (3, 517, 5), (2, 64, 1), (1, 1, 1), (1, 40, 2)] {
+    // Splits need at least SPLIT_MIN_WORK values: the first three split, the last two do not.
+    for (sets, n, c) in [(1, 350_003, 3), (3, 70_001, 5), (2, 524_288, 1), (1, 1, 1), (2, 64, 1)] {
         let mut mask: Vec<f64> = (0..sets * n).map(|_| rng.chance(0.6) as u8 as f64).collect();
         if sets > 1 {
             mask[n..2 * n].fill(0.0);
@@ -185,7 +187,7 @@ fn gpu_split_pooling_matches_cpu() {
         let (gx, gtx, gm, gdy) =
             (t("x", sets * n, c, &x), t("tx", sets * n, c, &tx), t("m", sets, n, &mask), t("dy", sets, c, &dy));
         let splits = pool_splits(&nn, &gm, c).1;
-        assert_eq!(splits > 1, n >= 32, "{sets}x{n}x{c}: {splits} splits");
+        assert_eq!(splits > 1, sets * n * c >= SPLIT_MIN_WORK, "{sets}x{n}x{c}: {splits} splits");
         for (max, tangent) in [(false, true), (true, true), (false, false), (true, false)] {
             let what = format!("pool {sets}x{n}x{c} ({splits} splits) max={max} tangent={tangent}");
             let z = |name, r, cc| Tensor::zeros(ctx, name, r, cc);

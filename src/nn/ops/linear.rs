@@ -287,13 +287,18 @@ pub const MIN_GROUPS: usize = 8;
 /// worth the parallelism.
 pub const SPLIT_MIN_ROWS: usize = 64;
 
-/// (rows per split, splits) of a reduction over `rows` whose grid has `groups` workgroups
-/// unsplit: one split when that already reaches `target`, else enough splits to reach it, none
-/// of fewer than `min_rows` rows. The splits depend only on the sizes, so reruns give the same
-/// bytes.
-pub fn row_splits(rows: usize, groups: usize, target: usize, min_rows: usize) -> (usize, usize) {
+/// Work (multiply-adds, or values read) below which a reduction is not split: a few MB or MFLOP.
+/// Under it, the partials and the second dispatch (about 0.1 ms each on lavapipe) cost more
+/// than a short starved dispatch does.
+pub const SPLIT_MIN_WORK: usize = 1 << 20;
+
+/// (rows per split, splits) of a reduction of `work` over `rows` whose grid has `groups`
+/// workgroups unsplit: one split when the work is small ([`SPLIT_MIN_WORK`]) or the grid already
+/// reaches `target`, else enough splits to reach it, none of fewer than `min_rows` rows. The
+/// splits depend only on the sizes, so reruns give the same bytes.
+pub fn row_splits(work: usize, rows: usize, groups: usize, target: usize, min_rows: usize) -> (usize, usize) {
     let most = rows / min_rows.max(1);
-    if groups >= target || most < 2 {
+    if work < SPLIT_MIN_WORK || groups >= target || most < 2 {
         return (rows, 1);
     }
     let want = target.div_ceil(groups.max(1)).min(most);
@@ -475,7 +480,7 @@ pub fn record_linear_backward(
     let k = nn.kernels::<Kernels>();
     let target = nn.linear.split_groups();
     // dz = dy act'(z) and db: WG columns by a split of the rows per workgroup.
-    let (per, splits) = row_splits(b, o.div_ceil(WG), target, SPLIT_MIN_ROWS);
+    let (per, splits) = row_splits(b * o, b, o.div_ceil(WG), target, SPLIT_MIN_ROWS);
     let dbp = (splits > 1).then(|| Tensor::zeros(&nn.ctx, "db partials", splits, o));
     let u = nn.uniform(
         "act grad dims",
@@ -508,7 +513,7 @@ pub fn record_linear_backward(
         }
         (None, None) => (&k.dw4, groups4(o, i)),
     };
-    let (per, splits) = row_splits(b, (grid.0 * grid.1) as usize, target, SPLIT_MIN_ROWS);
+    let (per, splits) = row_splits(b * i * o, b, (grid.0 * grid.1) as usize, target, SPLIT_MIN_ROWS);
     let dwp = (splits > 1).then(|| Tensor::zeros(&nn.ctx, "dW partials", splits, i * o));
     let dw = MatmulDims {
         m: i as u32,

@@ -73,7 +73,7 @@ pub struct PoolDims {
 /// (elements per split, splits) of a pooling over `mask`'s sets of `cols` columns on `nn`.
 pub fn pool_splits(nn: &Nn, mask: &Tensor, cols: usize) -> (usize, usize) {
     let groups = (mask.rows * cols).div_ceil(WG);
-    row_splits(mask.cols, groups, nn.linear.split_groups(), SPLIT_MIN_ELEMENTS)
+    row_splits(mask.rows * mask.cols * cols, mask.cols, groups, nn.linear.split_groups(), SPLIT_MIN_ELEMENTS)
 }
 
 fn dims(mask: &Tensor, cols: usize, tangent: bool, (split, splits): (usize, usize)) -> PoolDims {
