@@ -200,8 +200,8 @@ fn split_weight_and_bias_gradients_match_cpu_and_rerun_bit_identically() {
             continue;
         }
         let nn = Nn::with_linear(GpuContext::new(&AdapterRequest::default()).unwrap(), LinearConfig::new(kernels));
-        // (rows, in, out): db and dW split, db and dW split on the scalar path, dW alone split, 1 row.
-        for (rows, ni, no) in [(16_411, 8, 68), (20_003, 7, 53), (2053, 24, 24), (1, 4, 8), (1, 3, 5)] {
+        // (rows, in, out): db and dW split (vec4 and scalar widths), db alone, dW alone, 1 row.
+        for (rows, ni, no) in [(16_411, 8, 68), (20_003, 7, 53), (2053, 4, 36), (8191, 128, 4), (1, 4, 8), (1, 3, 5)] {
             for act in [Activation::Silu, Activation::Identity] {
                 check_layer(&nn, &mut rng, Case { act, residual: false, rows, ni, no, tangent: true });
             }

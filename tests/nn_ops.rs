@@ -11,7 +11,7 @@ use feasibleflow::nn::ops::embed::{Embedding, record_embed_backward, record_embe
 use feasibleflow::nn::ops::linear::SPLIT_MIN_WORK;
 use feasibleflow::nn::ops::loss::record_reduce;
 use feasibleflow::nn::ops::norm::{LayerNorm, record_layernorm_backward, record_layernorm_forward};
-use feasibleflow::nn::ops::pool::{pool_splits, record_pool_backward, record_pool_forward};
+use feasibleflow::nn::ops::pool::{POOL_WORK, pool_splits, record_pool_backward, record_pool_forward};
 use feasibleflow::nn::ref_cpu::{self, dot, to_f64};
 use feasibleflow::nn::{ParamLayout, ParamStore, Program, Tensor};
 use feasibleflow::util::Rng;
@@ -174,8 +174,8 @@ fn gpu_split_pooling_matches_cpu() {
     let nn = nn();
     let ctx = &nn.ctx;
     let mut rng = Rng::new(35);
-    // Splits need at least SPLIT_MIN_WORK values: the first three split, the last two do not.
-    for (sets, n, c) in [(1, 350_003, 3), (3, 70_001, 5), (2, 524_288, 1), (1, 1, 1), (2, 64, 1)] {
+    // Splits need SPLIT_MIN_WORK: the first three split, the last two do not.
+    for (sets, n, c) in [(1, 90_001, 3), (3, 17_501, 5), (2, 131_072, 1), (1, 1, 1), (2, 64, 1)] {
         let mut mask: Vec<f64> = (0..sets * n).map(|_| rng.chance(0.6) as u8 as f64).collect();
         if sets > 1 {
             mask[n..2 * n].fill(0.0);
@@ -187,7 +187,7 @@ fn gpu_split_pooling_matches_cpu() {
         let (gx, gtx, gm, gdy) =
             (t("x", sets * n, c, &x), t("tx", sets * n, c, &tx), t("m", sets, n, &mask), t("dy", sets, c, &dy));
         let splits = pool_splits(&nn, &gm, c).1;
-        assert_eq!(splits > 1, sets * n * c >= SPLIT_MIN_WORK, "{sets}x{n}x{c}: {splits} splits");
+        assert_eq!(splits > 1, sets * n * c * POOL_WORK >= SPLIT_MIN_WORK, "{sets}x{n}x{c}: {splits} splits");
         for (max, tangent) in [(false, true), (true, true), (false, false), (true, false)] {
             let what = format!("pool {sets}x{n}x{c} ({splits} splits) max={max} tangent={tangent}");
             let z = |name, r, cc| Tensor::zeros(ctx, name, r, cc);

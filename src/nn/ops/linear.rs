@@ -287,10 +287,14 @@ pub const MIN_GROUPS: usize = 8;
 /// worth the parallelism.
 pub const SPLIT_MIN_ROWS: usize = 64;
 
-/// Work (multiply-adds, or values read) below which a reduction is not split: a few MB or MFLOP.
-/// Under it, the partials and the second dispatch (about 0.1 ms each on lavapipe) cost more
-/// than a short starved dispatch does.
+/// Work (in multiply-adds) below which a reduction is not split: a few MFLOP. Under it, the
+/// partials and the second dispatch (about 0.1 ms each on lavapipe) cost more than a short
+/// starved dispatch does.
 pub const SPLIT_MIN_WORK: usize = 1 << 20;
+
+/// Multiply-adds one element of act_bias costs, measured on lavapipe: its activation derivative
+/// (an exp and a divide for SiLU) and three memory operations, each a loop over the lanes.
+pub const ACT_BIAS_WORK: usize = 16;
 
 /// (rows per split, splits) of a reduction of `work` over `rows` whose grid has `groups`
 /// workgroups unsplit: one split when the work is small ([`SPLIT_MIN_WORK`]) or the grid already
@@ -480,7 +484,7 @@ pub fn record_linear_backward(
     let k = nn.kernels::<Kernels>();
     let target = nn.linear.split_groups();
     // dz = dy act'(z) and db: WG columns by a split of the rows per workgroup.
-    let (per, splits) = row_splits(b * o, b, o.div_ceil(WG), target, SPLIT_MIN_ROWS);
+    let (per, splits) = row_splits(b * o * ACT_BIAS_WORK, b, o.div_ceil(WG), target, SPLIT_MIN_ROWS);
     let dbp = (splits > 1).then(|| Tensor::zeros(&nn.ctx, "db partials", splits, o));
     let u = nn.uniform(
         "act grad dims",

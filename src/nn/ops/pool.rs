@@ -19,6 +19,10 @@ pub const WG: usize = 64;
 /// Fewest elements of a set one split of the pooling walks.
 pub const SPLIT_MIN_ELEMENTS: usize = 16;
 
+/// Multiply-adds one pooled value costs (three loads, each a loop over the lanes on lavapipe),
+/// for the split threshold (linear::SPLIT_MIN_WORK).
+pub const POOL_WORK: usize = 4;
+
 pub const NN_POOL: &str = include_str!("../../../shaders/nn/pool.wgsl");
 pub const NN_POOL_COMBINE: &str = include_str!("../../../shaders/nn/pool_combine.wgsl");
 pub const NN_POOL_BACKWARD: &str = include_str!("../../../shaders/nn/pool_backward.wgsl");
@@ -73,7 +77,8 @@ pub struct PoolDims {
 /// (elements per split, splits) of a pooling over `mask`'s sets of `cols` columns on `nn`.
 pub fn pool_splits(nn: &Nn, mask: &Tensor, cols: usize) -> (usize, usize) {
     let groups = (mask.rows * cols).div_ceil(WG);
-    row_splits(mask.rows * mask.cols * cols, mask.cols, groups, nn.linear.split_groups(), SPLIT_MIN_ELEMENTS)
+    let work = mask.rows * mask.cols * cols * POOL_WORK;
+    row_splits(work, mask.cols, groups, nn.linear.split_groups(), SPLIT_MIN_ELEMENTS)
 }
 
 fn dims(mask: &Tensor, cols: usize, tangent: bool, (split, splits): (usize, usize)) -> PoolDims {
