@@ -92,13 +92,18 @@ pub const MIN_GROUPS: usize = 8;
 /// worth the parallelism.
 pub const SPLIT_MIN_ROWS: usize = 64;
 
-/// (rows per split, splits) of a reduction over `rows` whose grid has `groups` workgroups
-/// unsplit: one split when that already reaches `target`, else enough splits to reach it, none
-/// of fewer than `min_rows` rows. The splits depend only on the sizes, so reruns give the same
-/// bytes.
-pub fn row_splits(rows: usize, groups: usize, target: usize, min_rows: usize) -> (usize, usize) {
+/// Work (in multiply-adds) below which a reduction is not split: a few MFLOP. Under it, the
+/// partials and the second dispatch (about 0.1 ms each on lavapipe) cost more than a short
+/// starved dispatch does.
+pub const SPLIT_MIN_WORK: usize = 1 << 20;
+
+/// (rows per split, splits) of a reduction of `work` over `rows` whose grid has `groups`
+/// workgroups unsplit: one split when the work is small ([`SPLIT_MIN_WORK`]) or the grid already
+/// reaches `target`, else enough splits to reach it, none of fewer than `min_rows` rows. The
+/// splits depend only on the sizes, so reruns give the same bytes.
+pub fn row_splits(work: usize, rows: usize, groups: usize, target: usize, min_rows: usize) -> (usize, usize) {
     let most = rows / min_rows.max(1);
-    if groups >= target || most < 2 {
+    if work < SPLIT_MIN_WORK || groups >= target || most < 2 {
         return (rows, 1);
     }
     let want = target.div_ceil(groups.max(1)).min(most);

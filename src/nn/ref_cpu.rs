@@ -4,6 +4,7 @@
 //! this module gathers them under one path, with the optimizer's AdamW and two helpers.
 
 use super::AdamWConfig;
+pub use super::native::{narrow, narrow_into, to_f64};
 
 pub use super::ops::classify::reference::{cross_entropy, focal_bce, rank_loss};
 pub use super::ops::elementwise::reference::{ema, scaled_add};
@@ -30,21 +31,6 @@ pub fn adamw(p: &mut [f64], m: &mut [f64], v: &mut [f64], g: &[f64], cfg: &AdamW
     }
 }
 
-pub fn to_f64(v: &[f32]) -> Vec<f64> {
-    v.iter().map(|&x| x as f64).collect()
-}
-
 pub fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
-}
-
-/// f64 values rounded to f32 once.
-pub fn narrow(v: &[f64]) -> Vec<f32> {
-    v.iter().map(|&x| x as f32).collect()
-}
-
-/// f64 values rounded to f32 into `dst` (the same length).
-pub fn narrow_into(dst: &mut [f32], v: &[f64]) {
-    assert_eq!(dst.len(), v.len(), "narrow_into lengths");
-    dst.iter_mut().zip(v).for_each(|(d, &x)| *d = x as f32);
 }

@@ -15,7 +15,9 @@
 //! its partial sum and shaders/nn/split_sum.wgsl adds them in split order (no atomics).
 
 use crate::nn::kernels::Shader;
-pub use crate::nn::kernel_options::{KernelOptions, LinearConfig, LinearKernels, MIN_GROUPS, SPLIT_MIN_ROWS, row_splits};
+pub use crate::nn::kernel_options::{
+    KernelOptions, LinearConfig, LinearKernels, MIN_GROUPS, SPLIT_MIN_ROWS, SPLIT_MIN_WORK, row_splits,
+};
 use super::linear_blocked::{self, Blocking, ForwardSpec, LANES};
 use crate::gpu::{Binding, GpuContext, Kernel};
 use crate::nn::tape::cpu::{CpuBackward, CpuForward, CpuOut, Saved};
@@ -223,6 +225,10 @@ pub struct SplitDims {
 pub const WG4_X: usize = 16;
 pub const WG4_Y: usize = 4;
 
+/// Multiply-adds one element of act_bias costs, measured on lavapipe: its activation derivative
+/// (an exp and a divide for SiLU) and three memory operations, each a loop over the lanes.
+pub const ACT_BIAS_WORK: usize = 16;
+
 fn groups(cols: usize, rows: usize) -> (u32, u32, u32) {
     (cols.div_ceil(WG) as u32, rows.div_ceil(ROWS) as u32, 1)
 }
@@ -348,7 +354,7 @@ pub fn record_linear_backward(
     let k = nn.kernels::<Kernels>();
     let target = nn.options.split_groups();
     // dz = dy act'(z) and db: WG columns by a split of the rows per workgroup.
-    let (per, splits) = row_splits(b, o.div_ceil(WG), target, SPLIT_MIN_ROWS);
+    let (per, splits) = row_splits(b * o * ACT_BIAS_WORK, b, o.div_ceil(WG), target, SPLIT_MIN_ROWS);
     let dbp = (splits > 1).then(|| Tensor::zeros(&nn.ctx, "db partials", splits, o));
     let u = nn.uniform(
         "act grad dims",
@@ -381,7 +387,7 @@ pub fn record_linear_backward(
         }
         (None, None) => (&k.dw4, groups4(o, i)),
     };
-    let (per, splits) = row_splits(b, (grid.0 * grid.1) as usize, target, SPLIT_MIN_ROWS);
+    let (per, splits) = row_splits(b * i * o, b, (grid.0 * grid.1) as usize, target, SPLIT_MIN_ROWS);
     let dwp = (splits > 1).then(|| Tensor::zeros(&nn.ctx, "dW partials", splits, i * o));
     let dw = MatmulDims {
         m: i as u32,

@@ -18,7 +18,7 @@ use crate::nn::kernels::Shader;
 use crate::nn::kernel_options::KernelOptions;
 use crate::gpu::{Binding, GpuContext, Kernel};
 use crate::nn::tape::cpu::{CpuBackward, CpuForward, CpuLoss, CpuOut};
-use crate::nn::ref_cpu::{narrow, narrow_into, to_f64};
+use crate::nn::native::{narrow, narrow_into, to_f64};
 use crate::nn::tape::native::{NativeBackward, NativeForward, NativeOut};
 use crate::nn::tape::gpu::{GpuBackward, GpuForward, GpuLoss, GpuOut};
 use crate::nn::tape::{Tape, TapeLoss, TapeOp, Var, fmt_shape, shape_err};
