@@ -27,6 +27,7 @@ fn d1_a_headless_gpu_run_prints_only_the_tools_own_lines() {
         assert!(
             [
                 "adapter:",
+                "networks: ",
                 "generated ",
                 "labelled ",
                 "rendered ",

@@ -26,8 +26,10 @@ use feasibleflow::scene::SceneReader;
 use feasibleflow::scene::sample::Pose;
 use feasibleflow::scene::synth::generate_set;
 
+/// The command on the wgpu executor: its pictures are compared with the library's planner,
+/// which runs on the wgpu engine here.
 fn run(args: &[&str]) -> Output {
-    bin().args(args).output().unwrap()
+    bin().args(args).env("FEASIBLEFLOW_EXECUTOR", "wgpu").output().unwrap()
 }
 
 fn s(p: &Path) -> &str {
