@@ -202,3 +202,22 @@ fn the_engine_keeps_its_executor_and_refuses_a_store_of_the_other() {
     let e = gpu.err().expect("a GPU tape on host parameters is refused").to_string();
     assert!(e.contains("device store"), "{e}");
 }
+
+#[test]
+fn the_native_exp_and_tanh_are_within_a_few_ulp() {
+    use feasibleflow::nn::act::{exp_f32, tanh_f32};
+    let mut worst = 0.0f64;
+    let mut x = -87.0f32;
+    while x <= 88.0 {
+        let (got, want) = (exp_f32(x) as f64, (x as f64).exp());
+        worst = worst.max((got - want).abs() / want);
+        let t = tanh_f32(x) as f64 - (x as f64).tanh();
+        assert!(t.abs() < 2e-7, "tanh({x}): {t:e} off");
+        x += 0.0137;
+    }
+    // 2 ulp of f32 is 2.4e-7 relative.
+    assert!(worst < 2.4e-7, "exp relative error {worst:e}");
+    assert_eq!(exp_f32(0.0), 1.0);
+    assert!(exp_f32(-1e30) >= 0.0 && exp_f32(1e30).is_finite(), "clamped, never NaN");
+    assert!(exp_f32(f32::NAN).is_nan(), "a NaN stays NaN (a diverging loss is still caught)");
+}

@@ -52,11 +52,14 @@ pub fn fma_peak_cpu(gid: usize, iters: u32) -> f32 {
         .sum()
 }
 
-/// Seconds of one submit of `f`, waited for.
+/// Seconds of one submit of `f`, waited for (the native executor's runs are done when `f`
+/// returns: no device wait is timed).
 fn once(nn: &Nn, f: impl FnOnce()) -> Result<f64, NnError> {
     let s = Instant::now();
     f();
-    nn.ctx.wait()?;
+    if nn.executor == Executor::Wgpu {
+        nn.ctx.wait()?;
+    }
     Ok(s.elapsed().as_secs_f64())
 }
 

@@ -323,7 +323,9 @@ pub fn time_steps(nn: &Nn, samples: &[Sample], cfg: &Config, reps: usize) -> Res
         s.write(nn, &batch, &mut rng)?;
         let t = Instant::now();
         s.trainer.submit(nn, 1e-4);
-        nn.ctx.wait()?;
+        if nn.executor == crate::nn::Executor::Wgpu {
+            nn.ctx.wait()?;
+        }
         if i > 0 {
             times.push(t.elapsed().as_secs_f64());
         }

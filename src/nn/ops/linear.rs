@@ -25,6 +25,7 @@ use crate::nn::native::{Operand, add_column_sums, matmul, par_rows, par_rows2};
 use crate::nn::tape::native::{NativeBackward, NativeForward, NativeOut};
 use crate::nn::tape::gpu::{GpuBackward, GpuForward, GpuOut};
 use crate::nn::tape::{Tape, TapeOp, Var, Weights, shape_err};
+use crate::nn::act::Act32;
 use crate::nn::{Activation, Nn, NnError, ParamId, Program, Tensor, expect_shape};
 use std::sync::OnceLock;
 
@@ -584,25 +585,26 @@ impl TapeOp for Linear {
         z.resize(rows * no, 0.0);
         matmul(z, Operand::plain(x), Operand::plain(w), rows, no, ni, false);
         let (act, res) = (l.act, l.residual);
-        // z += b, y = act(z) (+ x): one pass over the rows.
-        let zr: &[f32] = {
-            par_rows2(z, out.value, no, |r, zrow, yrow| {
-                for j in 0..no {
-                    let zv = zrow[j] + b[j];
-                    zrow[j] = zv;
-                    yrow[j] = act.eval_f32(zv) + if res { x[r * ni + j] } else { 0.0 };
-                }
-            });
-            z
-        };
+        // z += b, y = act(z) (+ x): one pass over the rows, compiled per activation.
+        crate::with_act32!(act, A => par_rows2(z, out.value, no, |r, zrow, yrow| {
+            for ((zv, y), bv) in zrow.iter_mut().zip(yrow.iter_mut()).zip(b) {
+                *zv += bv;
+                *y = <A as Act32>::eval(*zv);
+            }
+            if res {
+                yrow.iter_mut().zip(&x[r * ni..r * ni + no]).for_each(|(y, xv)| *y += xv);
+            }
+        }));
+        let zr: &[f32] = z;
         if let (Some(ty), Some(tx)) = (out.tangent, tx) {
             // ty = act'(z) (tx W) (+ tx).
             matmul(ty, Operand::plain(tx), Operand::plain(w), rows, no, ni, false);
-            par_rows(ty, no, |r, row| {
-                for (j, t) in row.iter_mut().enumerate() {
-                    *t = act.deriv_f32(zr[r * no + j]) * *t + if res { tx[r * ni + j] } else { 0.0 };
+            crate::with_act32!(act, A => par_rows(ty, no, |r, row| {
+                row.iter_mut().zip(&zr[r * no..(r + 1) * no]).for_each(|(t, &zv)| *t *= <A as Act32>::deriv(zv));
+                if res {
+                    row.iter_mut().zip(&tx[r * ni..r * ni + no]).for_each(|(t, xv)| *t += xv);
                 }
-            });
+            }));
         }
         Ok(())
     }
@@ -618,11 +620,12 @@ impl TapeOp for Linear {
         let p = cx.weights(self.weights);
         let w = &p[l.w.offset..l.w.offset + ni * no];
         let mut dz = vec![0.0f32; rows * no];
-        par_rows(&mut dz, no, |r, row| {
-            for (j, d) in row.iter_mut().enumerate() {
-                *d = dy[r * no + j] * l.act.deriv_f32(z[r * no + j]);
+        crate::with_act32!(l.act, A => par_rows(&mut dz, no, |r, row| {
+            let (g, zr) = (&dy[r * no..(r + 1) * no], &z[r * no..(r + 1) * no]);
+            for ((d, &gv), &zv) in row.iter_mut().zip(g).zip(zr) {
+                *d = gv * <A as Act32>::deriv(zv);
             }
-        });
+        }));
         let (dx, pg) = cx.grad_and_params(self.x);
         if learn {
             // dW += x^T dz, db += column sums of dz.

@@ -118,6 +118,27 @@ impl TapeLoss for MeanFlow {
         let (u, v, h) = (cx.value(self.u), cx.value(self.v), cx.value(self.h));
         Ok(reference::meanflow_loss(u, tu, v, h, cols, self.l1, 0.0, 1e-3, scale))
     }
+
+    // The whole field or action batch passes through this loss: its own f32 rule, not the
+    // default's widening (the item sums in f64, in row order).
+    fn native(&self, tape: &Tape, vals: &[Vec<f32>], tans: &[Vec<f32>]) -> Result<(f32, Vec<f32>), NnError> {
+        let (rows, cols) = tape.shape(self.u);
+        let scale = 1.0 / mean_count(rows, cols, self.per_element) as f32;
+        let (u, tu, v, h) = (&vals[self.u.0], &tans[self.u.0], &vals[self.v.0], &vals[self.h.0]);
+        let mut grad = vec![0.0f32; u.len()];
+        let mut total = 0.0f64;
+        for r in 0..rows {
+            let span = r * cols..(r + 1) * cols;
+            let mut e = 0.0f32;
+            for ((g, (&uv, &tv)), &vv) in grad[span.clone()].iter_mut().zip(u[span.clone()].iter().zip(&tu[span.clone()])).zip(&v[span]) {
+                let d = uv - (vv - h[r] * tv);
+                e += if self.l1 { d.abs() } else { d * d };
+                *g = scale * if self.l1 { d.signum() * (d != 0.0) as u32 as f32 } else { 2.0 * d };
+            }
+            total += (scale * e) as f64;
+        }
+        Ok((total as f32, grad))
+    }
 }
 
 /// The f64 reference of meanflow_loss.wgsl.
