@@ -14,7 +14,7 @@
 
 use std::cell::OnceCell;
 
-use super::{Node, Tape, Var, Weights};
+use super::{Node, Tape, Var, Weights, not_input};
 use crate::nn::shared::{ReduceDims, record_combine, record_reduce};
 use crate::nn::{Nn, NnError, ParamId, ParamStore, Program, Tensor};
 
@@ -239,14 +239,6 @@ struct Buffers {
     clears: Vec<wgpu::Buffer>,
 }
 
-fn not_input(label: &str) -> NnError {
-    NnError::Shape {
-        what: format!("host write to '{label}'"),
-        expected: "an input".into(),
-        got: "a computed value".into(),
-    }
-}
-
 impl GpuTape {
     /// Allocates every buffer and records the programs. `trainable` says which live parameters
     /// get gradients (Train mode); `history` is the number of loss slots kept on the device.
@@ -258,22 +250,9 @@ impl GpuTape {
         trainable: &dyn Fn(ParamId) -> bool,
         history: usize,
     ) -> Result<Self, NnError> {
-        if store.executor() != crate::nn::Executor::Wgpu {
-            return Err(NnError::Shape {
-                what: "parameters of a GPU tape".into(),
-                expected: "a device store (ParamStore::upload)".into(),
-                got: "a host store".into(),
-            });
-        }
+        tape.check_store(store, crate::nn::Executor::Wgpu)?;
         let nodes = tape.nodes();
         let needs = if mode == Mode::Train { tape.gradient_flags(trainable) } else { vec![false; nodes.len()] };
-        if nodes.iter().any(|n| n.op.reads_ema()) && store.ema.is_none() {
-            return Err(NnError::Shape {
-                what: "EMA weights read by the tape".into(),
-                expected: "an EMA copy (ParamStore::enable_ema)".into(),
-                got: "none".into(),
-            });
-        }
         let mut forward = Program::new();
         let b = Self::record_forward(nn, nodes, store, &needs, &mut forward)?;
         let history = history.max(1);

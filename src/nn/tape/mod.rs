@@ -300,6 +300,34 @@ impl Tape {
     }
 }
 
+/// A host write to a node that is not an input.
+pub(crate) fn not_input(label: &str) -> NnError {
+    shape_err(format!("host write to '{label}'"), "an input".into(), "a computed value".into())
+}
+
+impl Tape {
+    /// What every executor checks when it compiles against `store`: that the store is the
+    /// executor's (device or host), and that an EMA-reading tape has the copy.
+    pub(crate) fn check_store(
+        &self,
+        store: &crate::nn::ParamStore,
+        executor: crate::nn::Executor,
+    ) -> Result<(), NnError> {
+        if store.executor() != executor {
+            let (want, got) = match executor {
+                crate::nn::Executor::Wgpu => ("a device store (ParamStore::upload)", "a host store"),
+                crate::nn::Executor::Native => ("a host store (ParamStore::host)", "a device store"),
+            };
+            return Err(shape_err(format!("parameters of a {executor} tape"), want.into(), got.into()));
+        }
+        if self.nodes.iter().any(|n| n.op.reads_ema()) && store.ema.is_none() {
+            let want = "an EMA copy (ParamStore::enable_ema)".into();
+            return Err(shape_err("EMA weights read by the tape".into(), want, "none".into()));
+        }
+        Ok(())
+    }
+}
+
 pub(crate) fn fmt_shape(s: (usize, usize)) -> String {
     format!("{}x{}", s.0, s.1)
 }

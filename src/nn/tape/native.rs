@@ -10,7 +10,7 @@
 use std::sync::{Arc, Mutex, MutexGuard, RwLock};
 
 use super::gpu::Mode;
-use super::{Node, Tape, Var, Weights};
+use super::{Node, Tape, Var, Weights, not_input};
 use crate::nn::params::{host_read, host_write};
 use crate::nn::{Executor, NnError, ParamId, ParamStore};
 
@@ -155,14 +155,6 @@ pub struct NativeTape {
     state: Mutex<State>,
 }
 
-fn not_input(label: &str) -> NnError {
-    NnError::Shape {
-        what: format!("host write to '{label}'"),
-        expected: "an input".into(),
-        got: "a computed value".into(),
-    }
-}
-
 impl NativeTape {
     /// Sizes every buffer; `trainable` says which live parameters get gradients (Train mode);
     /// `history` is the number of loss slots kept.
@@ -173,21 +165,8 @@ impl NativeTape {
         trainable: &dyn Fn(ParamId) -> bool,
         history: usize,
     ) -> Result<Self, NnError> {
-        if store.executor() != Executor::Native {
-            return Err(NnError::Shape {
-                what: "parameters of a native tape".into(),
-                expected: "a host store (ParamStore::host)".into(),
-                got: "a device store".into(),
-            });
-        }
+        tape.check_store(store, Executor::Native)?;
         let nodes = tape.nodes();
-        if nodes.iter().any(|n| n.op.reads_ema()) && store.ema.is_none() {
-            return Err(NnError::Shape {
-                what: "EMA weights read by the tape".into(),
-                expected: "an EMA copy (ParamStore::enable_ema)".into(),
-                got: "none".into(),
-            });
-        }
         let needs = if mode == Mode::Train { tape.gradient_flags(trainable) } else { vec![false; nodes.len()] };
         let mut ids: Vec<ParamId> = nodes.iter().flat_map(|n| n.op.live_params()).filter(|&id| trainable(id)).collect();
         ids.sort_by_key(|id| id.offset);
