@@ -542,6 +542,35 @@ pub fn profile_lines(
     adapter: &str,
 ) -> Result<Vec<String>, NnError> {
     let mut lines = Vec::new();
+    for e in engines.iter().filter(|e| e.nn.executor == Executor::Native) {
+        for &(w, b) in nets {
+            let mut bench = MlpBench::new(&e.nn, w, b, depth)?;
+            // Per op name, the median over `reps` profiled steps of its summed seconds.
+            let mut by: Vec<(String, Vec<f64>)> = Vec::new();
+            for _ in 0..reps.max(1) {
+                let mut sums: Vec<(String, f64)> = Vec::new();
+                for (name, s) in bench.step.native_profile(1e-4)?.unwrap_or_default() {
+                    match sums.iter_mut().find(|x| x.0 == name) {
+                        Some(x) => x.1 += s,
+                        None => sums.push((name, s)),
+                    }
+                }
+                for (name, s) in sums {
+                    match by.iter_mut().find(|x| x.0 == name) {
+                        Some(x) => x.1.push(s),
+                        None => by.push((name, vec![s])),
+                    }
+                }
+            }
+            for (name, mut v) in by {
+                lines.push(format!(
+                    "{{\"bench\":\"mlp_native_op\",{},\"width\":{w},\"batch\":{b},\"op\":\"{name}\",\"ms\":{:.4}}}",
+                    engine_tag(e, adapter),
+                    median(&mut v) * 1e3
+                ));
+            }
+        }
+    }
     for e in engines.iter().filter(|e| e.nn.executor == Executor::Wgpu) {
         for &(w, b) in nets {
             let list = MlpBench::new(&e.nn, w, b, depth)?.profile(&e.nn, reps)?;

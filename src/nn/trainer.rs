@@ -61,6 +61,20 @@ impl Trainer {
         self.step += 1;
     }
 
+    /// On the native executor, one update with the seconds of every op's forward, every loss,
+    /// every op's backward and the optimizer (None on the GPU, whose dispatches `programs` time).
+    pub fn native_profile(&mut self, lr: f32) -> Result<Option<Vec<(String, f64)>>, NnError> {
+        let (Update::Native(optim), Compiled::Native { tape, .. }) = (&self.update, &self.tape) else {
+            return Ok(None);
+        };
+        let mut times = tape.profile(self.step)?;
+        let t = std::time::Instant::now();
+        optim.lock().unwrap_or_else(|e| e.into_inner()).step(self.step + 1, lr);
+        times.push(("optimizer adamw+ema".into(), t.elapsed().as_secs_f64()));
+        self.step += 1;
+        Ok(Some(times))
+    }
+
     /// Loss rows of the last min(step, history) updates, oldest first, as (update number,
     /// values in tape loss order); a non-finite value is an error naming the loss and update.
     pub fn read_losses(&self, nn: &Nn) -> Result<Vec<(u64, Vec<f32>)>, NnError> {

@@ -248,6 +248,26 @@ impl NativeTape {
     /// Runs the tape once (forward; with Eval and Train the losses; with Train the cleared
     /// gradients and the backward); the losses go to ring slot `step % history`.
     pub fn run(&self, step: u64) -> Result<(), NnError> {
+        self.run_timed(step, None)
+    }
+
+    /// One run with the seconds of every op's forward, every loss and every op's backward
+    /// pushed to `times` as ("forward NAME" / "loss NAME" / "backward NAME", s): where a native
+    /// step goes (`bench mlp --profile`).
+    pub fn profile(&self, step: u64) -> Result<Vec<(String, f64)>, NnError> {
+        let mut times = Vec::new();
+        self.run_timed(step, Some(&mut times))?;
+        Ok(times)
+    }
+
+    fn run_timed(&self, step: u64, mut times: Option<&mut Vec<(String, f64)>>) -> Result<(), NnError> {
+        let timing = times.is_some();
+        let mut clock = |what: &str, name: &str, t: Option<std::time::Instant>| {
+            if let (Some(v), Some(t)) = (times.as_deref_mut(), t) {
+                v.push((format!("{what} {name}"), t.elapsed().as_secs_f64()));
+            }
+        };
+        let start = |on: bool| on.then(std::time::Instant::now);
         let mut guard = self.state();
         let st = &mut *guard;
         let params = host_read(&self.params);
@@ -263,7 +283,9 @@ impl NativeTape {
             let cx = NativeForward { node, nodes, vals: vals_before, tans: tans_before, params: &params, ema };
             let tangent = if node.tangent { Some(tans_rest[0].as_mut_slice()) } else { None };
             let out = NativeOut { value: &mut vals_rest[0], tangent, saved: &mut st.saved[i] };
+            let t = start(timing);
             node.op.native_forward(&cx, out)?;
+            clock("forward", node.op.name(), t);
         }
         if self.mode == Mode::Forward {
             return Ok(());
@@ -277,7 +299,9 @@ impl NativeTape {
         let nl = self.tape.losses().len();
         let slot = (step % self.history as u64) as usize;
         for (li, l) in self.tape.losses().iter().enumerate() {
+            let t = start(timing);
             let (value, grad) = l.kind.native(&self.tape, &st.vals, &st.tans)?;
+            clock("loss", &l.name, t);
             st.ring[slot * nl + li] = value;
             let v = l.kind.differentiated();
             if train && self.needs[v.0] {
@@ -308,7 +332,9 @@ impl NativeTape {
                 grads: &mut st.grads,
                 param_grads: &mut pg,
             };
+            let t = start(timing);
             nodes[i].op.native_backward(&mut cx);
+            clock("backward", nodes[i].op.name(), t);
             st.grads[i] = dy;
         }
         Ok(())
