@@ -344,7 +344,9 @@ fn a_file_that_contradicts_itself_is_refused_saying_what_would_make_it_agree() {
     let off = fixture("bad/off_map.xml");
     let e = refusal(&import_cli(&off, &out, &[]), &out);
     assert!(
-        e.contains("drivable check: 100.0% of the expert poses (32 of 32) have their centre off every lanelet"),
+        e.contains(
+            "drivable check: 100.0% of the expert poses (32 of 32) have a footprint corner off the drivable region"
+        ),
         "{e}"
     );
     // --lenient imports it, the summary says which check failed, and every sample is marked.

@@ -365,3 +365,48 @@ fn i17_a_device_is_named_as_such() {
     let o = run(&args!["import", "commonroad", "/dev/zero", "--out", d.join("s.mcap")]);
     assert_refused(&o, "not a regular file or folder");
 }
+
+// 7. One corrupt velocity passed every import check ("speed ok") and gave a 999 m/s ego.
+#[test]
+fn i7_one_implausible_state_is_refused_naming_its_obstacle_and_time() {
+    let d = workdir("i7");
+    let text = std::fs::read_to_string(cr_fixture("minimal_2020a.xml")).unwrap();
+    let state = "<time><exact>3</exact></time>\n        <velocity><exact>12</exact></velocity>";
+    assert!(text.contains(state));
+    let bad = d.join("bad.xml");
+    std::fs::write(&bad, text.replacen(state, &state.replace("<exact>12<", "<exact>999<"), 1)).unwrap();
+    let out = d.join("s.mcap");
+    let o = run(&args!["import", "commonroad", bad, "--out", out]);
+    assert_refused(&o, "states check: obstacle 200 at t = 0.30 s: recorded speed 999.0 m/s");
+    assert!(!out.exists());
+    let o = run(&args!["import", "commonroad", bad, "--out", out, "--lenient"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let marked = feasibleflow::scene::io::read_all(&out).unwrap();
+    assert!(marked.iter().all(|s| s.source.as_ref().unwrap().failed_checks.contains(&"states".to_owned())));
+    // The file as it was passes.
+    let o = run(&args!["import", "commonroad", cr_fixture("minimal_2020a.xml"), "--out", out]);
+    assert!(o.status.success() && stderr(&o).contains("states ok"), "{}", stderr(&o));
+}
+
+// 9. The drivable check said "0.00% off" where the same summary line said a third of the
+// expert poses were off the map: it measured footprint centres on the whole map, the summary
+// footprint corners on each sample's map.
+#[test]
+fn i9_the_drivable_check_measures_what_the_summary_reports() {
+    let d = workdir("i9");
+    // Car 200 driven 0.85 m nearer the right edge: its centre stays on lanelet 100, the right
+    // corners of a Pacifica there leave the road.
+    let text = std::fs::read_to_string(cr_fixture("minimal_2020a.xml")).unwrap();
+    let edge = d.join("edge.xml");
+    std::fs::write(&edge, text.replace("<y>1.7500</y>", "<y>0.9000</y>")).unwrap();
+    let out = d.join("s.mcap");
+    let o = run(&args!["import", "commonroad", edge, "--out", out, "--lenient"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let line = stderr(&o).lines().find(|l| l.starts_with("edge:")).unwrap().to_owned();
+    let share = |after: &str| line.split(after).nth(1).unwrap().split('%').next().unwrap().parse::<f64>().unwrap();
+    let (summary, check) = (share("expert poses off drivable "), share("drivable FAILED ("));
+    assert!(summary > 25.0, "{line}");
+    assert!((summary - check).abs() < 0.1, "one measure: {line}");
+    let o = run(&args!["import", "commonroad", edge, "--out", out]);
+    assert_refused(&o, "drivable check:");
+}

@@ -8,8 +8,11 @@
 //!   velocity, as the median ratio over the moving vehicles' state pairs and its spread;
 //! - **heading**: the recorded orientation against the direction of motion of moving vehicles,
 //!   as the share of state pairs where they differ by more than `HEADING_ANGLE`;
-//! - **drivable**: the share of expert poses (the footprint centre of every sample's plan
-//!   steps) off the drivable region, from the samples (`quality`).
+//! - **drivable**: the share of expert poses (every sample's plan steps) with a footprint
+//!   corner off the sample's drivable region (the DAC rule), measured on the samples by
+//!   `quality::check`, the very figure the import's summary reports;
+//! - **states**: every vehicle state within what a road vehicle can do (speed, acceleration,
+//!   heading rate), so that one corrupt state, which the medians above outvote, is caught too.
 //!
 //! A check with too few pairs to measure passes as not measured.
 
@@ -31,9 +34,23 @@ pub const SPEED_SPREAD_TOL: f64 = 0.25;
 pub const HEADING_ANGLE: f64 = std::f64::consts::FRAC_PI_4;
 /// The heading check passes when at most this share of moving pairs disagree.
 pub const HEADING_SHARE_TOL: f64 = 0.1;
-/// The drivable check passes when at most this share of expert poses have their centre off
-/// the drivable region.
-pub const DRIVABLE_SHARE_TOL: f64 = 0.05;
+/// The drivable check passes when at most this share of expert poses have a footprint corner
+/// off the drivable region: the NGSIM files reach 20.8 % (outer lanes and ramps of US-101,
+/// where the Pacifica is wider than the recorded cars; docs/COMMONROAD.md), a map that lacks an
+/// intersection's interior a third.
+pub const DRIVABLE_SHARE_TOL: f64 = 0.25;
+
+/// The states check's bounds, set at about twice what the NGSIM recordings reach through
+/// their video-tracking noise (the largest over the 42 files: 33.7 m/s, 41.3 m/s² between
+/// consecutive recorded speeds, 6.8 rad/s) and far beyond any road vehicle, so that they pass
+/// the real data and catch a corrupt state (one 999 m/s speed changes it 10⁴ m/s² a step):
+/// speed, recorded or between consecutive positions, m/s ...
+pub const MAX_SPEED: f64 = 70.0;
+/// ... longitudinal acceleration, recorded or between consecutive recorded speeds, m/s² ...
+pub const MAX_ACCEL: f64 = 100.0;
+/// ... and the heading rate of a moving vehicle (at least `MOVING_SPEED`), rad/s (two turns a
+/// second).
+pub const MAX_YAW_RATE: f64 = 4.0 * std::f64::consts::PI;
 
 /// The speed ratios of a file.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -124,6 +141,7 @@ pub enum Check {
     Speed,
     Heading,
     Drivable,
+    States,
 }
 
 impl Check {
@@ -132,6 +150,7 @@ impl Check {
             Check::Speed => "speed",
             Check::Heading => "heading",
             Check::Drivable => "drivable",
+            Check::States => "states",
         }
     }
 }
@@ -197,7 +216,8 @@ pub fn heading(m: &Measured) -> Outcome {
     Outcome { check: Check::Heading, result, value }
 }
 
-/// The drivable check from the share of expert-pose centres off the drivable region.
+/// The drivable check from the count of expert poses with a footprint corner off the drivable
+/// region.
 pub fn drivable(off: usize, poses: usize) -> Outcome {
     let result = (poses > 0).then(|| {
         let share = off as f64 / poses as f64;
@@ -205,12 +225,80 @@ pub fn drivable(off: usize, poses: usize) -> Outcome {
             return Ok(());
         }
         Err(format!(
-            "{:.1}% of the expert poses ({off} of {poses}) have their centre off every lanelet; the map lacks where the vehicles drive, so DAC and EP would measure the map, not a planner",
+            "{:.1}% of the expert poses ({off} of {poses}) have a footprint corner off the drivable region; the map lacks where the vehicles drive, so DAC and EP would measure the map, not a planner",
             100.0 * share
         ))
     });
     let value = if poses > 0 { format!("{:.2}% off", 100.0 * off as f64 / poses as f64) } else { String::new() };
     Outcome { check: Check::Drivable, result, value }
+}
+
+/// The states check: the first vehicle state (by obstacle, then time) beyond `MAX_SPEED`,
+/// `MAX_ACCEL` or `MAX_YAW_RATE`, with how many are; the value gives the largest speed,
+/// acceleration and heading rate found.
+pub fn states(doc: &Document) -> Outcome {
+    let max_dt = super::track::MAX_GAP_STEPS * doc.time_step + 1e-9;
+    let (mut first, mut bad, mut checked) = (None::<String>, 0usize, 0usize);
+    let mut most = [0f64; 3];
+    let mut see = |kind: usize, value: f64, bound: f64, what: &dyn Fn() -> String| {
+        most[kind] = most[kind].max(value.abs());
+        if !(value.abs() <= bound) {
+            bad += 1;
+            first.get_or_insert_with(what);
+        }
+    };
+    for o in doc.obstacles.iter().filter(|o| o.role == Role::Dynamic && o.class == AgentClass::Vehicle) {
+        let at = |t: f64| format!("obstacle {} at t = {t:.2} s", o.id);
+        for st in &o.states {
+            checked += 1;
+            if let Some(v) = st.velocity {
+                let what = || {
+                    format!(
+                        "{}: recorded speed {v:.1} m/s, beyond the {MAX_SPEED} m/s a road vehicle reaches",
+                        at(st.time)
+                    )
+                };
+                see(0, v, MAX_SPEED, &what);
+            }
+            if let Some(a) = st.acceleration {
+                let what = || format!("{}: recorded acceleration {a:.1} m/s², beyond {MAX_ACCEL} m/s²", at(st.time));
+                see(1, a, MAX_ACCEL, &what);
+            }
+        }
+        for w in o.states.windows(2).filter(|w| w[1].time > w[0].time && w[1].time - w[0].time <= max_dt) {
+            let (a, b) = (&w[0], &w[1]);
+            let dt = b.time - a.time;
+            let implied = (b.x - a.x).hypot(b.y - a.y) / dt;
+            let what = || format!("{}: moves {implied:.1} m/s to its next state, beyond {MAX_SPEED} m/s", at(a.time));
+            see(0, implied, MAX_SPEED, &what);
+            if let (Some(va), Some(vb)) = (a.velocity, b.velocity) {
+                let accel = (vb - va) / dt;
+                let what = || {
+                    format!(
+                        "{}: its speed changes {accel:.1} m/s² to its next state, beyond {MAX_ACCEL} m/s²",
+                        at(a.time)
+                    )
+                };
+                see(1, accel, MAX_ACCEL, &what);
+            }
+            if implied >= MOVING_SPEED {
+                let rate = super::track::wrap_angle(b.heading - a.heading) / dt;
+                let what =
+                    || format!("{}: turns {rate:.2} rad/s to its next state, beyond {MAX_YAW_RATE} rad/s", at(a.time));
+                see(2, rate, MAX_YAW_RATE, &what);
+            }
+        }
+    }
+    let result = (checked > 0).then(|| match &first {
+        None => Ok(()),
+        Some(f) => Err(format!("{f} ({bad} such values); a corrupt state gives a sample that no vehicle could drive")),
+    });
+    let value = if checked > 0 {
+        format!("largest {:.1} m/s, {:.1} m/s², {:.2} rad/s", most[0], most[1], most[2])
+    } else {
+        String::new()
+    };
+    Outcome { check: Check::States, result, value }
 }
 
 /// `speed ok (ratio 1.000, spread 0.050), heading ok (...), drivable not measured` for the

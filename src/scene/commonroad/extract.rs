@@ -245,21 +245,6 @@ impl Cut {
         Self { tracks, starts, summary }
     }
 
-    /// The samples' expert poses (plan steps 1..=8) whose recorded centre is off the drivable
-    /// region, and how many there are.
-    pub fn expert_centers_off(&self, map: &LaneMap) -> (usize, usize) {
-        let region = crate::geometry::Region::new(&map.drivable);
-        let mut off = 0;
-        for &(k0, i) in &self.starts {
-            for step in 1..=crate::scene::sample::PLAN_STEPS {
-                let k = k0 + (crate::scene::sample::frame_of_step(step) - T0) as i64;
-                let s = self.tracks[i].get(k).expect("covered");
-                off += usize::from(!region.contains([s.x, s.y]));
-            }
-        }
-        (off, self.starts.len() * crate::scene::sample::PLAN_STEPS)
-    }
-
     /// Builds the samples, handing each to `emit` in (start time, vehicle) order.
     pub fn emit<E>(
         mut self,

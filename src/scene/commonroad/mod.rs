@@ -52,11 +52,22 @@ pub fn import_file<E: std::fmt::Display>(
     let measured = consistency::measure(&doc);
     let map = lanes::LaneMap::new(&doc);
     let cut = extract::Cut::new(&doc, opts);
-    let (off, poses) = cut.expert_centers_off(&map);
+    // The samples first: the drivable check measures them, as the summary does.
+    let mut samples = Vec::new();
+    let summary = cut.emit(&doc, &map, |s| {
+        samples.push(s);
+        Ok::<(), std::convert::Infallible>(())
+    });
+    let Ok(summary) = summary;
+    let mut q = quality::Quality::default();
+    for s in &samples {
+        q.add(&quality::check(s));
+    }
     let checks = vec![
         consistency::speed(&measured, doc.time_step, doc.times_in_steps),
         consistency::heading(&measured),
-        consistency::drivable(off, poses),
+        consistency::drivable(q.off_drivable, q.poses),
+        consistency::states(&doc),
     ];
     let failed: Vec<(&'static str, &String)> = checks
         .iter()
@@ -70,14 +81,12 @@ pub fn import_file<E: std::fmt::Display>(
         return Err(at(&format!("{}; --lenient imports it anyway, its samples marked", why.join("; "))));
     }
     let marks: Vec<String> = failed.iter().map(|(name, _)| name.to_string()).collect();
-    let summary = cut
-        .emit(&doc, &map, |mut s| {
-            if let Some(src) = s.source.as_mut() {
-                src.failed_checks.clone_from(&marks);
-            }
-            emit(s)
-        })
-        .map_err(|e| at(&e))?;
+    for mut s in samples {
+        if let Some(src) = s.source.as_mut() {
+            src.failed_checks.clone_from(&marks);
+        }
+        emit(s).map_err(|e| at(&e))?;
+    }
     Ok(FileImport { summary, warnings: doc.warnings, checks })
 }
 
