@@ -83,12 +83,13 @@ fn every_shared_file_passes_the_consistency_checks() {
     for path in &files {
         let r = commonroad::import_file(path, &Options::default(), |_| Ok::<_, String>(()))
             .unwrap_or_else(|e| panic!("refused by default: {e}"));
-        assert_eq!(r.checks.len(), 3);
+        assert_eq!(r.checks.len(), 4);
         for c in &r.checks {
             assert!(!matches!(c.result, Some(Err(_))), "{}: {:?}", path.display(), c);
         }
-        // Speed and heading are measured on every file (each has moving vehicles).
-        assert!(r.checks[..2].iter().all(|c| c.result.is_some()), "{}: {:?}", path.display(), r.checks);
+        // Speed, heading and the states are measured on every file (each has moving vehicles).
+        let measured = [0, 1, 3].iter().all(|&k| r.checks[k].result.is_some());
+        assert!(measured, "{}: {:?}", path.display(), r.checks);
     }
 }
 
