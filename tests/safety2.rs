@@ -294,6 +294,11 @@ fn samples_in(set: &Path) -> usize {
 /// `set` rewritten through the `mcap` crate with every sample's token made `token`: a set this
 /// crate's own writer refuses to make.
 fn with_one_token(set: &Path, out: &Path, token: &str) {
+    rewrite(set, out, |v| v["token"] = token.into());
+}
+
+/// `set` rewritten through the `mcap` crate, each sample's JSON changed by `edit`.
+fn rewrite(set: &Path, out: &Path, mut edit: impl FnMut(&mut serde_json::Value)) {
     let bytes = std::fs::read(set).unwrap();
     let mut w = mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(out).unwrap())).unwrap();
     let mut channels = std::collections::BTreeMap::new();
@@ -302,7 +307,7 @@ fn with_one_token(set: &Path, out: &Path, token: &str) {
         let mut data = m.data.into_owned();
         if m.channel.topic == "/feasibleflow/sample" {
             let mut v: serde_json::Value = serde_json::from_slice(&data).unwrap();
-            v["token"] = token.into();
+            edit(&mut v);
             data = serde_json::to_vec(&v).unwrap();
         }
         let id = *channels.entry(m.channel.topic.clone()).or_insert_with(|| {
@@ -409,4 +414,25 @@ fn i9_the_drivable_check_measures_what_the_summary_reports() {
     assert!((summary - check).abs() < 0.1, "one measure: {line}");
     let o = run(&args!["import", "commonroad", edge, "--out", out]);
     assert_refused(&o, "drivable check:");
+}
+
+// 8. A drivable vertex at 1e308 made every clearance 0 and DAC 0, rc 0.
+#[test]
+fn i8_scene_set_coordinates_are_bounded_on_read() {
+    let (d, set) = with_set("i8", 3);
+    let far = d.join("far.mcap");
+    let mut first = true;
+    rewrite(&set, &far, |v| {
+        if std::mem::take(&mut first) {
+            v["map"]["drivable"][0]["exterior"][0][0] = 1e308.into();
+        }
+    });
+    let q = label_queries(&d, 3);
+    for a in [
+        args!["score", "--scenes", far, "--planner", "log", "--out", d.join("s.csv")],
+        args!["label", "--scenes", far, "--queries", q, "--out", d.join("l.csv")],
+    ] {
+        assert_refused(&run(&a), "a vertex of the drivable region outside the bounds of a scene set");
+    }
+    assert!(!d.join("s.csv").exists() && !d.join("l.csv").exists());
 }

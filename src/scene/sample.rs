@@ -273,7 +273,22 @@ pub enum SampleError {
     NonFinite(String, String),
     #[error("sample '{0}': agent {1} has a non-positive size")]
     AgentSize(String, u64),
+    #[error(
+        "sample '{0}': {1} outside the bounds of a scene set (coordinates within {MAX_COORD} m of the ego, headings within {MAX_HEADING} rad, sizes and speeds within {MAX_SIZE} m and {MAX_SPEED} m/s)"
+    )]
+    OutOfBounds(String, String),
 }
+
+/// The bounds of every number of a sample, checked wherever one is read or written: a
+/// coordinate lies within this of the ego, m (the importer's bound on a file's coordinates; the
+/// tables' poses lie within 1000 m) ...
+pub const MAX_COORD: f64 = 1e5;
+/// ... a heading within this, rad (the tables' bound) ...
+pub const MAX_HEADING: f64 = 1e6;
+/// ... a box's length and width within this, m ...
+pub const MAX_SIZE: f64 = 1e3;
+/// ... and a speed, a velocity component, an acceleration within this (m/s, m/s²).
+pub const MAX_SPEED: f64 = 1e4;
 
 impl Sample {
     /// Checks the shape and finiteness invariants every consumer relies on.
@@ -282,10 +297,17 @@ impl Sample {
         if self.ego.len() != NUM_FRAMES {
             return Err(SampleError::EgoFrames(t(), self.ego.len()));
         }
+        let coord = |v: f64| v.abs() <= MAX_COORD;
+        let pose_ok = |p: &Pose| p.is_finite() && coord(p.x) && coord(p.y) && p.heading.abs() <= MAX_HEADING;
+        let rate = |v: f64| v.abs() <= MAX_SPEED;
         for e in &self.ego {
             let lateral = e.lateral_velocity.is_finite() && e.lateral_acceleration.is_finite();
             if !(e.pose.is_finite() && e.speed.is_finite() && e.acceleration.is_finite() && lateral) {
                 return Err(SampleError::NonFinite(t(), "ego".into()));
+            }
+            let rates = [e.speed, e.acceleration, e.lateral_velocity, e.lateral_acceleration];
+            if !(pose_ok(&e.pose) && rates.into_iter().all(rate)) {
+                return Err(SampleError::OutOfBounds(t(), "an ego state".into()));
             }
         }
         for a in &self.agents {
@@ -298,21 +320,29 @@ impl Sample {
             if a.states.iter().any(|s| s.present && !(s.pose.is_finite() && s.vx.is_finite() && s.vy.is_finite())) {
                 return Err(SampleError::NonFinite(t(), format!("agent {}", a.id)));
             }
+            let state_ok = |s: &AgentState| !s.present || (pose_ok(&s.pose) && rate(s.vx) && rate(s.vy));
+            if !(a.length <= MAX_SIZE && a.width <= MAX_SIZE && a.states.iter().all(state_ok)) {
+                return Err(SampleError::OutOfBounds(t(), format!("agent {}", a.id)));
+            }
         }
         let finite_pts = |p: &[Point]| p.iter().all(|q| q[0].is_finite() && q[1].is_finite());
+        let near = |p: &[Point]| p.iter().all(|q| coord(q[0]) && coord(q[1]));
         for l in &self.map.lanes {
             if !(finite_pts(&l.centerline) && finite_pts(&l.left_boundary) && finite_pts(&l.right_boundary)) {
                 return Err(SampleError::NonFinite(t(), format!("lane {}", l.id)));
             }
-        }
-        for p in &self.map.drivable {
-            if !(finite_pts(&p.exterior) && p.holes.iter().all(|h| finite_pts(h))) {
-                return Err(SampleError::NonFinite(t(), "drivable region".into()));
+            if !(near(&l.centerline) && near(&l.left_boundary) && near(&l.right_boundary) && rate(l.speed_limit)) {
+                return Err(SampleError::OutOfBounds(t(), format!("lane {}", l.id)));
             }
         }
-        for p in &self.map.intersections {
-            if !(finite_pts(&p.exterior) && p.holes.iter().all(|h| finite_pts(h))) {
-                return Err(SampleError::NonFinite(t(), "intersection".into()));
+        for (what, polygons) in [("drivable region", &self.map.drivable), ("intersection", &self.map.intersections)] {
+            for p in polygons {
+                if !(finite_pts(&p.exterior) && p.holes.iter().all(|h| finite_pts(h))) {
+                    return Err(SampleError::NonFinite(t(), what.into()));
+                }
+                if !(near(&p.exterior) && p.holes.iter().all(|h| near(h))) {
+                    return Err(SampleError::OutOfBounds(t(), format!("a vertex of the {what}")));
+                }
             }
         }
         for sg in &self.signals {
