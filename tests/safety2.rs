@@ -436,3 +436,30 @@ fn i8_scene_set_coordinates_are_bounded_on_read() {
     }
     assert!(!d.join("s.csv").exists() && !d.join("l.csv").exists());
 }
+
+// 10. A closed or full stdout made score, eval, info and bench panic (rc 101), and score and
+// eval then never wrote --out.
+#[test]
+fn i10_a_closed_stdout_ends_quietly_and_a_full_one_is_one_line() {
+    let (d, set) = with_set("i10", 3);
+    let closed = |a: Vec<String>| {
+        let mut child =
+            bin().args(a).stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped()).spawn().unwrap();
+        drop(child.stdout.take());
+        child.wait_with_output().unwrap()
+    };
+    for a in [args!["info"], args!["score", "--scenes", set, "--planner", "log", "--out", d.join("a.csv")]] {
+        let o = closed(a.clone());
+        assert!(!stderr(&o).contains("panicked"), "{a:?}: {}", stderr(&o));
+        assert_eq!(o.status.code(), Some(141), "{a:?}: {}", stderr(&o));
+    }
+    assert!(d.join("a.csv").exists(), "--out written before the table");
+    let full = std::fs::OpenOptions::new().write(true).open("/dev/full").unwrap();
+    let o = bin()
+        .args(args!["score", "--scenes", set, "--planner", "log", "--out", d.join("b.csv")])
+        .stdout(full)
+        .output()
+        .unwrap();
+    assert_refused(&o, "stdout: No space left on device");
+    assert!(d.join("b.csv").exists());
+}

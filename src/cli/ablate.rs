@@ -84,6 +84,6 @@ pub fn run(a: &Args) -> CliResult {
     study.check()?;
     let nn = Nn::new(a.gpu.context()?);
     let table = study.run(&nn, &mut |line| eprintln!("{line}"))?;
-    print!("{table}");
+    crate::out!("{table}");
     Ok(())
 }

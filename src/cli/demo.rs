@@ -141,6 +141,6 @@ fn planners(
     let p = Planners { given, small: cfg.map(|c| (c, args.train_scenes)), seed: args.seed };
     let table = demo::planners(&nn, &p, samples, dir, &mut |line| bar.suspend(|| eprintln!("{line}")), &mut on)?;
     bar.finish_and_clear();
-    print!("{table}");
+    crate::out!("{table}");
     Ok(())
 }

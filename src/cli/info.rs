@@ -10,19 +10,19 @@ pub struct Args {
 
 pub fn run(args: &Args) -> CliResult {
     let all = crate::gpu::list_adapters()?;
-    println!("adapters ({}):", all.len());
+    crate::outln!("adapters ({}):", all.len());
     for a in &all {
-        println!("  {a}");
+        crate::outln!("  {a}");
     }
     let ctx = args.gpu.context()?;
     let l = &ctx.limits;
-    println!("chosen: {}", ctx.adapter);
-    println!("  max_storage_buffer_binding_size: {}", l.max_storage_buffer_binding_size);
-    println!("  max_buffer_size: {}", l.max_buffer_size);
-    println!("  max_compute_workgroup_size_x: {}", l.max_compute_workgroup_size_x);
-    println!("  max_compute_invocations_per_workgroup: {}", l.max_compute_invocations_per_workgroup);
-    println!("  max_compute_workgroups_per_dimension: {}", l.max_compute_workgroups_per_dimension);
-    println!("  max_compute_workgroup_storage_size: {}", l.max_compute_workgroup_storage_size);
-    println!("  max_storage_buffers_per_shader_stage: {}", l.max_storage_buffers_per_shader_stage);
+    crate::outln!("chosen: {}", ctx.adapter);
+    crate::outln!("  max_storage_buffer_binding_size: {}", l.max_storage_buffer_binding_size);
+    crate::outln!("  max_buffer_size: {}", l.max_buffer_size);
+    crate::outln!("  max_compute_workgroup_size_x: {}", l.max_compute_workgroup_size_x);
+    crate::outln!("  max_compute_invocations_per_workgroup: {}", l.max_compute_invocations_per_workgroup);
+    crate::outln!("  max_compute_workgroups_per_dimension: {}", l.max_compute_workgroups_per_dimension);
+    crate::outln!("  max_compute_workgroup_storage_size: {}", l.max_compute_workgroup_storage_size);
+    crate::outln!("  max_storage_buffers_per_shader_stage: {}", l.max_storage_buffers_per_shader_stage);
     Ok(())
 }

@@ -193,7 +193,12 @@ pub fn eval(a: &EvalArgs) -> CliResult {
     let (p, _) = plan_all(&nn, &model, &samples, &a.plan)?;
     let refs: Vec<&Sample> = samples.iter().collect();
     let scores = p.scores(&refs, a.plan.threads)?;
-    println!(
+    // --out first: a closed or full stdout must not cost the table.
+    if let Some(out) = &a.out {
+        let rows = samples.iter().enumerate().zip(&scores).map(|((i, s), sc)| (i, s.token.as_str(), sc));
+        write_file(out, |f| write_scores(f, rows))?;
+    }
+    crate::outln!(
         "PDM score of {} ({}, {} selection, {} step{}) on {} (NAVSIM v1.1, x100)",
         RunDir::checkpoint_of(&a.plan.model).display(),
         model.cfg().variant.name(),
@@ -202,17 +207,16 @@ pub fn eval(a: &EvalArgs) -> CliResult {
         if a.plan.steps == 1 { "" } else { "s" },
         crate::util::count(scores.len(), "scene", "scenes")
     );
-    print!("{}", pdms_table(&scores));
+    crate::out!("{}", pdms_table(&scores));
     if a.field {
-        print!("{}", crate::model::field_eval::evaluate(&nn, &model, &samples, a.plan.seed, a.plan.batch as usize)?);
+        crate::out!(
+            "{}",
+            crate::model::field_eval::evaluate(&nn, &model, &samples, a.plan.seed, a.plan.batch as usize)?
+        );
     }
     if let Some(n) = a.cross_term {
         let (m, _) = Model::load(&nn, &RunDir::checkpoint_of(&a.plan.model), None)?;
-        println!("{}", crate::train::cross_term(&nn, m, &samples, n)?);
-    }
-    if let Some(out) = &a.out {
-        let rows = samples.iter().enumerate().zip(&scores).map(|((i, s), sc)| (i, s.token.as_str(), sc));
-        write_file(out, |f| write_scores(f, rows))?;
+        crate::outln!("{}", crate::train::cross_term(&nn, m, &samples, n)?);
     }
     Ok(())
 }

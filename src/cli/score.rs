@@ -118,15 +118,7 @@ pub fn run(args: &Args) -> CliResult {
         eprintln!("{warning}");
     }
     let SetScores { tokens, scores, extended, .. } = set_scores;
-    match metric {
-        _ if scores.is_empty() => eprintln!("shard {shard} of {} has none", count_of(count, "scene", "scenes")),
-        Metric::Pdms => print!(
-            "PDM score of {what} on {} (NAVSIM v1.1, x100)\n{}",
-            count_of(scores.len(), "scene", "scenes"),
-            pdms_table(&scores)
-        ),
-        Metric::Epdms => print!("{}", epdms_table(&what, &extended)),
-    }
+    // --out first: a closed or full stdout must not cost the table.
     if let (Some(out), Some(mut f)) = (&args.out, file.take()) {
         let names = tokens.iter().enumerate().map(|(i, t)| (range.start + i, t.as_str()));
         let mut body = Vec::new();
@@ -138,6 +130,15 @@ pub fn run(args: &Args) -> CliResult {
             .map_err(|e| fail!("{}: {}", out.display(), crate::util::error_chain(&e)))?;
         f.commit().map_err(|e| fail!("{}: {e}", out.display()))?;
         eprintln!("wrote {} to {}", count_of(scores.len(), "row", "rows"), out.display());
+    }
+    match metric {
+        _ if scores.is_empty() => eprintln!("shard {shard} of {} has none", count_of(count, "scene", "scenes")),
+        Metric::Pdms => crate::out!(
+            "PDM score of {what} on {} (NAVSIM v1.1, x100)\n{}",
+            count_of(scores.len(), "scene", "scenes"),
+            pdms_table(&scores)
+        ),
+        Metric::Epdms => crate::out!("{}", epdms_table(&what, &extended)),
     }
     Ok(())
 }

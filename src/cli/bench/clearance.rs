@@ -35,7 +35,7 @@ pub fn run(args: &Args) -> CliResult {
     }
     let ctx = args.gpu.context()?;
     let line = measure(&ctx, &samples, args.queries, args.cpu_queries, args.seed)?;
-    println!("{line}");
+    crate::outln!("{line}");
     let (mismatches, max_diff) = (&line["class_mismatches"], &line["max_abs_diff_m"]);
     if mismatches.as_u64() != Some(0) || max_diff.as_f64().is_none_or(|d| d > CLASS_MARGIN as f64) {
         return Err(crate::fail!("GPU and CPU disagree: {mismatches} class mismatches, max |diff| {max_diff} m"));

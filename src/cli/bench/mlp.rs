@@ -67,11 +67,11 @@ pub fn run(a: &Args) -> CliResult {
     let nets: Vec<(usize, usize)> = a.widths.iter().flat_map(|&w| a.batches.iter().map(move |&b| (w, b))).collect();
     let rows = bench::compare(&engines, &nets, a.depth, a.reps)?;
     for line in bench::json_lines(&engines, &rows, &adapter, &threads) {
-        println!("{line}");
+        crate::outln!("{line}");
     }
     if a.profile {
         for line in bench::profile_lines(&engines, &nets, a.depth, a.reps, &adapter)? {
-            println!("{line}");
+            crate::outln!("{line}");
         }
     }
     Ok(())

@@ -47,7 +47,7 @@ pub fn run(a: &Args) -> CliResult {
     };
     let nn = Nn::new(a.gpu.context()?);
     for &variant in &a.variants {
-        println!("{}", train::bench::plan_line(&nn, &samples, &a.preset, &a.sets, variant, a.batch, a.reps)?);
+        crate::outln!("{}", train::bench::plan_line(&nn, &samples, &a.preset, &a.sets, variant, a.batch, a.reps)?);
     }
     Ok(())
 }

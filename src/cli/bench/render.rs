@@ -41,6 +41,6 @@ pub fn run(args: &Args) -> CliResult {
     if args.keep {
         dir.commit()?;
     }
-    println!("{line}");
+    crate::outln!("{line}");
     Ok(())
 }

@@ -39,6 +39,6 @@ pub fn run(args: &Args) -> CliResult {
         return Err(fail!("bench score: no scenes"));
     }
     let line = measure(&samples, args.plans, args.threads.count(), args.seed, args.metric)?;
-    println!("{line}");
+    crate::outln!("{line}");
     Ok(())
 }
