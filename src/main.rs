@@ -89,6 +89,10 @@ fn main() {
         Ok(cli) => cli,
         Err(e) => usage_error(e),
     };
+    if let Err(e) = feasibleflow::util::progress::progress_seconds() {
+        eprintln!("error: {e}");
+        std::process::exit(1);
+    }
     let result = match &cli.command {
         Command::Info(a) => cli::info::run(a),
         Command::Demo(a) => cli::demo::run(a),

@@ -463,3 +463,23 @@ fn i10_a_closed_stdout_ends_quietly_and_a_full_one_is_one_line() {
     assert_refused(&o, "stdout: No space left on device");
     assert!(d.join("b.csv").exists());
 }
+
+// 12. FEASIBLEFLOW_PROGRESS_SECONDS=1e20 panicked in every command; nan, -1, abc were ignored.
+#[test]
+fn i12_a_bad_progress_interval_is_refused_in_one_line() {
+    let (d, set) = with_set("i12", 2);
+    for bad in ["1e20", "nan", "-1", "abc", "0", ""] {
+        let o = bin()
+            .args(args!["score", "--scenes", set, "--planner", "log"])
+            .env("FEASIBLEFLOW_PROGRESS_SECONDS", bad)
+            .output()
+            .unwrap();
+        assert_refused(&o, &format!("FEASIBLEFLOW_PROGRESS_SECONDS='{bad}'"));
+    }
+    let o = bin()
+        .args(args!["gen", "--scenes", "2", "--out", d.join("g.mcap")])
+        .env("FEASIBLEFLOW_PROGRESS_SECONDS", "0.5")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+}

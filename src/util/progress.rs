@@ -24,10 +24,26 @@ pub fn bar(len: u64, what: &str) -> indicatif::ProgressBar {
     pb
 }
 
+/// The longest interval `FEASIBLEFLOW_PROGRESS_SECONDS` may ask for, s (a day).
+pub const MAX_PROGRESS_SECONDS: f64 = 86_400.0;
+
+/// `FEASIBLEFLOW_PROGRESS_SECONDS` read and checked: `None` when unset, the one-line refusal
+/// of anything but a number of seconds in (0, `MAX_PROGRESS_SECONDS`]. `main` checks it before
+/// any command runs, so no command meets a bad value.
+pub fn progress_seconds() -> Result<Option<f64>, String> {
+    let Some(raw) = std::env::var_os("FEASIBLEFLOW_PROGRESS_SECONDS") else { return Ok(None) };
+    let text = raw.to_string_lossy();
+    match text.trim().parse::<f64>() {
+        Ok(s) if s > 0.0 && s <= MAX_PROGRESS_SECONDS => Ok(Some(s)),
+        _ => Err(format!(
+            "FEASIBLEFLOW_PROGRESS_SECONDS='{text}': expected the seconds between progress lines, a number above 0 and at most {MAX_PROGRESS_SECONDS}"
+        )),
+    }
+}
+
 /// Seconds between plain progress lines: `FEASIBLEFLOW_PROGRESS_SECONDS`, else 5.
 pub fn plain_interval() -> std::time::Duration {
-    let secs = std::env::var("FEASIBLEFLOW_PROGRESS_SECONDS").ok().and_then(|s| s.parse::<f64>().ok());
-    std::time::Duration::from_secs_f64(secs.filter(|s| s.is_finite() && *s > 0.0).unwrap_or(5.0))
+    std::time::Duration::from_secs_f64(progress_seconds().ok().flatten().unwrap_or(5.0))
 }
 
 fn plain_lines(pb: &indicatif::ProgressBar) {
