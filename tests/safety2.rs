@@ -483,3 +483,23 @@ fn i12_a_bad_progress_interval_is_refused_in_one_line() {
         .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
 }
+
+// 11. `model.hidden=1000000` aborted allocating 4 TB; `model.flow_layers=100000` ran for minutes.
+#[test]
+fn i11_model_sizes_are_bounded_naming_the_key() {
+    let (d, set) = with_set("i11", 32);
+    for (set_, key) in [
+        ("model.hidden=1000000", "model.hidden = 1000000: at most"),
+        ("model.flow_layers=100000", "model.flow_layers = 100000: at most"),
+    ] {
+        let t = std::time::Instant::now();
+        let o = run(&train_args(&set, &d.join("run"), 1, &["--set", set_]));
+        assert_refused(&o, key);
+        assert!(t.elapsed().as_secs() < 30, "refused before any work");
+        assert!(!d.join("run").exists());
+    }
+    for p in feasibleflow::model::config::PRESETS {
+        let c = feasibleflow::model::config::Config::from_options(Some(p), None, &[], None, None);
+        assert!(c.is_ok(), "preset {p} within the bounds: {:?}", c.err());
+    }
+}

@@ -158,6 +158,15 @@ impl Default for ObsConfig {
     }
 }
 
+/// The largest network width any setting may ask for (the paper's preset: 512).
+pub const MAX_WIDTH: usize = 2048;
+/// The most hidden layers of the velocity networks (the paper's preset: 3).
+pub const MAX_LAYERS: usize = 8;
+/// The largest batch (and semantic points per scene).
+pub const MAX_BATCH: usize = 4096;
+/// The most observed agents, lanes and points per element.
+pub const MAX_OBS: usize = 1024;
+
 /// Network sizes.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -513,6 +522,29 @@ impl Config {
         ];
         if let Some((k, _)) = positive.iter().find(|(_, v)| *v == 0) {
             return range(format!("{k} must be at least 1"));
+        }
+        // Sizes beyond these would allocate gigabytes (a width of 10⁶ asks for 4 TB) or run for
+        // hours; the paper's preset uses at most 512 and 3 layers.
+        let at_most = [
+            ("model.context", m.context, MAX_WIDTH),
+            ("model.field", m.field, MAX_WIDTH),
+            ("model.field_cond", m.field_cond, MAX_WIDTH),
+            ("model.hidden", m.hidden, MAX_WIDTH),
+            ("model.flow_hidden", m.flow_hidden, MAX_WIDTH),
+            ("model.codec_hidden", m.codec_hidden, MAX_WIDTH),
+            ("model.time_embed", m.time_embed, MAX_WIDTH),
+            ("model.flow_layers", m.flow_layers, MAX_LAYERS),
+            ("train.batch", t.batch, MAX_BATCH),
+            ("post.batch", self.post.batch, MAX_BATCH),
+            ("post.sources", self.post.sources, 64),
+            ("train.sem_points", t.sem_points, MAX_BATCH),
+            ("obs.agents", o.agents, MAX_OBS),
+            ("obs.lanes", o.lanes, MAX_OBS),
+            ("obs.lane_points", o.lane_points, MAX_OBS),
+            ("obs.boundary_points", o.boundary_points, MAX_OBS),
+        ];
+        if let Some((k, v, most)) = at_most.iter().find(|(_, v, most)| v > most) {
+            return range(format!("{k} = {v}: at most {most}"));
         }
         if m.time_embed == 0 || m.time_embed % 2 != 0 {
             return range("model.time_embed must be a positive even number".into());

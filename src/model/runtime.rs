@@ -46,6 +46,7 @@ impl Model {
     pub fn new(nn: &Nn, cfg: &Config, gmm: Gmm, norm: ActionNorm) -> Result<Self, NnError> {
         let mut layout = ParamLayout::new();
         let planner = Planner::new(cfg, &mut layout, &mut Rng::stream(cfg.seed, 0x1a1d));
+        fits_adapter(nn, &layout)?;
         let mut store = ParamStore::upload(&nn.ctx, &layout)?;
         store.enable_ema(&nn.ctx);
         Ok(Self { planner, store, gmm, norm })
@@ -174,6 +175,23 @@ impl Model {
         let epoch = loaded.meta.get("epoch").and_then(|e| e.parse().ok()).unwrap_or(0);
         Ok((Self { planner, store, gmm, norm }, Progress { step: loaded.step, epoch }))
     }
+}
+
+/// Refuses, before anything is uploaded, parameters that one of the adapter's buffers cannot
+/// hold (the store keeps the weights, their EMA and two moments in buffers of this size).
+fn fits_adapter(nn: &Nn, layout: &ParamLayout) -> Result<(), NnError> {
+    let bytes = layout.len() as u64 * 4;
+    let most = nn.ctx.limits.max_buffer_size.min(nn.ctx.limits.max_storage_buffer_binding_size as u64);
+    if bytes > most {
+        return Err(NnError::Checkpoint {
+            path: "the configuration".into(),
+            msg: format!(
+                "its {} parameters need {bytes} bytes per copy, more than the adapter's largest buffer ({most} bytes); choose smaller model.* sizes",
+                layout.len()
+            ),
+        });
+    }
+    Ok(())
 }
 
 /// Copies the live weights over the EMA copy for the groups `which` selects.
