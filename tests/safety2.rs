@@ -503,3 +503,39 @@ fn i11_model_sizes_are_bounded_naming_the_key() {
         assert!(c.is_ok(), "preset {p} within the bounds: {:?}", c.err());
     }
 }
+
+// 20. `gen --threads 1000000` took 63 s for 5 scenes.
+#[test]
+fn i20_gen_caps_its_threads() {
+    let d = workdir("i20");
+    let t = std::time::Instant::now();
+    let o = run(&args!["gen", "--scenes", "5", "--threads", "1000000", "--out", d.join("s.mcap")]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(t.elapsed().as_secs_f64() < 10.0, "{:?}", t.elapsed());
+}
+
+// 22. `posttrain` took a scene set other than the m2 run's without a word; 26. `export --out
+// RUN/config.toml` replaced the run's config.
+#[test]
+fn i22_i26_posttrain_checks_the_source_set_and_no_output_replaces_a_runs_own_file() {
+    let (d, set) = with_set("i22", 32);
+    let m2 = d.join("m2");
+    let o = run(&train_args(&set, &m2, 1, &["--variant", "m2"]));
+    assert!(o.status.success(), "{}", stderr(&o));
+    let other = d.join("other.mcap");
+    let o = run(&args!["gen", "--scenes", "32", "--seed", "9", "--out", other]);
+    assert!(o.status.success());
+    let o = run(&args!["posttrain", "--model", m2, "--scenes", other, "--out", d.join("m3")]);
+    assert_refused(&o, "is not the set");
+    assert!(!d.join("m3").exists());
+    let config = std::fs::read(m2.join("config.toml")).unwrap();
+    for a in [
+        args!["export", "--model", m2, "--out", m2.join("config.toml")],
+        args!["plan", "--model", m2, "--scenes", set, "--out", m2.join("metrics.csv")],
+    ] {
+        assert_refused(&run(&a), "one of a run directory's own files");
+    }
+    assert_eq!(std::fs::read(m2.join("config.toml")).unwrap(), config);
+    let o = run(&args!["export", "--model", m2, "--out", m2.join("weights.safetensors")]);
+    assert!(o.status.success(), "{}", stderr(&o));
+}

@@ -33,6 +33,7 @@ pub struct Args {
 pub fn run(a: &Args) -> CliResult {
     let (ckpt, _) = crate::train::RunDir::planner(&a.model)?;
     crate::util::output::check_file(&a.out, &[&ckpt]).map_err(|e| fail!("{e}"))?;
+    crate::train::RunDir::refuse_own_file(&a.out)?;
     let notes = a
         .notes
         .iter()

@@ -149,6 +149,7 @@ fn check_outputs<'a>(outs: impl IntoIterator<Item = &'a PathBuf>, a: &PlanArgs) 
     let ckpt = RunDir::checkpoint_of(&a.model);
     for out in outs {
         crate::util::output::check_file(out, &[&a.scenes, &ckpt]).map_err(|e| fail!("{e}"))?;
+        RunDir::refuse_own_file(out)?;
     }
     Ok(())
 }

@@ -53,6 +53,10 @@ pub fn run(a: &Args) -> CliResult {
     }
     let src_cfg = Model::read_config(&source)?;
     post::check_source(&src_cfg, &source)?;
+    if let Some(dir) = source.parent() {
+        RunDir::new(if dir.as_os_str().is_empty() { std::path::Path::new(".") } else { dir })
+            .check_source_scenes(&a.scenes)?;
+    }
     if let Some(bad) = a.sets.iter().find(|s| !s.trim_start().starts_with("post.")) {
         return Err(fail!("--set {bad}: posttrain takes post.* settings only (the rest is the source's)"));
     }

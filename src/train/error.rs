@@ -85,6 +85,12 @@ pub enum TrainError {
         run.display()
     )]
     OtherScenes { run: PathBuf, given: PathBuf, recorded: String },
+    #[error(
+        "--scenes {} is not the set {} was trained on ({recorded}); post-training holds out the source's validation scenes, so give it that set",
+        given.display(),
+        source_run.display()
+    )]
+    NotSourceScenes { source_run: PathBuf, given: PathBuf, recorded: String },
     #[error("{} holds no scenes", .0.display())]
     NoScenes(PathBuf),
     /// Rendering a set's exact fields failed (`render::bulk::render_set`'s one line).
@@ -97,6 +103,8 @@ pub enum TrainError {
         .0.display()
     )]
     NoCheckpointYet(PathBuf),
+    #[error("{}: one of a run directory's own files; write the output elsewhere", .0.display())]
+    RunsOwnFile(PathBuf),
     #[error("{}: another process is writing this run now (train or posttrain); wait for it, or use another --out", .0.display())]
     Busy(PathBuf),
     #[error("--out {}: its folder {} does not exist (create it first)", out.display(), parent.display())]

@@ -140,6 +140,22 @@ impl RunDir {
         Ok(())
     }
 
+    /// `posttrain`: the scene set must be the one the source run (this directory) trained on,
+    /// when it recorded one.
+    pub fn check_source_scenes(&self, scenes: &Path) -> Result<(), TrainError> {
+        let Ok(text) = std::fs::read_to_string(self.scenes_digest()) else { return Ok(()) };
+        let digest = crate::util::shard::JobId::new("scenes").input(scenes).map_err(TrainError::io(scenes))?.hex();
+        let (own, named) = text.trim_end().split_once("  ").unwrap_or((text.trim_end(), "?"));
+        if own != digest {
+            return Err(TrainError::NotSourceScenes {
+                source_run: self.dir.clone(),
+                given: scenes.to_path_buf(),
+                recorded: named.to_owned(),
+            });
+        }
+        Ok(())
+    }
+
     /// After a failure before the run's first checkpoint: removes what the run wrote (its
     /// config.toml, scene digest, metrics.csv and losses.png), and the directory itself when
     /// `created` and then empty, so that a retry finds it as it was. A run with a checkpoint
@@ -218,6 +234,34 @@ impl RunDir {
         }
         claim.new = true;
         Ok(claim)
+    }
+
+    /// Refuses an output `out` that is one of a run directory's own files (its config.toml,
+    /// checkpoint, metrics, plot, scene digest or an ablation table, in a folder holding a
+    /// config.toml or a checkpoint): `export --out RUN/config.toml` replaced the run's config.
+    pub fn refuse_own_file(out: &Path) -> Result<(), TrainError> {
+        let own = [
+            Self::CONFIG,
+            Self::CHECKPOINT,
+            Self::METRICS,
+            Self::PLOT,
+            Self::SCENES,
+            Self::EVAL,
+            Self::SELECTORS,
+            Self::RANKER,
+            Self::FIELD,
+            Self::TIMING,
+        ];
+        let name = out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        let dir = match out.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        let run = Self::new(&dir);
+        if own.contains(&name.as_str()) && (run.config().is_file() || run.checkpoint().is_file()) {
+            return Err(TrainError::RunsOwnFile(out.to_path_buf()));
+        }
+        Ok(())
     }
 
     /// Refuses a file where the directory should be.

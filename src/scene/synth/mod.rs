@@ -105,9 +105,13 @@ pub fn generate_in_order<E: Send>(
 ) -> Result<(), E> {
     use std::sync::atomic::{AtomicU64, Ordering};
     let next = AtomicU64::new(range.start);
+    // No more workers than scenes, nor than cores (as plan and score cap theirs): a million
+    // threads took a minute to start for five scenes.
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let threads = threads.clamp(1, cores.max(1)).min((range.end - range.start).max(1) as usize);
     std::thread::scope(|scope| {
         let (tx, rx) = std::sync::mpsc::sync_channel::<(u64, Generated)>(64);
-        for _ in 0..threads.max(1) {
+        for _ in 0..threads {
             let (tx, next, end) = (tx.clone(), &next, range.end);
             scope.spawn(move || {
                 loop {
