@@ -362,6 +362,6 @@ fn a_file_that_contradicts_itself_is_refused_saying_what_would_make_it_agree() {
     let e = refusal(&import_cli(&fixture("bad/no_vehicle.xml"), &dir.join("none.mcap"), &[]), &dir.join("none.mcap"));
     assert!(e.contains("no samples: no vehicle of the 1 file is recorded"), "{e}");
     let e = refusal(&import_cli(&half, &dir.join("t.mcap"), &["--time-step", "2"]), &dir.join("t.mcap"));
-    assert!(e.contains("--time-step must be a positive number of at most 1 s"), "{e}");
+    assert!(e.contains("--time-step must be between 0.001 and 1 s"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }

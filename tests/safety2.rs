@@ -539,3 +539,37 @@ fn i22_i26_posttrain_checks_the_source_set_and_no_output_replaces_a_runs_own_fil
     let o = run(&args!["export", "--model", m2, "--out", m2.join("weights.safetensors")]);
     assert!(o.status.success(), "{}", stderr(&o));
 }
+
+// 23. `--time-step` changed nothing on files whose times are in seconds, yet was recorded;
+// `timeStepSize="1e-9"` turned every check to "not measured" and imported.
+#[test]
+fn i23_time_step_only_where_it_applies_and_within_bounds() {
+    let d = workdir("i23");
+    let out = d.join("s.mcap");
+    let o = run(&args!["import", "commonroad", cr_fixture("minimal_2018a.xml"), "--time-step", "0.2", "--out", out]);
+    assert_refused(&o, "this file's times are in seconds: it would change nothing");
+    let text = std::fs::read_to_string(cr_fixture("minimal_2020a.xml")).unwrap();
+    let tiny = d.join("tiny.xml");
+    std::fs::write(&tiny, text.replace("timeStepSize=\"0.1\"", "timeStepSize=\"1e-9\"")).unwrap();
+    assert_refused(
+        &run(&args!["import", "commonroad", tiny, "--out", out]),
+        "timeStepSize must be between 0.001 and 1 s",
+    );
+    assert!(!out.exists());
+}
+
+// 27. States with times out of order or repeated were accepted without a word.
+#[test]
+fn i27_states_out_of_time_order_or_repeated_are_refused() {
+    let d = workdir("i27");
+    let text = std::fs::read_to_string(cr_fixture("minimal_2020a.xml")).unwrap();
+    let out = d.join("s.mcap");
+    for (from, to, expect) in [
+        ("<time><exact>2</exact></time>", "<time><exact>1</exact></time>", "obstacle 200 has two states at time 1"),
+        ("<time><exact>3</exact></time>", "<time><exact>1</exact></time>", "its state at time 1 comes after time 2"),
+    ] {
+        let bad = d.join("bad.xml");
+        std::fs::write(&bad, text.replacen(from, to, 1)).unwrap();
+        assert_refused(&run(&args!["import", "commonroad", bad, "--out", out]), expect);
+    }
+}

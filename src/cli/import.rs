@@ -63,10 +63,11 @@ pub fn run(args: &Args) -> CliResult {
         return Err(fail!("--stride must be at least 0.1 s, got {}", a.stride));
     }
     if let Some(t) = a.time_step
-        && !(t > 0.0 && t <= commonroad::parse::MAX_TIME_STEP)
+        && !(commonroad::parse::MIN_TIME_STEP..=commonroad::parse::MAX_TIME_STEP).contains(&t)
     {
         return Err(fail!(
-            "--time-step must be a positive number of at most {} s, got {t}",
+            "--time-step must be between {} and {} s, got {t}",
+            commonroad::parse::MIN_TIME_STEP,
             commonroad::parse::MAX_TIME_STEP
         ));
     }

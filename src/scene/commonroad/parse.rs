@@ -51,6 +51,9 @@ pub const TIME: Bound = Bound { max: 1e7, unit: "s or steps", what: "times" };
 pub const RATE: Bound = Bound { max: 1e3, unit: "m/s or m/s²", what: "velocities and accelerations" };
 /// Orientations, rad.
 pub const ORIENTATION: Bound = Bound { max: 1e3, unit: "rad", what: "orientations" };
+/// The shortest `timeStepSize` (or `--time-step`), s: 1 kHz, far above any recording's rate;
+/// shorter, every state falls within one frame and no check can measure anything.
+pub const MIN_TIME_STEP: f64 = 1e-3;
 /// `timeStepSize`, s: resampling interpolates up to 1.5 steps, so this bounds the frames per state.
 pub const MAX_TIME_STEP: f64 = 1.0;
 /// The length of one lanelet bound, m: lanes are resampled at 1 m.
@@ -264,7 +267,22 @@ fn obstacle(n: Node, role: Role, warnings: &mut Vec<String>) -> Result<Obstacle,
         let (x, y, heading) = (fp.center[0], fp.center[1], fp.orientation);
         states.push(State { time: 0.0, x, y, heading, velocity: Some(0.0), acceleration: Some(0.0) });
     }
-    states.sort_by(|a, b| a.time.total_cmp(&b.time));
+    // A recording lists its states in time order, once each: anything else is a corrupt file,
+    // which sorting would have hidden.
+    for w in states.windows(2) {
+        if w[1].time == w[0].time {
+            return fail(n, format!("obstacle {id} has two states at time {}; each time once", w[0].time));
+        }
+        if w[1].time < w[0].time {
+            return fail(
+                n,
+                format!(
+                    "obstacle {id}: its state at time {} comes after time {}; states run in time order",
+                    w[1].time, w[0].time
+                ),
+            );
+        }
+    }
     Ok(Obstacle { id, role, kind, class, length: fp.length, width: fp.width, states })
 }
 
@@ -415,8 +433,10 @@ pub fn parse_with(text: &str, step_override: Option<f64>) -> Result<Document, Pa
         return fail(root, format!("commonRoadVersion=\"{v}\" is not one of 2018a, 2018b, 2020a"));
     };
     let time_step = match root.attribute("timeStepSize").map(|t| t.trim().parse::<f64>()) {
-        Some(Ok(t)) if t > 0.0 && t <= MAX_TIME_STEP => t,
-        Some(_) => return fail(root, format!("timeStepSize must be a positive number of at most {MAX_TIME_STEP} s")),
+        Some(Ok(t)) if (MIN_TIME_STEP..=MAX_TIME_STEP).contains(&t) => t,
+        Some(_) => {
+            return fail(root, format!("timeStepSize must be between {MIN_TIME_STEP} and {MAX_TIME_STEP} s"));
+        }
         None => return fail(root, "missing attribute timeStepSize"),
     };
     let time_step = step_override.unwrap_or(time_step);
@@ -491,6 +511,11 @@ pub fn parse_with(text: &str, step_override: Option<f64>) -> Result<Document, Pa
         for s in obstacles.iter_mut().flat_map(|o| o.states.iter_mut()) {
             s.time *= time_step;
         }
+    } else if step_override.is_some() {
+        return fail(
+            root,
+            "--time-step rescales times given in time steps, and this file's times are in seconds: it would change nothing (drop --time-step)",
+        );
     }
     let benchmark_id = root.attribute("benchmarkID").unwrap_or("").to_owned();
     Ok(Document {
