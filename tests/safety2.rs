@@ -573,3 +573,21 @@ fn i27_states_out_of_time_order_or_repeated_are_refused() {
         assert_refused(&run(&args!["import", "commonroad", bad, "--out", out]), expect);
     }
 }
+
+// 25. Settings silently changed: `train.val_scenes` clamped, `--cross-term 0` ran one batch
+// (a bad step in a checkpoint: `i3`).
+#[test]
+fn i25_a_clamped_or_empty_setting_is_said() {
+    let (d, set) = with_set("i25", 32);
+    let out = d.join("run");
+    let o = run(&train_args(&set, &out, 1, &["--set", "train.val_scenes=100"]));
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o)
+            .contains("note: train.val_scenes = 100, but at most a fifth of the set's 32 scenes are held out: 6 are"),
+        "{}",
+        stderr(&o)
+    );
+    let o = run(&args!["eval", "--model", out, "--scenes", set, "--cross-term", "0"]);
+    assert_refused(&o, "--cross-term 0");
+}

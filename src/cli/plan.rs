@@ -186,6 +186,9 @@ pub fn run(a: &Args) -> CliResult {
 }
 
 pub fn eval(a: &EvalArgs) -> CliResult {
+    if a.cross_term == Some(0) {
+        return Err(fail!("--cross-term 0: measure at least 1 batch"));
+    }
     check_outputs(&a.out, &a.plan)?;
     if a.field && RunDir::planner(&a.plan.model)?.1.variant == crate::model::Variant::M0 {
         return Err(fail!("--field: variant m0 has no field"));

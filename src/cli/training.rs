@@ -22,6 +22,14 @@ pub fn open_run(
 ) -> Result<(Vec<Sample>, Nn, RunClaim), Fail> {
     let claim = run.claim(resume)?;
     let (samples, digest) = run.scenes(scenes, resume)?;
+    let held = crate::train::split(&samples, cfg.train.val_scenes).1.len();
+    if held < cfg.train.val_scenes {
+        eprintln!(
+            "note: train.val_scenes = {}, but at most a fifth of the set's {} scenes are held out: {held} are",
+            cfg.train.val_scenes,
+            samples.len()
+        );
+    }
     // The device before the run's files: without one, nothing is written.
     let nn = Nn::new(gpu.context()?);
     if !resume {
