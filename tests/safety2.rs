@@ -591,3 +591,37 @@ fn i25_a_clamped_or_empty_setting_is_said() {
     let o = run(&args!["eval", "--model", out, "--scenes", set, "--cross-term", "0"]);
     assert_refused(&o, "--cross-term 0");
 }
+
+// 14. Legal names of 243-255 bytes were refused: the temporary's suffix made them too long.
+#[test]
+fn i14_a_name_of_255_bytes_is_written() {
+    let d = workdir("i14");
+    let out = d.join(format!("{}.mcap", "a".repeat(250)));
+    assert_eq!(out.file_name().unwrap().len(), 255);
+    let o = run(&args!["gen", "--scenes", "2", "--out", out]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(listing(&d).len(), 1, "the output alone, no temporary");
+}
+
+// 15. SIGQUIT, SIGUSR1, SIGALRM during `render` left its `NAME.XXXXXXXX.tmp/`.
+#[test]
+fn i15_every_terminating_signal_removes_the_temporaries() {
+    let (d, set) = with_set("i15", 40);
+    for sig in ["QUIT", "USR1", "ALRM"] {
+        let out = d.join(format!("r-{sig}"));
+        let child = bin()
+            .args(args!["render", "--scenes", set, "--out", out])
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        wait_for(|| listing(&d).iter().any(|n| n.ends_with(".tmp")));
+        let kill =
+            std::process::Command::new("kill").arg(format!("-{sig}")).arg(child.id().to_string()).status().unwrap();
+        assert!(kill.success());
+        let o = child.wait_with_output().unwrap();
+        assert!(stderr(&o).contains(&format!("interrupted by SIG{sig}")), "{}", stderr(&o));
+        let left: Vec<String> = listing(&d).into_iter().filter(|n| n.contains(".tmp")).collect();
+        assert!(left.is_empty(), "SIG{sig} left {left:?}");
+        assert!(!out.exists());
+    }
+}

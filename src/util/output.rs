@@ -81,23 +81,29 @@ fn remove_path(p: &Path) -> io::Result<()> {
     }
 }
 
-/// Installs the handler of SIGINT, SIGTERM and SIGHUP that removes the registered temporaries
-/// and then ends the process by that signal (after a line `error: interrupted by SIGTERM ...`).
-/// Call once, first thing in `main`.
+/// Installs the handler of the signals whose default ends the process (SIGINT, SIGTERM,
+/// SIGHUP, SIGQUIT, SIGUSR1, SIGUSR2, SIGALRM, SIGPIPE is left to the writers) that removes the
+/// registered temporaries and then ends the process by that signal (after a line `error:
+/// interrupted by SIGTERM ...`). Call once, first thing in `main`. (SIGKILL cannot be caught.)
 #[cfg(unix)]
 pub fn remove_temporaries_on_signal() -> io::Result<()> {
-    use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
-    let mut signals = signal_hook::iterator::Signals::new([SIGINT, SIGTERM, SIGHUP])?;
+    use signal_hook::consts::{SIGALRM, SIGHUP, SIGINT, SIGQUIT, SIGTERM, SIGUSR1, SIGUSR2};
+    const NAMED: [(i32, &str); 7] = [
+        (SIGINT, "SIGINT"),
+        (SIGTERM, "SIGTERM"),
+        (SIGHUP, "SIGHUP"),
+        (SIGQUIT, "SIGQUIT"),
+        (SIGUSR1, "SIGUSR1"),
+        (SIGUSR2, "SIGUSR2"),
+        (SIGALRM, "SIGALRM"),
+    ];
+    let mut signals = signal_hook::iterator::Signals::new(NAMED.map(|(s, _)| s))?;
     std::thread::Builder::new().name("signals".into()).spawn(move || {
         if let Some(sig) = signals.forever().next() {
             // Held until the process ends: no temporary is created or committed after this.
             let t = temporaries();
             let removed = t.iter().filter(|p| remove_path(p).is_ok()).count();
-            let name = match sig {
-                SIGINT => "SIGINT",
-                SIGTERM => "SIGTERM",
-                _ => "SIGHUP",
-            };
+            let name = NAMED.iter().find(|(s, _)| *s == sig).map_or("a signal", |(_, n)| n);
             eprintln!("error: interrupted by {name}; {removed} unfinished output(s) removed");
             let _ = signal_hook::low_level::emulate_default_handler(sig);
             std::process::exit(128 + sig);
@@ -178,6 +184,9 @@ pub(crate) fn check_regular(out: &Path) -> io::Result<()> {
     }
 }
 
+/// The longest file name the common file systems take, bytes.
+const MAX_NAME_BYTES: usize = 255;
+
 /// A name beside `path` that no file has yet: `NAME.XXXXXXXX.tmp`, eight hex digits drawn from
 /// the process's random hasher keys, its id and a counter.
 fn temporary_name(path: &Path, attempt: u32) -> PathBuf {
@@ -191,8 +200,17 @@ fn temporary_name(path: &Path, attempt: u32) -> PathBuf {
     if let Ok(t) = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH) {
         h.write_u128(t.as_nanos());
     }
+    let suffix = format!(".{:08x}.tmp", h.finish() as u32);
     let mut name = path.file_name().map(|n| n.to_os_string()).unwrap_or_default();
-    name.push(format!(".{:08x}.tmp", h.finish() as u32));
+    // A legal name of up to 255 bytes leaves no room for the suffix: its temporary keeps as
+    // much of it as fits (cut at a character), so any name the system takes can be written.
+    let room = MAX_NAME_BYTES - suffix.len();
+    if name.len() > room {
+        let text = name.to_string_lossy().into_owned();
+        let cut = (0..=room).rev().find(|&i| text.is_char_boundary(i)).unwrap_or(0);
+        name = std::ffi::OsString::from(&text[..cut]);
+    }
+    name.push(suffix);
     path.with_file_name(name)
 }
 
