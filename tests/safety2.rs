@@ -625,3 +625,12 @@ fn i15_every_terminating_signal_removes_the_temporaries() {
         assert!(!out.exists());
     }
 }
+
+// 13. An output path with a trailing slash failed only after all the work.
+#[test]
+fn i13_a_trailing_slash_on_a_file_output_is_refused_first() {
+    let (d, set) = with_set("i13", 2);
+    let o = run(&args!["score", "--scenes", set, "--planner", "log", "--out", format!("{}/s.csv/", d.display())]);
+    assert_refused(&o, "ends in '/', which names a directory");
+    assert!(!String::from_utf8_lossy(&o.stdout).contains("PDM score"), "refused before the work");
+}

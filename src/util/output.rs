@@ -238,11 +238,42 @@ fn check_parent(out: &Path) -> io::Result<()> {
     }
 }
 
+/// Whether `path` exists on another file system than its folder: a mount point, which the
+/// final rename cannot replace (EBUSY), so it is refused before the work.
+fn mount_point(path: &Path) -> bool {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        let (Ok(own), Ok(parent)) = (fs::symlink_metadata(path), fs::metadata(parent_of(path))) else { return false };
+        own.dev() != parent.dev()
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = path;
+        false
+    }
+}
+
+/// Refuses what the final rename could not do: a mount point at `out`.
+fn check_replaceable(out: &Path) -> io::Result<()> {
+    if mount_point(out) {
+        return Err(refuse(format!(
+            "{}: is a mount point; an output cannot replace it (write beside it, or inside it)",
+            out.display()
+        )));
+    }
+    Ok(())
+}
+
 /// Checks, before the work, that `out` can be written as a file and is none of `inputs`.
 pub fn check_file(out: &Path, inputs: &[&Path]) -> io::Result<()> {
     if fs::metadata(out).is_ok_and(|m| m.is_dir()) {
         return Err(refuse(format!("{}: is a directory; the output is a file", out.display())));
     }
+    if out.as_os_str().as_encoded_bytes().ends_with(b"/") {
+        return Err(refuse(format!("{}: ends in '/', which names a directory; the output is a file", out.display())));
+    }
+    check_replaceable(out)?;
     check_parent(out)?;
     for input in inputs {
         if same_file(out, input) {
@@ -327,6 +358,7 @@ impl OutputDir {
             }
         }
         check_parent(dest)?;
+        check_replaceable(dest)?;
         let (tmp, ()) = create_temporary(dest, |p| fs::create_dir(p)).map_err(|e| refuse(e.to_string()))?;
         Ok(Self { dest: dest.to_path_buf(), tmp, committed: false })
     }
