@@ -634,3 +634,22 @@ fn i13_a_trailing_slash_on_a_file_output_is_refused_first() {
     assert_refused(&o, "ends in '/', which names a directory");
     assert!(!String::from_utf8_lossy(&o.stdout).contains("PDM score"), "refused before the work");
 }
+
+// 19. /dev/zero or /dev/urandom as a table, config or model was read until memory ran out;
+// a 50 MB CSV line peaked at 836 MB.
+#[test]
+fn i19_every_input_read_is_bounded() {
+    let (d, set) = with_set("i19", 2);
+    for a in [
+        args!["label", "--scenes", set, "--queries", "/dev/zero", "--out", d.join("l.csv")],
+        args!["score", "--scenes", set, "--trajectories", "/dev/urandom"],
+        args!["train", "--scenes", set, "--out", d.join("run"), "--config", "/dev/zero"],
+        args!["plan", "--model", "/dev/zero", "--scenes", set, "--out", d.join("p.csv")],
+    ] {
+        assert_refused(&run(&a), "not a regular file");
+    }
+    let long = d.join("long.csv");
+    std::fs::write(&long, format!("scene,step,x,y,heading\n0,1,{},0,0\n", "1".repeat(1 << 20))).unwrap();
+    let o = run(&args!["score", "--scenes", set, "--trajectories", long]);
+    assert_refused(&o, "long.csv:2: a line longer than 65536 bytes");
+}

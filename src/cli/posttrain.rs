@@ -51,6 +51,7 @@ pub fn run(a: &Args) -> CliResult {
             source.display()
         ));
     }
+    RunDir::check_regular(&source)?;
     let src_cfg = Model::read_config(&source)?;
     post::check_source(&src_cfg, &source)?;
     if let Some(dir) = source.parent() {

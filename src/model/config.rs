@@ -476,9 +476,11 @@ impl Config {
         seed: Option<u64>,
     ) -> Result<Self, ConfigError> {
         let text = match config {
-            Some(p) => {
-                Some(std::fs::read_to_string(p).map_err(|e| ConfigError::File(format!("{}: {e}", p.display())))?)
-            }
+            Some(p) => Some(
+                crate::util::read_bounded(p, 1 << 20)
+                    .and_then(|b| String::from_utf8(b).map_err(|_| std::io::Error::other("not UTF-8 text")))
+                    .map_err(|e| ConfigError::File(format!("{}: {e}", p.display())))?,
+            ),
             None => None,
         };
         let mut sets = sets.to_vec();

@@ -61,6 +61,7 @@ impl RunDir {
         if !ckpt.exists() {
             return Err(TrainError::NoPlanner(ckpt));
         }
+        Self::check_regular(&ckpt)?;
         let cfg = crate::model::Model::read_config(&ckpt)?;
         Ok((ckpt, cfg))
     }
@@ -262,6 +263,17 @@ impl RunDir {
             return Err(TrainError::RunsOwnFile(out.to_path_buf()));
         }
         Ok(())
+    }
+
+    /// A checkpoint is read whole: it must be a regular file (not /dev/zero, a FIFO, ...).
+    pub fn check_regular(ckpt: &Path) -> Result<(), TrainError> {
+        match std::fs::metadata(ckpt) {
+            Ok(m) if !m.is_file() => Err(TrainError::Io {
+                path: ckpt.to_path_buf(),
+                source: std::io::Error::other("not a regular file (a device, FIFO or socket); give a checkpoint file"),
+            }),
+            _ => Ok(()),
+        }
     }
 
     /// Refuses a file where the directory should be.

@@ -63,13 +63,22 @@ pub struct CsvError {
     pub msg: String,
 }
 
-/// The text of a table file, or an error naming it (line 0: the file as a whole).
+/// The largest table a command reads, bytes (some 50 million query rows).
+pub const MAX_TABLE_BYTES: u64 = 4 << 30;
+/// The longest line of a table, bytes: a row is a few dozen.
+pub const MAX_LINE_BYTES: usize = 1 << 16;
+
+/// The text of a table file, or an error naming it (line 0: the file as a whole): a regular file
+/// of at most `MAX_TABLE_BYTES` whose lines are at most `MAX_LINE_BYTES` (a device such as
+/// /dev/zero, or one endless line, is refused before it fills the memory).
 pub fn read_table(path: &Path) -> Result<String, CsvError> {
-    std::fs::read_to_string(path).map_err(|e| CsvError {
-        file: path.display().to_string(),
-        line: 0,
-        msg: format!("cannot read: {}", super::error_chain(&e)),
-    })
+    let err = |line: usize, msg: String| CsvError { file: path.display().to_string(), line, msg };
+    let bytes = super::read_bounded(path, MAX_TABLE_BYTES).map_err(|e| err(0, format!("cannot read: {e}")))?;
+    let text = String::from_utf8(bytes).map_err(|_| err(0, "cannot read: not UTF-8 text".into()))?;
+    if let Some(n) = text.split('\n').position(|l| l.len() > MAX_LINE_BYTES) {
+        return Err(err(n + 1, format!("a line longer than {MAX_LINE_BYTES} bytes: not a table")));
+    }
+    Ok(text)
 }
 
 /// Reads a pose table; `steps` is the accepted step range (inclusive), `scenes` the number of

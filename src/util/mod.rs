@@ -96,3 +96,25 @@ mod tests {
         assert_eq!(super::one_line("plain: words"), "plain: words");
     }
 }
+
+/// The bytes of `path`, a regular file of at most `limit` bytes (a device, FIFO or socket such
+/// as /dev/zero or /dev/urandom would be read until the memory runs out): every input a command
+/// reads whole goes through this.
+pub fn read_bounded(path: &std::path::Path, limit: u64) -> std::io::Result<Vec<u8>> {
+    use std::io::Read;
+    let bad = |msg: String| std::io::Error::new(std::io::ErrorKind::InvalidInput, msg);
+    let f = std::fs::File::open(path)?;
+    let meta = f.metadata()?;
+    if !meta.is_file() {
+        return Err(bad("not a regular file (a device, FIFO or socket); give a file".into()));
+    }
+    if meta.len() > limit {
+        return Err(bad(format!("{} bytes, more than the {limit} an input of this kind may have", meta.len())));
+    }
+    let mut out = Vec::with_capacity(meta.len() as usize);
+    f.take(limit + 1).read_to_end(&mut out)?;
+    if out.len() as u64 > limit {
+        return Err(bad(format!("grew past the {limit} bytes an input of this kind may have while read")));
+    }
+    Ok(out)
+}
