@@ -653,3 +653,19 @@ fn i19_every_input_read_is_bounded() {
     let o = run(&args!["score", "--scenes", set, "--trajectories", long]);
     assert_refused(&o, "long.csv:2: a line longer than 65536 bytes");
 }
+
+// 18. `render` on a full disk named no path. (A file-size limit gives the same failed write as a
+// full disk, without a file system to fill.)
+#[test]
+fn i18_a_failed_write_names_its_output() {
+    let (d, set) = with_set("i18", 2);
+    let script = format!(
+        "trap '' XFSZ; ulimit -f 4; exec {} render --scenes {} --out {}",
+        env!("CARGO_BIN_EXE_feasibleflow"),
+        set.display(),
+        d.join("r").display()
+    );
+    let o = std::process::Command::new("sh").arg("-c").arg(script).output().unwrap();
+    assert_refused(&o, "_s1.png: File too large");
+    assert!(!d.join("r").exists() && !listing(&d).iter().any(|n| n.contains(".tmp")));
+}

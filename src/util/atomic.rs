@@ -40,11 +40,16 @@ impl AtomicFile {
         let out = self.out.take().expect("committed once");
         let (tmp, dest) = (&self.tmp, &self.dest);
         untrack(tmp, || {
-            let done = out.into_inner().map_err(|e| e.into_error()).and_then(|f| f.sync_all()).and_then(|()| {
-                std::fs::rename(tmp, dest).map_err(|e| {
-                    io::Error::new(e.kind(), format!("cannot rename {} to {}: {e}", tmp.display(), dest.display()))
-                })
-            });
+            let named = |e: io::Error| io::Error::new(e.kind(), format!("{}: {e}", dest.display()));
+            let done = out
+                .into_inner()
+                .map_err(|e| named(e.into_error()))
+                .and_then(|f| f.sync_all().map_err(named))
+                .and_then(|()| {
+                    std::fs::rename(tmp, dest).map_err(|e| {
+                        io::Error::new(e.kind(), format!("cannot rename {} to {}: {e}", tmp.display(), dest.display()))
+                    })
+                });
             if done.is_err() {
                 let _ = std::fs::remove_file(tmp);
             }
@@ -54,11 +59,22 @@ impl AtomicFile {
 }
 
 impl Write for AtomicFile {
+    // A failed write (a full disk) names the output it was for.
     fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
-        self.out.as_mut().expect("not committed").write(buf)
+        let dest = &self.dest;
+        self.out
+            .as_mut()
+            .expect("not committed")
+            .write(buf)
+            .map_err(|e| io::Error::new(e.kind(), format!("{}: {e}", dest.display())))
     }
     fn flush(&mut self) -> io::Result<()> {
-        self.out.as_mut().expect("not committed").flush()
+        let dest = &self.dest;
+        self.out
+            .as_mut()
+            .expect("not committed")
+            .flush()
+            .map_err(|e| io::Error::new(e.kind(), format!("{}: {e}", dest.display())))
     }
 }
 
