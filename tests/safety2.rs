@@ -669,3 +669,22 @@ fn i18_a_failed_write_names_its_output() {
     assert_refused(&o, "_s1.png: File too large");
     assert!(!d.join("r").exists() && !listing(&d).iter().any(|n| n.contains(".tmp")));
 }
+
+// 24. `--lenient` wrote a set that `score` then refused, without a word at import.
+#[test]
+fn i24_import_says_when_score_will_refuse_the_set() {
+    let d = workdir("i24");
+    let out = d.join("s.mcap");
+    let o = run(&args!["import", "commonroad", cr_fixture("bad/off_map.xml"), "--lenient", "--out", out]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains(
+            "warning: 4 samples (fixture-2020a/v200/t1.0 first) have no route centreline: score, eval and train refuse"
+        ),
+        "{}",
+        stderr(&o)
+    );
+    assert_refused(&run(&args!["score", "--scenes", out, "--planner", "log"]), "the route has no centreline");
+    let o = run(&args!["import", "commonroad", cr_fixture("minimal_2020a.xml"), "--out", out]);
+    assert!(o.status.success() && !stderr(&o).contains("warning"), "{}", stderr(&o));
+}

@@ -92,10 +92,18 @@ pub fn run(args: &Args) -> CliResult {
     let mut writer = SceneWriter::create(&a.out, &meta)?;
     let pb = super::progress(files.len() as u64, "import");
     let mut total = quality::Quality::default();
+    // Samples the scorer refuses (no route centreline to score progress along): said at the
+    // end, since score, eval and train refuse the whole set for one.
+    let mut unscorable: (usize, Option<String>) = (0, None);
     for path in files {
         let mut q = quality::Quality::default();
         let r = commonroad::import_file(path, &opts, |s| {
             q.add(&quality::check(&s));
+            let t0 = s.ego[crate::scene::sample::T0].pose;
+            if crate::eval::centerline::route_centerline(&s.map, t0).is_none() {
+                unscorable.0 += 1;
+                unscorable.1.get_or_insert_with(|| s.token.clone());
+            }
             writer.write(&s)
         })?;
         let name = path.file_stem().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
@@ -112,6 +120,12 @@ pub fn run(args: &Args) -> CliResult {
         ));
     }
     let n = writer.finish()?;
+    if let (k, Some(first)) = &unscorable {
+        eprintln!(
+            "warning: {} ({first} first) have no route centreline: score, eval and train refuse a set that holds them",
+            count(*k, "sample", "samples")
+        );
+    }
     eprintln!(
         "wrote {} from {} to {} in {:.1} s; expert poses: {} off drivable, {} overlapping an agent; samples with either: {}",
         count(n, "sample", "samples"),
