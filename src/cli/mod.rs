@@ -44,33 +44,6 @@ macro_rules! fail {
 
 pub type CliResult = Result<(), Fail>;
 
-/// Writes to stdout as a Unix tool does: a reader that went away (EPIPE: `| head`, `| grep -q`)
-/// ends the process quietly with the status a SIGPIPE death gives (141); any other failure
-/// (a full disk: `> /dev/full`) is a one-line error, never a panic. Commands that also write
-/// `--out` write it first.
-pub fn write_stdout(args: fmt::Arguments) -> CliResult {
-    use std::io::Write;
-    let mut out = std::io::stdout().lock();
-    match out.write_fmt(args).and_then(|()| out.flush()) {
-        Ok(()) => Ok(()),
-        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => std::process::exit(141),
-        Err(e) => Err(Fail(format!("stdout: {e}"))),
-    }
-}
-
-/// `print!` through [`write_stdout`]: returns from the command on a failure.
-#[macro_export]
-macro_rules! out {
-    ($($t:tt)*) => { $crate::cli::write_stdout(format_args!($($t)*))? };
-}
-
-/// `println!` through [`write_stdout`].
-#[macro_export]
-macro_rules! outln {
-    () => { $crate::cli::write_stdout(format_args!("\n"))? };
-    ($($t:tt)*) => { $crate::cli::write_stdout(format_args!("{}\n", format_args!($($t)*)))? };
-}
-
 /// `--adapter` on every command that touches the GPU.
 #[derive(clap::Args, Clone, Debug, Default)]
 pub struct GpuArgs {

@@ -18,3 +18,31 @@ pub fn process_cpu_seconds() -> Option<f64> {
     }
     Some(total as f64 * 1e-9)
 }
+
+/// Writes to stdout as a Unix tool does: a reader that went away (EPIPE: `| head`, `| grep -q`)
+/// ends the process quietly with the status a SIGPIPE death gives (141); any other failure
+/// (a full disk: `> /dev/full`) is returned, for the command's one error line, never a panic.
+/// Commands that also write `--out` write it first.
+pub fn write_stdout(args: std::fmt::Arguments) -> std::io::Result<()> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    match out.write_fmt(args).and_then(|()| out.flush()) {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => std::process::exit(141),
+        Err(e) => Err(std::io::Error::new(e.kind(), format!("stdout: {e}"))),
+        Ok(()) => Ok(()),
+    }
+}
+
+/// `print!` through [`write_stdout`], in a command: returns its one-line failure.
+#[macro_export]
+macro_rules! out {
+    ($($t:tt)*) => {
+        $crate::util::process::write_stdout(format_args!($($t)*))?
+    };
+}
+
+/// `println!` through [`write_stdout`].
+#[macro_export]
+macro_rules! outln {
+    ($($t:tt)*) => { $crate::out!("{}\n", format_args!($($t)*)) };
+}
