@@ -418,7 +418,11 @@ fn bad_input_sweep_one_line_exit_1_nothing_left() {
     let summary = u64::from_le_bytes(corrupt[at..at + 8].try_into().unwrap()) as usize;
     corrupt[summary + 20..summary + 28].fill(0xff);
     std::fs::write(d.join("corrupt.mcap"), corrupt).unwrap();
-    all.push((args!["score", "--scenes", d.join("corrupt.mcap"), "--planner", "log"], "Record parse failed".into()));
+    // The summary's CRC catches the damage before its records are parsed (issue 24 item 1).
+    all.push((
+        args!["score", "--scenes", d.join("corrupt.mcap"), "--planner", "log"],
+        "corrupt: the summary's CRC".into(),
+    ));
     all.push((args!["ablate", "--train", set, "--test", set, "--out", d.join("abl")], "the same set".into()));
     let before = listing(&d);
     for (args, expect) in &all {
