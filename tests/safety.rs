@@ -411,17 +411,27 @@ fn d10_a_corrupt_summary_is_one_plain_line() {
     let summary_start = u64::from_le_bytes(bytes[at..at + 8].try_into().unwrap()) as usize;
     bytes[summary_start + 20..summary_start + 28].fill(0xff);
     let bad = d.join("bad.mcap");
-    std::fs::write(&bad, bytes).unwrap();
-    for a in [
-        args!["score", "--scenes", bad, "--planner", "log"],
-        args!["render", "--scenes", bad, "--out", d.join("img")],
-        args!["merge", "--out", d.join("m.mcap"), bad],
+    // Since issue 24 the summary's CRC refuses the damage first; with the CRC zeroed (MCAP's
+    // "not computed") the damaged record itself is the one line.
+    let mut uncrc = bytes.clone();
+    let n = uncrc.len();
+    uncrc[n - 12..n - 8].fill(0);
+    for (bytes, expect) in [
+        (bytes, "bad.mcap: not a readable MCAP scene set (corrupt: the summary's CRC"),
+        (uncrc, "bad.mcap: not a readable MCAP scene set (Record parse failed"),
     ] {
-        let o = run(&a);
-        assert_refused(&o, "bad.mcap: not a readable MCAP scene set (Record parse failed");
-        let err = stderr(&o);
-        assert_eq!(err.lines().count(), 1, "{err}");
-        assert!(!err.contains('\u{1b}') && !err.contains("Backtrace") && !err.contains(".rs:"), "{err}");
+        std::fs::write(&bad, bytes).unwrap();
+        for a in [
+            args!["score", "--scenes", bad, "--planner", "log"],
+            args!["render", "--scenes", bad, "--out", d.join("img")],
+            args!["merge", "--out", d.join("m.mcap"), bad],
+        ] {
+            let o = run(&a);
+            assert_refused(&o, expect);
+            let err = stderr(&o);
+            assert_eq!(err.lines().count(), 1, "{err}");
+            assert!(!err.contains('\u{1b}') && !err.contains("Backtrace") && !err.contains(".rs:"), "{err}");
+        }
     }
     // Corrupt bytes anywhere (a record length among them once asked for 7.5e18 bytes and
     // aborted): a clean failure of one line, or a read that the checksums let through.
