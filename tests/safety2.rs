@@ -294,6 +294,11 @@ fn samples_in(set: &Path) -> usize {
 /// `set` rewritten through the `mcap` crate with every sample's token made `token`: a set this
 /// crate's own writer refuses to make.
 fn with_one_token(set: &Path, out: &Path, token: &str) {
+    rewrite(set, out, |v| v["token"] = token.into());
+}
+
+/// `set` rewritten through the `mcap` crate, each sample's JSON changed by `edit`.
+fn rewrite(set: &Path, out: &Path, mut edit: impl FnMut(&mut serde_json::Value)) {
     let bytes = std::fs::read(set).unwrap();
     let mut w = mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(out).unwrap())).unwrap();
     let mut channels = std::collections::BTreeMap::new();
@@ -302,7 +307,7 @@ fn with_one_token(set: &Path, out: &Path, token: &str) {
         let mut data = m.data.into_owned();
         if m.channel.topic == "/feasibleflow/sample" {
             let mut v: serde_json::Value = serde_json::from_slice(&data).unwrap();
-            v["token"] = token.into();
+            edit(&mut v);
             data = serde_json::to_vec(&v).unwrap();
         }
         let id = *channels.entry(m.channel.topic.clone()).or_insert_with(|| {
@@ -364,4 +369,322 @@ fn i17_a_device_is_named_as_such() {
     let d = workdir("i17");
     let o = run(&args!["import", "commonroad", "/dev/zero", "--out", d.join("s.mcap")]);
     assert_refused(&o, "not a regular file or folder");
+}
+
+// 7. One corrupt velocity passed every import check ("speed ok") and gave a 999 m/s ego.
+#[test]
+fn i7_one_implausible_state_is_refused_naming_its_obstacle_and_time() {
+    let d = workdir("i7");
+    let text = std::fs::read_to_string(cr_fixture("minimal_2020a.xml")).unwrap();
+    let state = "<time><exact>3</exact></time>\n        <velocity><exact>12</exact></velocity>";
+    assert!(text.contains(state));
+    let bad = d.join("bad.xml");
+    std::fs::write(&bad, text.replacen(state, &state.replace("<exact>12<", "<exact>999<"), 1)).unwrap();
+    let out = d.join("s.mcap");
+    let o = run(&args!["import", "commonroad", bad, "--out", out]);
+    assert_refused(&o, "states check: obstacle 200 at t = 0.30 s: recorded speed 999.0 m/s");
+    assert!(!out.exists());
+    let o = run(&args!["import", "commonroad", bad, "--out", out, "--lenient"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let marked = feasibleflow::scene::io::read_all(&out).unwrap();
+    assert!(marked.iter().all(|s| s.source.as_ref().unwrap().failed_checks.contains(&"states".to_owned())));
+    // The file as it was passes.
+    let o = run(&args!["import", "commonroad", cr_fixture("minimal_2020a.xml"), "--out", out]);
+    assert!(o.status.success() && stderr(&o).contains("states ok"), "{}", stderr(&o));
+}
+
+// 9. The drivable check said "0.00% off" where the same summary line said a third of the
+// expert poses were off the map: it measured footprint centres on the whole map, the summary
+// footprint corners on each sample's map.
+#[test]
+fn i9_the_drivable_check_measures_what_the_summary_reports() {
+    let d = workdir("i9");
+    // Car 200 driven 0.85 m nearer the right edge: its centre stays on lanelet 100, the right
+    // corners of a Pacifica there leave the road.
+    let text = std::fs::read_to_string(cr_fixture("minimal_2020a.xml")).unwrap();
+    let edge = d.join("edge.xml");
+    std::fs::write(&edge, text.replace("<y>1.7500</y>", "<y>0.9000</y>")).unwrap();
+    let out = d.join("s.mcap");
+    let o = run(&args!["import", "commonroad", edge, "--out", out, "--lenient"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let line = stderr(&o).lines().find(|l| l.starts_with("edge:")).unwrap().to_owned();
+    let share = |after: &str| line.split(after).nth(1).unwrap().split('%').next().unwrap().parse::<f64>().unwrap();
+    let (summary, check) = (share("expert poses off drivable "), share("drivable FAILED ("));
+    assert!(summary > 25.0, "{line}");
+    assert!((summary - check).abs() < 0.1, "one measure: {line}");
+    let o = run(&args!["import", "commonroad", edge, "--out", out]);
+    assert_refused(&o, "drivable check:");
+}
+
+// 8. A drivable vertex at 1e308 made every clearance 0 and DAC 0, rc 0.
+#[test]
+fn i8_scene_set_coordinates_are_bounded_on_read() {
+    let (d, set) = with_set("i8", 3);
+    let far = d.join("far.mcap");
+    let mut first = true;
+    rewrite(&set, &far, |v| {
+        if std::mem::take(&mut first) {
+            v["map"]["drivable"][0]["exterior"][0][0] = 1e308.into();
+        }
+    });
+    let q = label_queries(&d, 3);
+    for a in [
+        args!["score", "--scenes", far, "--planner", "log", "--out", d.join("s.csv")],
+        args!["label", "--scenes", far, "--queries", q, "--out", d.join("l.csv")],
+    ] {
+        assert_refused(&run(&a), "a vertex of the drivable region outside the bounds of a scene set");
+    }
+    assert!(!d.join("s.csv").exists() && !d.join("l.csv").exists());
+}
+
+// 10. A closed or full stdout made score, eval, info and bench panic (rc 101), and score and
+// eval then never wrote --out.
+#[test]
+fn i10_a_closed_stdout_ends_quietly_and_a_full_one_is_one_line() {
+    let (d, set) = with_set("i10", 3);
+    let closed = |a: Vec<String>| {
+        let mut child =
+            bin().args(a).stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped()).spawn().unwrap();
+        drop(child.stdout.take());
+        child.wait_with_output().unwrap()
+    };
+    for a in [args!["info"], args!["score", "--scenes", set, "--planner", "log", "--out", d.join("a.csv")]] {
+        let o = closed(a.clone());
+        assert!(!stderr(&o).contains("panicked"), "{a:?}: {}", stderr(&o));
+        assert_eq!(o.status.code(), Some(141), "{a:?}: {}", stderr(&o));
+    }
+    assert!(d.join("a.csv").exists(), "--out written before the table");
+    let full = std::fs::OpenOptions::new().write(true).open("/dev/full").unwrap();
+    let o = bin()
+        .args(args!["score", "--scenes", set, "--planner", "log", "--out", d.join("b.csv")])
+        .stdout(full)
+        .output()
+        .unwrap();
+    assert_refused(&o, "stdout: No space left on device");
+    assert!(d.join("b.csv").exists());
+}
+
+// 12. FEASIBLEFLOW_PROGRESS_SECONDS=1e20 panicked in every command; nan, -1, abc were ignored.
+#[test]
+fn i12_a_bad_progress_interval_is_refused_in_one_line() {
+    let (d, set) = with_set("i12", 2);
+    for bad in ["1e20", "nan", "-1", "abc", "0", ""] {
+        let o = bin()
+            .args(args!["score", "--scenes", set, "--planner", "log"])
+            .env("FEASIBLEFLOW_PROGRESS_SECONDS", bad)
+            .output()
+            .unwrap();
+        assert_refused(&o, &format!("FEASIBLEFLOW_PROGRESS_SECONDS='{bad}'"));
+    }
+    let o = bin()
+        .args(args!["gen", "--scenes", "2", "--out", d.join("g.mcap")])
+        .env("FEASIBLEFLOW_PROGRESS_SECONDS", "0.5")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
+// 11. `model.hidden=1000000` aborted allocating 4 TB; `model.flow_layers=100000` ran for minutes.
+#[test]
+fn i11_model_sizes_are_bounded_naming_the_key() {
+    let (d, set) = with_set("i11", 32);
+    for (set_, key) in [
+        ("model.hidden=1000000", "model.hidden = 1000000: at most"),
+        ("model.flow_layers=100000", "model.flow_layers = 100000: at most"),
+    ] {
+        let t = std::time::Instant::now();
+        let o = run(&train_args(&set, &d.join("run"), 1, &["--set", set_]));
+        assert_refused(&o, key);
+        assert!(t.elapsed().as_secs() < 30, "refused before any work");
+        assert!(!d.join("run").exists());
+    }
+    for p in feasibleflow::model::config::PRESETS {
+        let c = feasibleflow::model::config::Config::from_options(Some(p), None, &[], None, None);
+        assert!(c.is_ok(), "preset {p} within the bounds: {:?}", c.err());
+    }
+}
+
+// 20. `gen --threads 1000000` took 63 s for 5 scenes.
+#[test]
+fn i20_gen_caps_its_threads() {
+    let d = workdir("i20");
+    let t = std::time::Instant::now();
+    let o = run(&args!["gen", "--scenes", "5", "--threads", "1000000", "--out", d.join("s.mcap")]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(t.elapsed().as_secs_f64() < 10.0, "{:?}", t.elapsed());
+}
+
+// 22. `posttrain` took a scene set other than the m2 run's without a word; 26. `export --out
+// RUN/config.toml` replaced the run's config.
+#[test]
+fn i22_i26_posttrain_checks_the_source_set_and_no_output_replaces_a_runs_own_file() {
+    let (d, set) = with_set("i22", 32);
+    let m2 = d.join("m2");
+    let o = run(&train_args(&set, &m2, 1, &["--variant", "m2"]));
+    assert!(o.status.success(), "{}", stderr(&o));
+    let other = d.join("other.mcap");
+    let o = run(&args!["gen", "--scenes", "32", "--seed", "9", "--out", other]);
+    assert!(o.status.success());
+    let o = run(&args!["posttrain", "--model", m2, "--scenes", other, "--out", d.join("m3")]);
+    assert_refused(&o, "is not the set");
+    assert!(!d.join("m3").exists());
+    let config = std::fs::read(m2.join("config.toml")).unwrap();
+    for a in [
+        args!["export", "--model", m2, "--out", m2.join("config.toml")],
+        args!["plan", "--model", m2, "--scenes", set, "--out", m2.join("metrics.csv")],
+    ] {
+        assert_refused(&run(&a), "one of a run directory's own files");
+    }
+    assert_eq!(std::fs::read(m2.join("config.toml")).unwrap(), config);
+    let o = run(&args!["export", "--model", m2, "--out", m2.join("weights.safetensors")]);
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
+// 23. `--time-step` changed nothing on files whose times are in seconds, yet was recorded;
+// `timeStepSize="1e-9"` turned every check to "not measured" and imported.
+#[test]
+fn i23_time_step_only_where_it_applies_and_within_bounds() {
+    let d = workdir("i23");
+    let out = d.join("s.mcap");
+    let o = run(&args!["import", "commonroad", cr_fixture("minimal_2018a.xml"), "--time-step", "0.2", "--out", out]);
+    assert_refused(&o, "this file's times are in seconds: it would change nothing");
+    let text = std::fs::read_to_string(cr_fixture("minimal_2020a.xml")).unwrap();
+    let tiny = d.join("tiny.xml");
+    std::fs::write(&tiny, text.replace("timeStepSize=\"0.1\"", "timeStepSize=\"1e-9\"")).unwrap();
+    assert_refused(
+        &run(&args!["import", "commonroad", tiny, "--out", out]),
+        "timeStepSize must be between 0.001 and 1 s",
+    );
+    assert!(!out.exists());
+}
+
+// 27. States with times out of order or repeated were accepted without a word.
+#[test]
+fn i27_states_out_of_time_order_or_repeated_are_refused() {
+    let d = workdir("i27");
+    let text = std::fs::read_to_string(cr_fixture("minimal_2020a.xml")).unwrap();
+    let out = d.join("s.mcap");
+    for (from, to, expect) in [
+        ("<time><exact>2</exact></time>", "<time><exact>1</exact></time>", "obstacle 200 has two states at time 1"),
+        ("<time><exact>3</exact></time>", "<time><exact>1</exact></time>", "its state at time 1 comes after time 2"),
+    ] {
+        let bad = d.join("bad.xml");
+        std::fs::write(&bad, text.replacen(from, to, 1)).unwrap();
+        assert_refused(&run(&args!["import", "commonroad", bad, "--out", out]), expect);
+    }
+}
+
+// 25. Settings silently changed: `train.val_scenes` clamped, `--cross-term 0` ran one batch
+// (a bad step in a checkpoint: `i3`).
+#[test]
+fn i25_a_clamped_or_empty_setting_is_said() {
+    let (d, set) = with_set("i25", 32);
+    let out = d.join("run");
+    let o = run(&train_args(&set, &out, 1, &["--set", "train.val_scenes=100"]));
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o)
+            .contains("note: train.val_scenes = 100, but at most a fifth of the set's 32 scenes are held out: 6 are"),
+        "{}",
+        stderr(&o)
+    );
+    let o = run(&args!["eval", "--model", out, "--scenes", set, "--cross-term", "0"]);
+    assert_refused(&o, "--cross-term 0");
+}
+
+// 14. Legal names of 243-255 bytes were refused: the temporary's suffix made them too long.
+#[test]
+fn i14_a_name_of_255_bytes_is_written() {
+    let d = workdir("i14");
+    let out = d.join(format!("{}.mcap", "a".repeat(250)));
+    assert_eq!(out.file_name().unwrap().len(), 255);
+    let o = run(&args!["gen", "--scenes", "2", "--out", out]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(listing(&d).len(), 1, "the output alone, no temporary");
+}
+
+// 15. SIGQUIT, SIGUSR1, SIGALRM during `render` left its `NAME.XXXXXXXX.tmp/`.
+#[test]
+fn i15_every_terminating_signal_removes_the_temporaries() {
+    let (d, set) = with_set("i15", 40);
+    for sig in ["QUIT", "USR1", "ALRM"] {
+        let out = d.join(format!("r-{sig}"));
+        let child = bin()
+            .args(args!["render", "--scenes", set, "--out", out])
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        wait_for(|| listing(&d).iter().any(|n| n.ends_with(".tmp")));
+        let kill =
+            std::process::Command::new("kill").arg(format!("-{sig}")).arg(child.id().to_string()).status().unwrap();
+        assert!(kill.success());
+        let o = child.wait_with_output().unwrap();
+        assert!(stderr(&o).contains(&format!("interrupted by SIG{sig}")), "{}", stderr(&o));
+        let left: Vec<String> = listing(&d).into_iter().filter(|n| n.contains(".tmp")).collect();
+        assert!(left.is_empty(), "SIG{sig} left {left:?}");
+        assert!(!out.exists());
+    }
+}
+
+// 13. An output path with a trailing slash failed only after all the work.
+#[test]
+fn i13_a_trailing_slash_on_a_file_output_is_refused_first() {
+    let (d, set) = with_set("i13", 2);
+    let o = run(&args!["score", "--scenes", set, "--planner", "log", "--out", format!("{}/s.csv/", d.display())]);
+    assert_refused(&o, "ends in '/', which names a directory");
+    assert!(!String::from_utf8_lossy(&o.stdout).contains("PDM score"), "refused before the work");
+}
+
+// 19. /dev/zero or /dev/urandom as a table, config or model was read until memory ran out;
+// a 50 MB CSV line peaked at 836 MB.
+#[test]
+fn i19_every_input_read_is_bounded() {
+    let (d, set) = with_set("i19", 2);
+    for a in [
+        args!["label", "--scenes", set, "--queries", "/dev/zero", "--out", d.join("l.csv")],
+        args!["score", "--scenes", set, "--trajectories", "/dev/urandom"],
+        args!["train", "--scenes", set, "--out", d.join("run"), "--config", "/dev/zero"],
+        args!["plan", "--model", "/dev/zero", "--scenes", set, "--out", d.join("p.csv")],
+    ] {
+        assert_refused(&run(&a), "not a regular file");
+    }
+    let long = d.join("long.csv");
+    std::fs::write(&long, format!("scene,step,x,y,heading\n0,1,{},0,0\n", "1".repeat(1 << 20))).unwrap();
+    let o = run(&args!["score", "--scenes", set, "--trajectories", long]);
+    assert_refused(&o, "long.csv:2: a line longer than 65536 bytes");
+}
+
+// 18. `render` on a full disk named no path. (A file-size limit gives the same failed write as a
+// full disk, without a file system to fill.)
+#[test]
+fn i18_a_failed_write_names_its_output() {
+    let (d, set) = with_set("i18", 2);
+    let script = format!(
+        "trap '' XFSZ; ulimit -f 4; exec {} render --scenes {} --out {}",
+        env!("CARGO_BIN_EXE_feasibleflow"),
+        set.display(),
+        d.join("r").display()
+    );
+    let o = std::process::Command::new("sh").arg("-c").arg(script).output().unwrap();
+    assert_refused(&o, "_s1.png: File too large");
+    assert!(!d.join("r").exists() && !listing(&d).iter().any(|n| n.contains(".tmp")));
+}
+
+// 24. `--lenient` wrote a set that `score` then refused, without a word at import.
+#[test]
+fn i24_import_says_when_score_will_refuse_the_set() {
+    let d = workdir("i24");
+    let out = d.join("s.mcap");
+    let o = run(&args!["import", "commonroad", cr_fixture("bad/off_map.xml"), "--lenient", "--out", out]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains(
+            "warning: 4 samples (fixture-2020a/v200/t1.0 first) have no route centreline: score, eval and train refuse"
+        ),
+        "{}",
+        stderr(&o)
+    );
+    assert_refused(&run(&args!["score", "--scenes", out, "--planner", "log"]), "the route has no centreline");
+    let o = run(&args!["import", "commonroad", cr_fixture("minimal_2020a.xml"), "--out", out]);
+    assert!(o.status.success() && !stderr(&o).contains("warning"), "{}", stderr(&o));
 }

@@ -85,6 +85,6 @@ pub fn run(a: &Args) -> CliResult {
     study.check()?;
     let nn = a.exec.engine(a.gpu.context()?)?;
     let table = study.run(&nn, &mut |line| eprintln!("{line}"))?;
-    print!("{table}");
+    crate::out!("{table}");
     Ok(())
 }

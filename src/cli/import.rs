@@ -63,20 +63,18 @@ pub fn run(args: &Args) -> CliResult {
         return Err(fail!("--stride must be at least 0.1 s, got {}", a.stride));
     }
     if let Some(t) = a.time_step
-        && !(t > 0.0 && t <= commonroad::parse::MAX_TIME_STEP)
+        && !(commonroad::parse::MIN_TIME_STEP..=commonroad::parse::MAX_TIME_STEP).contains(&t)
     {
         return Err(fail!(
-            "--time-step must be a positive number of at most {} s, got {t}",
+            "--time-step must be between {} and {} s, got {t}",
+            commonroad::parse::MIN_TIME_STEP,
             commonroad::parse::MAX_TIME_STEP
         ));
     }
     let shard = a.shard.get()?;
     let (all, repeats) = commonroad::scenario_files(&a.paths)?;
-    if repeats > 0 {
-        eprintln!(
-            "note: {} led to a file or folder already listed (a repeat, a link or a link loop, a file in a folder also given); each file is imported once",
-            count(repeats, "path", "paths")
-        );
+    if let Some(note) = commonroad::repeats_note(repeats) {
+        eprintln!("{note}");
     }
     if all.is_empty() {
         return Err(fail!("no .xml files under {:?}", a.paths));
@@ -91,10 +89,12 @@ pub fn run(args: &Args) -> CliResult {
     let mut writer = SceneWriter::create(&a.out, &meta)?;
     let pb = super::progress(files.len() as u64, "import");
     let mut total = quality::Quality::default();
+    let mut unscorable = crate::eval::centerline::Unscorable::default();
     for path in files {
         let mut q = quality::Quality::default();
         let r = commonroad::import_file(path, &opts, |s| {
             q.add(&quality::check(&s));
+            unscorable.see(&s);
             writer.write(&s)
         })?;
         let name = path.file_stem().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
@@ -111,6 +111,9 @@ pub fn run(args: &Args) -> CliResult {
         ));
     }
     let n = writer.finish()?;
+    if let Some(w) = unscorable.warning() {
+        eprintln!("{w}");
+    }
     eprintln!(
         "wrote {} from {} to {} in {:.1} s; expert poses: {} off drivable, {} overlapping an agent; samples with either: {}",
         count(n, "sample", "samples"),

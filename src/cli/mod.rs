@@ -32,12 +32,6 @@ impl fmt::Display for Fail {
     }
 }
 
-impl From<crate::nn::executor::ExecutorError> for Fail {
-    fn from(e: crate::nn::executor::ExecutorError) -> Self {
-        Fail(e.0)
-    }
-}
-
 impl<E: std::error::Error> From<E> for Fail {
     fn from(e: E) -> Self {
         Fail(crate::util::error_chain(&e))

@@ -148,6 +148,7 @@ fn check_outputs<'a>(outs: impl IntoIterator<Item = &'a PathBuf>, a: &PlanArgs) 
     let ckpt = RunDir::checkpoint_of(&a.model);
     for out in outs {
         crate::util::output::check_file(out, &[&a.scenes, &ckpt]).map_err(|e| fail!("{e}"))?;
+        RunDir::refuse_own_file(out)?;
     }
     Ok(())
 }
@@ -184,6 +185,9 @@ pub fn run(a: &Args) -> CliResult {
 }
 
 pub fn eval(a: &EvalArgs) -> CliResult {
+    if a.cross_term == Some(0) {
+        return Err(fail!("--cross-term 0: measure at least 1 batch"));
+    }
     check_outputs(&a.out, &a.plan)?;
     if a.field && RunDir::planner(&a.plan.model)?.1.variant == crate::model::Variant::M0 {
         return Err(fail!("--field: variant m0 has no field"));
@@ -192,7 +196,12 @@ pub fn eval(a: &EvalArgs) -> CliResult {
     let (p, _) = plan_all(&nn, &model, &samples, &a.plan)?;
     let refs: Vec<&Sample> = samples.iter().collect();
     let scores = p.scores(&refs, a.plan.threads)?;
-    println!(
+    // --out first: a closed or full stdout must not cost the table.
+    if let Some(out) = &a.out {
+        let rows = samples.iter().enumerate().zip(&scores).map(|((i, s), sc)| (i, s.token.as_str(), sc));
+        write_file(out, |f| write_scores(f, rows))?;
+    }
+    crate::outln!(
         "PDM score of {} ({}, {} selection, {} step{}) on {} (NAVSIM v1.1, x100)",
         RunDir::checkpoint_of(&a.plan.model).display(),
         model.cfg().variant.name(),
@@ -201,17 +210,16 @@ pub fn eval(a: &EvalArgs) -> CliResult {
         if a.plan.steps == 1 { "" } else { "s" },
         crate::util::count(scores.len(), "scene", "scenes")
     );
-    print!("{}", pdms_table(&scores));
+    crate::out!("{}", pdms_table(&scores));
     if a.field {
-        print!("{}", crate::model::field_eval::evaluate(&nn, &model, &samples, a.plan.seed, a.plan.batch as usize)?);
+        crate::out!(
+            "{}",
+            crate::model::field_eval::evaluate(&nn, &model, &samples, a.plan.seed, a.plan.batch as usize)?
+        );
     }
     if let Some(n) = a.cross_term {
         let (m, _) = Model::load(&nn, &RunDir::checkpoint_of(&a.plan.model), None)?;
-        println!("{}", crate::train::cross_term(&nn, m, &samples, n)?);
-    }
-    if let Some(out) = &a.out {
-        let rows = samples.iter().enumerate().zip(&scores).map(|((i, s), sc)| (i, s.token.as_str(), sc));
-        write_file(out, |f| write_scores(f, rows))?;
+        crate::outln!("{}", crate::train::cross_term(&nn, m, &samples, n)?);
     }
     Ok(())
 }

@@ -5,7 +5,6 @@ use std::path::PathBuf;
 use super::training::{events, finish, open_run};
 use super::{CliResult, ExecutorArgs, GpuArgs, training_bar};
 use crate::fail;
-use crate::model::Model;
 use crate::train::{RunDir, post};
 
 /// Post-train an m2 planner with Pareto-ReinFlow (variant m3).
@@ -53,8 +52,7 @@ pub fn run(a: &Args) -> CliResult {
             source.display()
         ));
     }
-    let src_cfg = Model::read_config(&source)?;
-    post::check_source(&src_cfg, &source)?;
+    let src_cfg = post::read_source(&source, &a.scenes)?;
     if let Some(bad) = a.sets.iter().find(|s| !s.trim_start().starts_with("post.")) {
         return Err(fail!("--set {bad}: posttrain takes post.* settings only (the rest is the source's)"));
     }

@@ -25,9 +25,9 @@ pub fn open_run(
     let (samples, digest) = run.scenes(scenes, resume)?;
     // The device before the run's files: without one, nothing is written.
     let nn = exec.engine(gpu.context()?)?;
-    if let Some(line) = resume.then(|| run.other_executor(nn.executor)).flatten() {
-        eprintln!("{line}");
-    }
+    let notes =
+        [crate::train::report::held_out_note(&samples, cfg), resume.then(|| run.other_executor(nn.executor)).flatten()];
+    notes.iter().flatten().for_each(|line| eprintln!("{line}"));
     if !resume {
         run.start(&claim, cfg, &digest, scenes)?;
     }

@@ -141,6 +141,34 @@ fn search<'a>(
     path
 }
 
+/// The samples of a set the scorer refuses (no route centreline to score progress along),
+/// counted as a set is written: `import` says so at the end, since score, eval and train
+/// refuse the whole set for one.
+#[derive(Clone, Debug, Default)]
+pub struct Unscorable {
+    pub count: usize,
+    pub first: Option<String>,
+}
+
+impl Unscorable {
+    pub fn see(&mut self, s: &crate::scene::Sample) {
+        if route_centerline(&s.map, s.ego[crate::scene::sample::T0].pose).is_none() {
+            self.count += 1;
+            self.first.get_or_insert_with(|| s.token.clone());
+        }
+    }
+
+    /// The warning, when any sample was unscorable.
+    pub fn warning(&self) -> Option<String> {
+        self.first.as_ref().map(|first| {
+            format!(
+                "warning: {} ({first} first) have no route centreline: score, eval and train refuse a set that holds them",
+                crate::util::count(self.count, "sample", "samples")
+            )
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -241,6 +241,20 @@ impl GpuContext {
         Ok(Self { device, queue, adapter: info, limits, subgroup_size })
     }
 
+    /// The limits `info` shows, one `name: value` line each.
+    pub fn limit_lines(&self) -> Vec<String> {
+        let l = &self.limits;
+        vec![
+            format!("max_storage_buffer_binding_size: {}", l.max_storage_buffer_binding_size),
+            format!("max_buffer_size: {}", l.max_buffer_size),
+            format!("max_compute_workgroup_size_x: {}", l.max_compute_workgroup_size_x),
+            format!("max_compute_invocations_per_workgroup: {}", l.max_compute_invocations_per_workgroup),
+            format!("max_compute_workgroups_per_dimension: {}", l.max_compute_workgroups_per_dimension),
+            format!("max_compute_workgroup_storage_size: {}", l.max_compute_workgroup_storage_size),
+            format!("max_storage_buffers_per_shader_stage: {}", l.max_storage_buffers_per_shader_stage),
+        ]
+    }
+
     /// Blocks until all submitted work is done.
     pub fn wait(&self) -> Result<(), GpuError> {
         self.device.poll(wgpu::PollType::wait_indefinitely())?;

@@ -56,7 +56,8 @@ pub struct ExecutorArgs {
 }
 
 /// A bad `FEASIBLEFLOW_EXECUTOR` (one line).
-#[derive(Debug)]
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
 pub struct ExecutorError(pub String);
 
 impl ExecutorArgs {

@@ -56,6 +56,19 @@ mod salt {
 /// how far the online policy has moved from the behaviour one).
 pub const COLUMNS: [&str; 8] = ["ppo", "adv_mean", "active", "clip", "dmu", "ref_pdms", "explore_pdms", "sigma"];
 
+/// The source checkpoint of a post-training run, checked: a regular file, a resumable m2 (or
+/// m2e) run's ([`check_source`]), trained on `scenes` (its run's scene digest); its config.
+pub fn read_source(source: &std::path::Path, scenes: &std::path::Path) -> Result<Config, TrainError> {
+    RunDir::check_regular(source)?;
+    let cfg = Model::read_config(source)?;
+    check_source(&cfg, source)?;
+    if let Some(dir) = source.parent() {
+        RunDir::new(if dir.as_os_str().is_empty() { std::path::Path::new(".") } else { dir })
+            .check_source_scenes(scenes)?;
+    }
+    Ok(cfg)
+}
+
 /// Checks that `source` can be post-trained: a planner checkpoint of variant m2 (or m2e).
 pub fn check_source(cfg: &Config, source: &Path) -> Result<(), TrainError> {
     match cfg.variant {

@@ -65,3 +65,16 @@ pub fn validate(nn: &Nn, model: &Model, selection: &Selection, samples: &[Sample
     let scores: Vec<PlanScore> = score_slates(&refs, 0, |i| vec![p.plan(i)])?.into_iter().map(|s| s[0]).collect();
     Ok(Validation::of(&scores))
 }
+
+/// One line when `train.val_scenes` asks for more held-out scenes than `split` gives (at most a
+/// fifth of the set).
+pub fn held_out_note(samples: &[Sample], cfg: &crate::model::config::Config) -> Option<String> {
+    let held = split(samples, cfg.train.val_scenes).1.len();
+    (held < cfg.train.val_scenes).then(|| {
+        format!(
+            "note: train.val_scenes = {}, but at most a fifth of the set's {} scenes are held out: {held} are",
+            cfg.train.val_scenes,
+            samples.len()
+        )
+    })
+}

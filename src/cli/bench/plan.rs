@@ -52,7 +52,7 @@ pub fn run(a: &Args) -> CliResult {
     for &e in &a.executors {
         let nn = Nn::with_executor(a.gpu.context()?, e);
         for &variant in &a.variants {
-            println!("{}", train::bench::plan_line(&nn, &samples, &a.preset, &a.sets, variant, a.batch, a.reps)?);
+            crate::outln!("{}", train::bench::plan_line(&nn, &samples, &a.preset, &a.sets, variant, a.batch, a.reps)?);
         }
     }
     Ok(())
