@@ -42,7 +42,14 @@ pub fn plan_line(
     let rows = batch.min(samples.len());
     let selection = Selection::new(nn, &model, SelectOptions::of(cfg.variant, 0, rows))?;
     let obs: Vec<Observation> = samples.iter().take(rows).map(|s| Observation::new(s, &cfg.obs)).collect();
+    crate::nn::tape::native::take_profile();
+    let (before, t) = (crate::nn::tape::exec::run_seconds(), std::time::Instant::now());
     let plan = selection.time(nn, &model, &obs, reps)?;
+    for (op, s) in crate::nn::tape::native::take_profile().iter().take(12) {
+        eprintln!("plan profile {} {op}: {:.2} ms per batch", variant.name(), s * 1e3 / (reps + 1) as f64);
+    }
+    // The share of the timed planning spent in the networks' runs (on the GPU: submits only).
+    let net_share = (crate::nn::tape::exec::run_seconds() - before) / t.elapsed().as_secs_f64();
     let train = match dispatches {
         Some(d) => {
             format!("\"train_batch\":{},\"train_step_ms\":{:.2},\"train_dispatches\":{d}", cfg.train.batch, step * 1e3)
@@ -51,7 +58,7 @@ pub fn plan_line(
     };
     Ok(format!(
         "{{\"bench\":\"plan\",{executor},\"preset\":\"{preset}\",\"variant\":\"{}\",{train},\
-         \"plan_batch\":{rows},\"modes\":{},\"selection\":\"{}\",\"plan_scenes_per_s\":{:.1}}}",
+         \"plan_batch\":{rows},\"modes\":{},\"selection\":\"{}\",\"plan_scenes_per_s\":{:.1},\"plan_network_share\":{net_share:.3}}}",
         variant.name(),
         cfg.model.modes,
         if selection.opts.selector == Selector::Arr { "arr" } else { "imitation" },

@@ -6,6 +6,16 @@
 //! kept and returned by the next read.
 
 use std::sync::Mutex;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// Nanoseconds spent in compiled tapes' runs (native) or submits (GPU), summed over the process:
+/// `bench plan` reads it to say which share of planning the networks take.
+static RUN_NANOS: AtomicU64 = AtomicU64::new(0);
+
+/// Seconds spent in tape runs so far (see [`RUN_NANOS`]).
+pub fn run_seconds() -> f64 {
+    RUN_NANOS.load(Ordering::Relaxed) as f64 * 1e-9
+}
 
 use super::Tape;
 use super::Var;
@@ -95,6 +105,12 @@ impl Compiled {
     /// One run (inference, validation or a training step without the optimizer); losses go to
     /// slot `step % history`. The GPU's does not wait; the native one runs now.
     pub fn submit(&self, nn: &Nn, step: u64) {
+        let t = std::time::Instant::now();
+        self.submit_untimed(nn, step);
+        RUN_NANOS.fetch_add(t.elapsed().as_nanos() as u64, Ordering::Relaxed);
+    }
+
+    fn submit_untimed(&self, nn: &Nn, step: u64) {
         match self {
             Compiled::Gpu(g) => g.submit(nn, step),
             Compiled::Native { tape, error } => {

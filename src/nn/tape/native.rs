@@ -14,6 +14,23 @@ use super::{Node, Tape, Var, Weights, not_input};
 use crate::nn::params::{host_read, host_write};
 use crate::nn::{Executor, NnError, ParamId, ParamStore};
 
+/// With `FEASIBLEFLOW_PROFILE` set, every native run adds its ops' seconds here, by
+/// "forward NAME" / "loss NAME" / "backward NAME" ([`take_profile`]).
+static PROFILE: Mutex<Vec<(String, f64)>> = Mutex::new(Vec::new());
+
+fn profiling() -> bool {
+    static ON: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *ON.get_or_init(|| std::env::var_os("FEASIBLEFLOW_PROFILE").is_some())
+}
+
+/// The seconds every op took in the native runs since the last call (`FEASIBLEFLOW_PROFILE`),
+/// largest first.
+pub fn take_profile() -> Vec<(String, f64)> {
+    let mut v = std::mem::take(&mut *PROFILE.lock().unwrap_or_else(|e| e.into_inner()));
+    v.sort_by(|a, b| b.1.total_cmp(&a.1));
+    v
+}
+
 /// What a node saved for its backward (reused from step to step).
 #[derive(Clone, Debug, Default)]
 pub struct Saved {
@@ -248,7 +265,19 @@ impl NativeTape {
     /// Runs the tape once (forward; with Eval and Train the losses; with Train the cleared
     /// gradients and the backward); the losses go to ring slot `step % history`.
     pub fn run(&self, step: u64) -> Result<(), NnError> {
-        self.run_timed(step, None)
+        if !profiling() {
+            return self.run_timed(step, None);
+        }
+        let mut times = Vec::new();
+        self.run_timed(step, Some(&mut times))?;
+        let mut all = PROFILE.lock().unwrap_or_else(|e| e.into_inner());
+        for (name, s) in times {
+            match all.iter_mut().find(|x| x.0 == name) {
+                Some(x) => x.1 += s,
+                None => all.push((name, s)),
+            }
+        }
+        Ok(())
     }
 
     /// One run with the seconds of every op's forward, every loss and every op's backward
