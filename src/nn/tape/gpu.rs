@@ -469,15 +469,6 @@ impl GpuTape {
     /// Loss values of the runs `first .. first + count` (by the step numbers given to `encode`),
     /// one row of `losses().len()` values each; runs older than the ring are gone.
     pub fn read_losses(&self, nn: &Nn, steps: std::ops::Range<u64>) -> Result<Vec<(u64, Vec<f32>)>, NnError> {
-        let ring = self.ring.read(&nn.ctx)?;
-        let nl = self.losses.len();
-        let cap = self.history as u64;
-        let first = steps.start.max(steps.end.saturating_sub(cap));
-        Ok((first..steps.end)
-            .map(|s| {
-                let slot = (s % cap) as usize;
-                (s, ring[slot * nl.max(1)..slot * nl.max(1) + nl].to_vec())
-            })
-            .collect())
+        Ok(super::ring_rows(&self.ring.read(&nn.ctx)?, self.losses.len(), self.history, steps))
     }
 }

@@ -300,6 +300,25 @@ impl Tape {
     }
 }
 
+/// The loss rows of the runs `steps` from a ring of `history` slots of `losses` values each
+/// (the layout both executors keep); runs older than the ring are gone.
+pub(crate) fn ring_rows(
+    ring: &[f32],
+    losses: usize,
+    history: usize,
+    steps: std::ops::Range<u64>,
+) -> Vec<(u64, Vec<f32>)> {
+    let cap = history as u64;
+    let first = steps.start.max(steps.end.saturating_sub(cap));
+    let width = losses.max(1);
+    (first..steps.end)
+        .map(|s| {
+            let slot = (s % cap) as usize;
+            (s, ring[slot * width..slot * width + losses].to_vec())
+        })
+        .collect()
+}
+
 /// A host write to a node that is not an input.
 pub(crate) fn not_input(label: &str) -> NnError {
     shape_err(format!("host write to '{label}'"), "an input".into(), "a computed value".into())

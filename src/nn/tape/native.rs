@@ -341,9 +341,6 @@ impl NativeTape {
         if !train {
             return Ok(());
         }
-        drop(ema_guard);
-        let ema_guard = self.ema.as_ref().map(|e| host_read(e));
-        let ema: &[f32] = ema_guard.as_deref().map_or(&params, |e| e.as_slice());
         let mut pg = host_write(&self.param_grads);
         pg.fill(0.0);
         for i in (0..nodes.len()).rev().filter(|&i| self.needs[i]) {
@@ -372,15 +369,6 @@ impl NativeTape {
     /// Loss values of the runs `steps` (by the step numbers given to `run`), one row of
     /// `losses().len()` values each; runs older than the ring are gone.
     pub fn read_losses(&self, steps: std::ops::Range<u64>) -> Vec<(u64, Vec<f32>)> {
-        let st = self.state();
-        let nl = self.tape.losses().len();
-        let cap = self.history as u64;
-        let first = steps.start.max(steps.end.saturating_sub(cap));
-        (first..steps.end)
-            .map(|s| {
-                let slot = (s % cap) as usize;
-                (s, st.ring[slot * nl.max(1)..slot * nl.max(1) + nl].to_vec())
-            })
-            .collect()
+        super::ring_rows(&self.state().ring, self.tape.losses().len(), self.history, steps)
     }
 }
