@@ -88,6 +88,10 @@ pub struct EvalArgs {
     /// variants): its weight in the action's MeanFlow target against V_A and against the JVP.
     #[arg(long, value_name = "BATCHES")]
     pub cross_term: Option<usize>,
+    /// Also probe the joint transport on this many training batches (1-64) of the scenes: the
+    /// action's shortcut through F_0, the one-step map's field sensitivity, gradient norms per loss.
+    #[arg(long, value_name = "BATCHES", value_parser = clap::value_parser!(u64).range(1..=64))]
+    pub probe: Option<u64>,
 }
 
 pub fn load(a: &PlanArgs) -> Result<(Nn, Model, Vec<Sample>), Fail> {
@@ -217,9 +221,8 @@ pub fn eval(a: &EvalArgs) -> CliResult {
             crate::model::field_eval::evaluate(&nn, &model, &samples, a.plan.seed, a.plan.batch as usize)?
         );
     }
-    if let Some(n) = a.cross_term {
-        let (m, _) = Model::load(&nn, &RunDir::checkpoint_of(&a.plan.model), None)?;
-        crate::outln!("{}", crate::train::cross_term(&nn, m, &samples, n)?);
+    for line in crate::train::probe::diagnostics(&nn, &a.plan.model, &samples, a.cross_term, a.probe)? {
+        crate::outln!("{line}");
     }
     Ok(())
 }

@@ -270,6 +270,14 @@ pub struct TrainConfig {
     pub val_scenes: usize,
     /// Steps between progress-bar and metrics rows.
     pub log_every: usize,
+    /// Training batches the joint-transport probe (`train::probe`) measures at every epoch
+    /// end, into the run's `probe.csv` (0: none; a study option, written only when set).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub probe_batches: usize,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 impl TrainConfig {
@@ -310,6 +318,7 @@ impl Default for TrainConfig {
             sem_points: 32,
             val_scenes: 64,
             log_every: 20,
+            probe_batches: 0,
         }
     }
 }
@@ -581,6 +590,9 @@ impl Config {
                 "train.ema_ranker and train.ema_generator in [0, 1), obs.radius and obs.boundary_spacing positive"
                     .into(),
             );
+        }
+        if t.probe_batches > 64 {
+            return range("train.probe_batches must be at most 64".into());
         }
         let p = &self.post;
         let (lo, hi) =

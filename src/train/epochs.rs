@@ -36,6 +36,10 @@ pub trait Step {
     /// One update on the training scenes `batch` (indices into the training split); returns
     /// the learning rate it used.
     fn step(&mut self, nn: &Nn, epoch: u64, batch: &[usize], events: &mut dyn FnMut(Event)) -> Result<f32, TrainError>;
+    /// Diagnostics measured after the epoch's validation (`probe.csv`), if the step has any.
+    fn probe(&mut self, _nn: &Nn) -> Result<Option<Vec<(String, f64)>>, TrainError> {
+        Ok(None)
+    }
     /// The means since step `since` of `columns()`, then "total": a row of metrics.csv.
     fn report(&mut self, nn: &Nn, since: u64) -> Result<Vec<(String, f32)>, TrainError>;
 }
@@ -86,6 +90,7 @@ pub fn run(
         first_step: first,
     });
     let mut last = Validation::default();
+    let mut probes = if s.resume { read_probes(run, first / steps_per_epoch)? } else { String::new() };
     let end = s.stop_after.map_or(s.epochs, |e| e.min(s.epochs));
     for epoch in first / steps_per_epoch..end {
         step.begin_epoch(nn, epoch, events)?;
@@ -110,10 +115,38 @@ pub fn run(
         last = validate(nn, step.model(), &selection, s.val)?;
         log.validation(step.position(), epoch + 1, &last);
         events(Event::Epoch { epoch: epoch + 1, validation: &last });
+        if let Some(rows) = step.probe(nn)? {
+            if probes.is_empty() {
+                probes.push_str("epoch,key,value\n");
+            }
+            for (k, v) in rows {
+                probes.push_str(&format!("{},{k},{v}\n", epoch + 1));
+            }
+            super::run_dir::write_atomic(&run.probes(), probes.as_bytes())?;
+        }
         step.model().save(nn, Progress { step: step.position(), epoch: epoch + 1 }, &run.checkpoint())?;
         log.write(run)?;
     }
     Ok(Summary { first, steps: step.position(), seconds: s.started.elapsed().as_secs_f64(), last })
+}
+
+/// The rows of the run's probe.csv up to epoch `upto` (a resumed run rewrites the rest).
+fn read_probes(run: &RunDir, upto: u64) -> Result<String, TrainError> {
+    let path = run.probes();
+    if !path.exists() {
+        return Ok(String::new());
+    }
+    let bytes = crate::util::read_bounded(&path, 64 << 20).map_err(TrainError::io(&path))?;
+    let text = String::from_utf8_lossy(&bytes);
+    let mut out = String::new();
+    for (i, line) in text.lines().enumerate() {
+        let keep = i == 0 || line.split(',').next().and_then(|e| e.parse::<u64>().ok()).is_some_and(|e| e <= upto);
+        if keep {
+            out.push_str(line);
+            out.push('\n');
+        }
+    }
+    Ok(out)
 }
 
 /// A device failure while reading the losses back: the run stops, its last checkpoint whole.

@@ -15,6 +15,7 @@ pub mod error;
 pub mod metrics;
 pub mod pareto;
 pub mod post;
+pub mod probe;
 pub mod report;
 pub mod run_dir;
 pub mod supervised;
@@ -71,6 +72,10 @@ pub fn run(
     };
     let history = cfg.train.log_every.max(1) * 2;
     let mut step = Supervised::new(nn, cfg, model, train_set, progress.step, history)?;
+    if cfg.train.probe_batches > 0 {
+        let prober = probe::Prober::new(nn, &step, cfg.train.probe_batches)?;
+        step.set_probe(Box::new(prober));
+    }
     let schedule = Schedule {
         train: train_set,
         val: val_set,

@@ -115,6 +115,11 @@ impl RunDir {
         self.dir.join(Self::FIELD)
     }
 
+    /// The per-epoch probe (`train.probe_batches`).
+    pub fn probes(&self) -> PathBuf {
+        self.dir.join("probe.csv")
+    }
+
     /// `ablate`: the training's wall time and load average.
     pub fn timing(&self) -> PathBuf {
         self.dir.join(Self::TIMING)

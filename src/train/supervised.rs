@@ -58,6 +58,11 @@ pub fn fresh_model(nn: &Nn, train: &[Sample], cfg: &Config) -> Result<Model, Tra
     Ok(Model::new(nn, cfg, gmm, norm)?)
 }
 
+/// Diagnostics a study installs into the step (`train::probe`), run at every epoch end.
+pub trait EpochProbe {
+    fn measure(&self, nn: &Nn, s: &Supervised) -> Result<Vec<(String, f64)>, TrainError>;
+}
+
 /// Supervised training of `model` on the training split `samples`.
 pub struct Supervised<'a> {
     cfg: &'a Config,
@@ -75,6 +80,7 @@ pub struct Supervised<'a> {
     total: u64,
     queries: Vec<QueryCache>,
     cands: Vec<CandidateCache>,
+    probe: Option<Box<dyn EpochProbe>>,
 }
 
 impl<'a> Supervised<'a> {
@@ -113,8 +119,49 @@ impl<'a> Supervised<'a> {
             total,
             queries: Vec::new(),
             cands: Vec::new(),
+            probe: None,
             model,
         })
+    }
+
+    /// Measures `probe` at every epoch end (`Step::probe`).
+    pub(super) fn set_probe(&mut self, probe: Box<dyn EpochProbe>) {
+        self.probe = Some(probe);
+    }
+
+    pub(super) fn model_ref(&self) -> &Model {
+        &self.model
+    }
+
+    pub(super) fn config(&self) -> &Config {
+        self.cfg
+    }
+
+    /// Scenes of the training split.
+    pub(super) fn train_len(&self) -> usize {
+        self.items.len()
+    }
+
+    /// `prepare_epoch` with training's own candidate seed (what `begin_epoch` does).
+    pub(super) fn prepare(&mut self, nn: &Nn, epoch: u64) -> Result<(), TrainError> {
+        self.prepare_epoch(nn, epoch, self.cfg.seed ^ salt::CANDIDATES ^ (epoch << 24), &mut |_| {})
+    }
+
+    /// Only the encoder queries and their mask, of the scenes `of` (one per batch row): the
+    /// probe's field endpoint from other scenes.
+    pub(super) fn write_queries_of(
+        &self,
+        nn: &Nn,
+        g: &Compiled,
+        v: &TrainVars,
+        eq: crate::nn::Var,
+        of: &[usize],
+    ) -> Result<(), NnError> {
+        let cat = |f: &dyn Fn(&QueryCache) -> &Vec<f32>| -> Vec<f32> {
+            of.iter().flat_map(|&i| f(&self.queries[i]).iter().copied()).collect()
+        };
+        g.write(nn, eq, &cat(&|q| &q.encoder))?;
+        g.write(nn, v.enc_mask.expect("with the queries"), &cat(&|q| &q.encoder_mask))
     }
 
     /// The epoch's labelled field queries and ranker candidates (`seed` of the candidates).
@@ -155,7 +202,14 @@ impl<'a> Supervised<'a> {
     }
 
     /// `write` into another compiled training tape `g` with variables `v` (the cross-term probe).
-    fn write_to(&self, nn: &Nn, g: &Compiled, v: &TrainVars, batch: &[usize], rng: &mut Rng) -> Result<(), NnError> {
+    pub(super) fn write_to(
+        &self,
+        nn: &Nn,
+        g: &Compiled,
+        v: &TrainVars,
+        batch: &[usize],
+        rng: &mut Rng,
+    ) -> Result<(), NnError> {
         let tr = &self.cfg.train;
         let (b, k) = (batch.len(), self.cfg.model.modes);
         let obs: Vec<&Observation> = batch.iter().map(|&i| &self.items[i].obs).collect();
@@ -286,6 +340,13 @@ impl Step for Supervised<'_> {
         let lr = lr_schedule(self.trainer.step, self.warmup, self.total, tr.lr, tr.lr * tr.lr_floor) as f32;
         self.trainer.submit(nn, lr);
         Ok(lr)
+    }
+
+    fn probe(&mut self, nn: &Nn) -> Result<Option<Vec<(String, f64)>>, TrainError> {
+        let Some(p) = self.probe.take() else { return Ok(None) };
+        let rows = p.measure(nn, self);
+        self.probe = Some(p);
+        rows.map(Some)
     }
 
     fn report(&mut self, nn: &Nn, since: u64) -> Result<Vec<(String, f32)>, TrainError> {
@@ -431,42 +492,18 @@ pub fn cross_term(nn: &Nn, model: Model, samples: &[Sample], batches: usize) -> 
     let without = Compiled::compile(nn, &tape.finish()?, &s.model.store, Mode::Forward, &|_| false, 1)?;
     let n = (samples.len() / b).min(batches).max(1);
     let mut out = CrossTerm { batches: n, ..Default::default() };
-    let norm = |x: &[f64]| x.iter().map(|v| v * v).sum::<f64>().sqrt();
     let (mut rows_on, mut rows_all) = (0usize, 0usize);
     for i in 0..n {
         let batch: Vec<usize> = (i * b..(i + 1) * b).collect();
         let rng = || Rng::stream(cfg.seed ^ salt::STEP, i as u64);
-        // The training tape (with the cross term) forward only, then the same inputs without it.
-        s.write(nn, &batch, &mut rng())?;
-        s.trainer.tape.submit(nn, 0);
-        let g = &s.trainer.tape;
-        let (jw, h, a1, a0) = (
-            g.read(nn, s.vars.j_action)?,
-            g.read(nn, s.vars.h)?,
-            g.read(nn, s.vars.source)?,
-            g.read(nn, s.vars.action)?,
-        );
-        s.write_to(nn, &without, &vars, &batch, &mut rng())?;
-        without.submit(nn, 0);
-        let jo = without.read(nn, vars.j_action)?;
-        let (mut c, mut tc, mut va, mut jn, mut tj) = (vec![], vec![], vec![], vec![], vec![]);
-        for r in (0..b).filter(|&r| h[r] > 0.0) {
-            for j in r * ACTION_DIM..(r + 1) * ACTION_DIM {
-                let cross = (jw[j] - jo[j]) as f64;
-                c.push(cross);
-                tc.push(h[r] as f64 * cross);
-                va.push((a1[j] - a0[j]) as f64);
-                jn.push(jo[j] as f64);
-                tj.push(h[r] as f64 * jw[j] as f64);
-            }
+        let g = (&s.trainer.tape, &s.vars);
+        if let Some(c) = cross_batch(nn, &s, g, (&without, &vars), &batch, &rng)? {
+            out.target_ratio += c.target_ratio;
+            out.jvp_ratio += c.jvp_ratio;
+            out.target_jvp_share += c.target_jvp_share;
+            rows_on += (c.rows_share * b as f64).round() as usize;
         }
-        rows_on += c.len() / ACTION_DIM;
         rows_all += b;
-        if !c.is_empty() {
-            out.target_ratio += norm(&tc) / norm(&va).max(1e-12);
-            out.jvp_ratio += norm(&c) / norm(&jn).max(1e-12);
-            out.target_jvp_share += norm(&tc) / norm(&tj).max(1e-12);
-        }
     }
     let nb = n as f64;
     out.target_ratio /= nb;
@@ -474,6 +511,50 @@ pub fn cross_term(nn: &Nn, model: Model, samples: &[Sample], batches: usize) -> 
     out.target_jvp_share /= nb;
     out.rows_share = rows_on as f64 / rows_all.max(1) as f64;
     Ok(out)
+}
+
+/// The cross term on one batch: the tape `with` it and the same inputs (`rng`'s draws)
+/// `without` it, forward only. None when no row of the batch has t > r. `rows_share` is the
+/// batch's share of rows with t > r, `batches` 1.
+pub(super) fn cross_batch(
+    nn: &Nn,
+    s: &Supervised,
+    with: (&Compiled, &TrainVars),
+    without: (&Compiled, &TrainVars),
+    batch: &[usize],
+    rng: &dyn Fn() -> Rng,
+) -> Result<Option<CrossTerm>, TrainError> {
+    let norm = |x: &[f64]| x.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let b = batch.len();
+    let (g, v) = with;
+    s.write_to(nn, g, v, batch, &mut rng())?;
+    g.submit(nn, 0);
+    let (jw, h, a1, a0) = (g.read(nn, v.j_action)?, g.read(nn, v.h)?, g.read(nn, v.source)?, g.read(nn, v.action)?);
+    let (wo, wv) = without;
+    s.write_to(nn, wo, wv, batch, &mut rng())?;
+    wo.submit(nn, 0);
+    let jo = wo.read(nn, wv.j_action)?;
+    let (mut c, mut tc, mut va, mut jn, mut tj) = (vec![], vec![], vec![], vec![], vec![]);
+    for r in (0..b).filter(|&r| h[r] > 0.0) {
+        for j in r * ACTION_DIM..(r + 1) * ACTION_DIM {
+            let cross = (jw[j] - jo[j]) as f64;
+            c.push(cross);
+            tc.push(h[r] as f64 * cross);
+            va.push((a1[j] - a0[j]) as f64);
+            jn.push(jo[j] as f64);
+            tj.push(h[r] as f64 * jw[j] as f64);
+        }
+    }
+    if c.is_empty() {
+        return Ok(None);
+    }
+    Ok(Some(CrossTerm {
+        batches: 1,
+        rows_share: (c.len() / ACTION_DIM) as f64 / b as f64,
+        target_ratio: norm(&tc) / norm(&va).max(1e-12),
+        jvp_ratio: norm(&c) / norm(&jn).max(1e-12),
+        target_jvp_share: norm(&tc) / norm(&tj).max(1e-12),
+    }))
 }
 
 #[cfg(test)]
