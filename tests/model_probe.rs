@@ -67,6 +67,9 @@ fn the_probe_measures_what_it_says() {
         assert!(p["grad.action.context"] > 0.0 && p["grad.action.action"] > 0.0);
     }
     assert_eq!(m1["grad.codec.action"], 0.0);
+    for p in [&m1, &st, &m0] {
+        assert!(p["plan.spread_m"] > 0.0 && p["plan.min_ade_m.steps=1"] > 0.0 && p["plan.min_ade_m.steps=2"] > 0.0);
+    }
     // By hand: the gradient of lambda L is lambda times that of L.
     let mut twice = tiny(Variant::M1);
     twice.train.lambda.action = 2.0;

@@ -13,18 +13,25 @@
 //!   V_A: how much of the one-step action is the field's noise.
 //! - `grad.LOSS.GROUP`: the L2 norm of one loss's weighted gradient on one parameter group (the
 //!   same batch; before the clip): which loss drives the shared context.
+//! - `plan.spread_m`, `plan.min_ade_m.steps=1`, `.steps=2`: the K candidates of one-step
+//!   planning (the EMA weights, as validation plans), their mean pairwise distance at the last
+//!   pose, and the least ADE to the expert over the K; the same with two MeanFlow steps. The
+//!   gap between one and two steps is what the one-step map has not learnt.
 //! - `cross.target_share`: |(t − r) C| / |(t − r) J_A|, the cross term's share of the JVP's part
 //!   of the action target (joint variants).
 
 use super::data::salt;
 use super::error::TrainError;
 use super::supervised::{EpochProbe, Supervised, cross_batch};
+use crate::geometry::Pose;
 use crate::model::action::ACTION_DIM;
 use crate::model::config::Lambdas;
 use crate::model::net::TrainVars;
+use crate::model::plan::PlanOptions;
 use crate::nn::tape::Compiled;
 use crate::nn::tape::gpu::Mode;
 use crate::nn::{Nn, NnError};
+use crate::scene::sample::PLAN_STEPS;
 use crate::util::Rng;
 
 /// The fixed times of the shortcut probe.
@@ -98,7 +105,7 @@ impl Prober {
         for i in 0..self.batches {
             let batch: Vec<usize> = (i * b..(i + 1) * b).collect();
             let rng = || Rng::stream(cfg.seed ^ PROBE, i as u64);
-            for (k, v) in self.shortcut(nn, s, &batch, &rng)? {
+            for (k, v) in self.shortcut(nn, s, &batch, &rng)?.into_iter().chain(candidates(nn, s, &batch)?) {
                 add(k, v);
             }
             for (loss, g) in &self.grads {
@@ -159,7 +166,7 @@ impl Prober {
         s.write_to(nn, g, v, batch, &mut rng())?;
         let u1 = read_u(1.0, 1.0)?;
         let mut other = Rng::stream(s.config().seed ^ PROBE ^ 0xf1, batch[0] as u64);
-        let n = b * crate::scene::sample::PLAN_STEPS * s.config().model.field;
+        let n = b * PLAN_STEPS * s.config().model.field;
         let noise: Vec<f32> = (0..n).map(|_| other.normal_f32()).collect();
         g.write(nn, v.field_noise.expect("a field variant"), &noise)?;
         let u2 = read_u(1.0, 1.0)?;
@@ -168,6 +175,40 @@ impl Prober {
         out.push(("one_step.field_sensitivity".into(), rows(&du) / rows(&va).max(1e-12)));
         Ok(out)
     }
+}
+
+/// The candidates' spread and least ADE to the expert, one and two steps (`plan.*`).
+fn candidates(nn: &Nn, s: &Supervised, batch: &[usize]) -> Result<Vec<(String, f64)>, TrainError> {
+    let (planning, items) = s.planning();
+    let scenes: Vec<(&crate::model::obs::Observation, u64)> =
+        batch.iter().map(|&i| (&items[i].obs, i as u64)).collect();
+    let dist = |a: &Pose, b: &Pose| (a.x - b.x).hypot(a.y - b.y);
+    let mut out = Vec::new();
+    for steps in [1, 2] {
+        let opts = PlanOptions { steps, source_mean: false, seed: s.config().seed ^ PROBE };
+        let cands = planning.run(nn, s.model_ref(), &scenes, opts)?;
+        let (mut spread, mut ade) = (0.0, 0.0);
+        for (c, &i) in cands.iter().zip(batch) {
+            let expert = &items[i].expert;
+            let ades =
+                c.plans.iter().map(|p| p.iter().zip(expert).map(|(a, b)| dist(a, b)).sum::<f64>() / p.len() as f64);
+            ade += ades.fold(f64::INFINITY, f64::min);
+            let k = c.plans.len();
+            let mut pairs = 0.0;
+            for a in 0..k {
+                for b in a + 1..k {
+                    pairs += dist(&c.plans[a][PLAN_STEPS - 1], &c.plans[b][PLAN_STEPS - 1]);
+                }
+            }
+            spread += pairs / (k * (k - 1) / 2).max(1) as f64;
+        }
+        let n = batch.len() as f64;
+        if steps == 1 {
+            out.push(("plan.spread_m".to_owned(), spread / n));
+        }
+        out.push((format!("plan.min_ade_m.steps={steps}"), ade / n));
+    }
+    Ok(out)
 }
 
 impl EpochProbe for Prober {

@@ -129,6 +129,12 @@ impl<'a> Supervised<'a> {
         self.probe = Some(probe);
     }
 
+    /// The one-step planner of the training batches and the prepared samples (the probe's
+    /// candidates).
+    pub(super) fn planning(&self) -> (&Planning, &[Item]) {
+        (&self.planning, &self.items)
+    }
+
     pub(super) fn model_ref(&self) -> &Model {
         &self.model
     }
