@@ -81,6 +81,19 @@ fn the_probe_measures_what_it_says() {
 }
 
 #[test]
+fn probe_batches_is_a_setting_written_only_when_set() {
+    let set = |kv: &[&str]| {
+        let sets: Vec<String> = kv.iter().map(|s| s.to_string()).collect();
+        Config::from_options(Some("tiny"), None, &sets, None, None)
+    };
+    let on = set(&["train.probe_batches=3"]).unwrap();
+    assert_eq!(on.train.probe_batches, 3);
+    assert!(on.to_toml().contains("probe_batches = 3"));
+    assert!(!set(&[]).unwrap().to_toml().contains("probe_batches"), "off: config.toml as before");
+    assert!(set(&["train.probe_batches=65"]).unwrap_err().to_string().contains("at most 64"));
+}
+
+#[test]
 fn probing_every_epoch_changes_nothing_in_training_and_resumes() {
     let nn = nn();
     let samples = generate_set(21, 30);

@@ -635,12 +635,16 @@ fn parse_value(text: &str) -> toml::Value {
         .unwrap_or_else(|| toml::Value::String(text.to_owned()))
 }
 
+/// Settings a config.toml carries only when they are set (study options off by default, so
+/// every other run's config.toml stays as it was).
+const WRITTEN_WHEN_SET: [&str; 1] = ["train.probe_batches"];
+
 fn set_dotted(t: &mut toml::Table, key: &str, v: toml::Value) -> Result<(), ConfigError> {
     let mut parts = key.split('.').peekable();
     let mut cur = t;
     while let Some(p) = parts.next() {
         if parts.peek().is_none() {
-            if !cur.contains_key(p) {
+            if !cur.contains_key(p) && !WRITTEN_WHEN_SET.contains(&key) {
                 return Err(ConfigError::NoSuchSetting(key.to_owned()));
             }
             cur.insert(p.to_owned(), v);
