@@ -15,8 +15,10 @@
 //! 8. `model` — the planner: configuration, networks and their tapes, planning and selection.
 //! 9. `render` — field images: the exact field, and a planner's predicted one beside it; charts.
 //! 10. `train` — the training loop and its two steps (supervised, Pareto-ReinFlow), run
-//!     directories, the ablation study, the demo's planner part.
-//! 11. `cli` — one module per subcommand: arguments in, library calls, one-line errors.
+//!     directories.
+//! 11. `study` — what is measured with trained planners: the ablation (its jobs, shards, run
+//!     identities and tables from small outputs), the demo's planner part, the planner bench.
+//! 12. `cli` — one module per subcommand: arguments in, library calls, one-line errors.
 //!
 //! docs/ARCHITECTURE.md walks the whole.
 
@@ -29,5 +31,6 @@ pub mod model;
 pub mod nn;
 pub mod render;
 pub mod scene;
+pub mod study;
 pub mod train;
 pub mod util;

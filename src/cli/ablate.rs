@@ -1,20 +1,23 @@
-//! `feasibleflow ablate`: the paper's ablation as one command (`train::ablate`).
+//! `feasibleflow ablate`: the paper's ablation as one command, or as a job array (`study`).
 
 use std::path::PathBuf;
 
-use super::{CliResult, ExecutorArgs, GpuArgs};
-use crate::fail;
+use super::{CliResult, ExecutorArgs, Fail, GpuArgs};
 use crate::model::config::Variant;
-use crate::train::ablate::{Study, variant_configs};
+use crate::study::{Sets, Study, Tabulation, variant_configs};
 
-/// Run every variant with every seed and tabulate.
+/// Run every variant with every seed and tabulate (--shard: some of the jobs, for a job array
+/// whose last task, without --shard, collects; --tabulate-only: only the tables).
 ///
 /// Writes into --out: one run directory per variant and seed (`m1-s0/` ...: the `train`
 /// outputs, and the test tables: `eval.csv` per scene, `selectors.csv`, `field.csv`,
 /// `ranker.csv` per source seed, `timing.csv`), `results.md` (the component table with the
 /// baselines, the paired differences with 95 % intervals, the selector, field, outcome-ranker,
 /// post-training and timing tables; mean ± sample standard deviation over the training seeds,
-/// each the mean over the source seeds) and `pdms.png`.
+/// each the mean over the source seeds), `baselines.csv` and `pdms.png`. Each run records its
+/// job's identity (`identity.toml`: the digests of the training and test sets, the variant,
+/// seed, source seeds and configuration): a run found under --out is reused only when it is its
+/// job's, and refused otherwise (or retrained with --force).
 #[derive(clap::Args, Debug)]
 pub struct Args {
     #[command(flatten)]
@@ -22,23 +25,35 @@ pub struct Args {
     #[command(flatten)]
     pub exec: ExecutorArgs,
     /// Training scene set (MCAP).
-    #[arg(long, value_name = "FILE")]
-    pub train: PathBuf,
+    #[arg(long, value_name = "FILE", required_unless_present = "tabulate_only")]
+    pub train: Option<PathBuf>,
     /// Test scene set (MCAP), never used for training or choices.
-    #[arg(long, value_name = "FILE")]
-    pub test: PathBuf,
-    /// Seeds per variant (0 .. N-1).
-    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u64).range(1..=20))]
-    pub seeds: u64,
+    #[arg(long, value_name = "FILE", required_unless_present = "tabulate_only")]
+    pub test: Option<PathBuf>,
+    /// Training seeds per variant, 0 .. N-1 [default: 3; with --tabulate-only, every seed found].
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=20))]
+    pub seeds: Option<u64>,
     /// Variants, in table order (a post-trained one after its source).
     #[arg(long, value_delimiter = ',', default_values_t = [Variant::M0, Variant::Static, Variant::M1, Variant::M1e, Variant::M2, Variant::M3])]
     pub variants: Vec<Variant>,
     /// Source seeds every run is tested with; the test figures are their mean.
     #[arg(long, value_delimiter = ',', default_values_t = [0u64, 1, 2])]
     pub source_seeds: Vec<u64>,
-    /// Output directory (created; an existing one is resumed).
+    /// Output directory: created, or an ablation folder (`ablation.toml`) to go on with.
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
+    /// Train and test only the jobs j with j % N = I (I counts from 0) of the study's jobs,
+    /// numbered variant by variant in --variants order, then seed (m3 in its m2's job); no
+    /// results.md: a last ablate without --shard collects. For job arrays.
+    #[arg(long, value_name = "I/N", conflicts_with = "tabulate_only")]
+    pub shard: Option<String>,
+    /// Retrain the runs under --out whose identity is not their job's (or that have none).
+    #[arg(long, conflicts_with = "tabulate_only")]
+    pub force: bool,
+    /// Print the tables of the tested runs under --out from their small outputs alone (no
+    /// sets, no checkpoints); writes nothing.
+    #[arg(long, conflicts_with_all = ["train", "test"])]
+    pub tabulate_only: bool,
     /// Base preset of every run (tiny, demo, cpu, paper).
     #[arg(long, default_value = "cpu")]
     pub preset: String,
@@ -53,38 +68,19 @@ pub struct Args {
 }
 
 pub fn run(a: &Args) -> CliResult {
-    if a.source_seeds.is_empty() {
-        return Err(fail!("--source-seeds needs at least one seed"));
+    if a.tabulate_only {
+        crate::out!("{}", Tabulation::found(&a.out, &a.variants, a.seeds)?.tables()?.0);
+        return Ok(());
     }
     let configs = variant_configs(&a.preset, a.config.as_deref(), &a.sets, &a.variants)?;
-    if a.out.is_file() {
-        return Err(fail!("--out {} is a file, not a directory", a.out.display()));
-    }
-    if crate::util::output::same_file(&a.train, &a.test) {
-        return Err(fail!(
-            "--train {} and --test {} are the same set: the test set must be held out from training",
-            a.train.display(),
-            a.test.display()
-        ));
-    }
-    let train = crate::scene::io::read_all(&a.train).map_err(|e| fail!("{}: {e}", a.train.display()))?;
-    let test = crate::scene::io::read_all(&a.test).map_err(|e| fail!("{}: {e}", a.test.display()))?;
-    if train.is_empty() || test.is_empty() {
-        return Err(fail!("--train and --test need scenes"));
-    }
-    let study = Study {
-        out: &a.out,
-        variants: &a.variants,
-        seeds: a.seeds,
-        configs,
-        source_seeds: &a.source_seeds,
-        train: &train,
-        test: &test,
-        test_name: &a.test,
-    };
-    study.check()?;
+    let seeds = a.seeds.unwrap_or(3);
+    let study = Study { out: &a.out, variants: &a.variants, seeds, configs, source_seeds: &a.source_seeds };
+    let shard = a.shard.as_deref().map(str::parse).transpose().map_err(Fail)?;
+    let sets = Sets::read(a.train.as_deref(), a.test.as_deref())?;
+    let plan = study.prepare(&sets, shard, a.force)?;
     let nn = a.exec.engine(a.gpu.context()?)?;
-    let table = study.run(&nn, &mut |line| eprintln!("{line}"))?;
-    crate::out!("{table}");
+    if let Some(table) = study.run(&nn, &sets, &plan, &mut |line| eprintln!("{line}"))? {
+        crate::out!("{table}");
+    }
     Ok(())
 }

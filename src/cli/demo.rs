@@ -13,7 +13,7 @@ use crate::gpu::GpuContext;
 use crate::model::config::Config;
 use crate::model::shipped;
 use crate::scene::Sample;
-use crate::train::demo::{self, Planners};
+use crate::study::demo::{self, Planners};
 use crate::train::{Event, RunDir};
 use crate::util::output::OutputDir;
 
@@ -111,7 +111,7 @@ fn training_config(args: &Args) -> Result<Config, Fail> {
     Ok(cfg)
 }
 
-/// The planner part (`train::demo::planners`): the shipped (or given) planner and, with `cfg`,
+/// The planner part (`study::demo::planners`): the shipped (or given) planner and, with `cfg`,
 /// the small planner trained here; prints the table.
 fn planners(
     args: &Args,

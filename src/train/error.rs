@@ -1,5 +1,6 @@
-//! What training, post-training and the ablation study report: every failure one line that
-//! names its file, setting or step.
+//! What training and post-training report: every failure one line that names its file,
+//! setting or step. The run directory's checks, worded for the commands' options, are
+//! `run_dir::RunDirError`; the study's failures are `study::StudyError`.
 
 use std::path::{Path, PathBuf};
 
@@ -8,8 +9,9 @@ use crate::gpu::GpuError;
 use crate::model::config::ConfigError;
 use crate::model::error::ModelError;
 use crate::nn::NnError;
-use crate::render::planned::PlannedError;
 use crate::scene::io::SceneIoError;
+
+use super::run_dir::RunDirError;
 
 #[derive(Debug, thiserror::Error)]
 pub enum TrainError {
@@ -26,10 +28,7 @@ pub enum TrainError {
     #[error(transparent)]
     SceneIo(#[from] SceneIoError),
     #[error(transparent)]
-    Render(#[from] PlannedError),
-    /// A configuration file of a run (or given to one) that does not resolve.
-    #[error("{}: {source}", path.display())]
-    RunConfig { path: PathBuf, source: ConfigError },
+    RunDir(#[from] RunDirError),
     #[error("{}: {source}", path.display())]
     Io { path: PathBuf, source: std::io::Error },
     #[error(
@@ -75,44 +74,6 @@ pub enum TrainError {
     MetricsColumns(PathBuf),
     #[error("{}: bad row", .0.display())]
     MetricsRow(PathBuf),
-    #[error("--out {} is a file, not a run directory", .0.display())]
-    OutIsFile(PathBuf),
-    #[error("{} is not empty (use --resume to continue the run there, or another --out)", .0.display())]
-    NotEmpty(PathBuf),
-    #[error(
-        "--resume: {} is not the scene set {} was trained on ({recorded}); resume with that set, or train a new run",
-        given.display(),
-        run.display()
-    )]
-    OtherScenes { run: PathBuf, given: PathBuf, recorded: String },
-    #[error(
-        "--scenes {} is not the set {} was trained on ({recorded}); post-training holds out the source's validation scenes, so give it that set",
-        given.display(),
-        source_run.display()
-    )]
-    NotSourceScenes { source_run: PathBuf, given: PathBuf, recorded: String },
-    #[error("{} holds no scenes", .0.display())]
-    NoScenes(PathBuf),
-    /// Rendering a set's exact fields failed (`render::bulk::render_set`'s one line).
-    #[error("{0}")]
-    RenderSet(String),
-    #[error("{}: no planner checkpoint there (train one with `feasibleflow train`)", .0.display())]
-    NoPlanner(PathBuf),
-    #[error(
-        "--resume: {} has no checkpoint yet (its run stopped before its first epoch ended); start it again without --resume, which replaces what it left",
-        .0.display()
-    )]
-    NoCheckpointYet(PathBuf),
-    #[error("{}: one of a run directory's own files; write the output elsewhere", .0.display())]
-    RunsOwnFile(PathBuf),
-    #[error("{}: another process is writing this run now (train or posttrain); wait for it, or use another --out", .0.display())]
-    Busy(PathBuf),
-    #[error("--out {}: its folder {} does not exist (create it first)", out.display(), parent.display())]
-    NoParent { out: PathBuf, parent: PathBuf },
-    #[error("--resume: {}: {source}", path.display())]
-    NoRunConfig { path: PathBuf, source: std::io::Error },
-    #[error("--resume uses the run's own {}; {why}", path.display())]
-    ResumeChanges { path: PathBuf, why: &'static str },
     #[error("{}: already post-trained (variant {variant}); post-train its {from} source", path.display())]
     AlreadyPostTrained { path: PathBuf, variant: &'static str, from: &'static str },
     #[error(
@@ -126,13 +87,6 @@ pub enum TrainError {
     SourceSizes(PathBuf),
     #[error("{} was not post-trained from {}", run.display(), source_run.display())]
     NotFromSource { run: PathBuf, source_run: PathBuf },
-    /// A table of the ablation study that is not what the study writes.
-    #[error("{}: not {what}", path.display())]
-    NotATable { path: PathBuf, what: &'static str },
-    #[error("--set {0}: variant {0} is not in --variants")]
-    SetForOtherVariant(&'static str),
-    #[error("--variants: {variant} is {from} post-trained, so {from} must come before it")]
-    PostBeforeSource { variant: &'static str, from: &'static str },
 }
 
 fn kept(checkpoint: &Option<PathBuf>) -> String {

@@ -6,10 +6,7 @@
 //! (`post`). A run resumes exactly from its last checkpoint (everything random is a stream of
 //! (seed, epoch or step)).
 
-pub mod ablate;
-pub mod bench;
 pub mod data;
-pub mod demo;
 pub mod epochs;
 pub mod error;
 pub mod metrics;
@@ -25,7 +22,7 @@ use std::time::Instant;
 pub use epochs::Step;
 pub use error::TrainError;
 pub use report::{Event, Summary, Validation, split, validate};
-pub use run_dir::{RunClaim, RunDir};
+pub use run_dir::{RunClaim, RunDir, RunDirError};
 pub use supervised::{CrossTerm, cross_term, time_steps};
 
 use data::salt;

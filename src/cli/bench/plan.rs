@@ -7,7 +7,7 @@ use crate::cli::{CliResult, GpuArgs};
 use crate::fail;
 use crate::model::config::Variant;
 use crate::nn::{Executor, Nn};
-use crate::train;
+use crate::study;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -52,7 +52,7 @@ pub fn run(a: &Args) -> CliResult {
     for &e in &a.executors {
         let nn = Nn::with_executor(a.gpu.context()?, e);
         for &variant in &a.variants {
-            crate::outln!("{}", train::bench::plan_line(&nn, &samples, &a.preset, &a.sets, variant, a.batch, a.reps)?);
+            crate::outln!("{}", study::bench::plan_line(&nn, &samples, &a.preset, &a.sets, variant, a.batch, a.reps)?);
         }
     }
     Ok(())

@@ -1,13 +1,14 @@
 //! `bench plan`'s figures for one variant: its training step (or, post-trained, one update)
 //! and one-step K-candidate planning throughput with its selection, as one JSON line.
 
-use super::error::TrainError;
-use super::supervised::{fresh_model, time_steps};
+use super::error::StudyError;
 use crate::model::config::{Config, Variant};
 use crate::model::obs::Observation;
 use crate::model::select::{SelectOptions, Selection, Selector};
 use crate::nn::Nn;
 use crate::scene::Sample;
+use crate::train::post::time_updates;
+use crate::train::supervised::{fresh_model, time_steps};
 
 /// Times `variant` of `preset` (with the `sets` overrides) on `samples`: the median of `reps`
 /// training steps (m3: post-training updates) and of `reps` planning batches of `batch` scenes.
@@ -19,7 +20,7 @@ pub fn plan_line(
     variant: Variant,
     batch: usize,
     reps: usize,
-) -> Result<String, TrainError> {
+) -> Result<String, StudyError> {
     let adapter = nn.ctx.adapter.name.replace('"', "'");
     let executor = match nn.executor {
         crate::nn::Executor::Wgpu => format!("\"executor\":\"wgpu\",\"adapter\":\"{adapter}\""),
@@ -31,7 +32,7 @@ pub fn plan_line(
     // m3 has m2's networks; its training is the post-training update.
     cfg.variant = variant.post_source().unwrap_or(variant);
     let (step, dispatches) = if variant.post_trained() {
-        (super::post::time_updates(nn, samples, &cfg, reps)?, None)
+        (time_updates(nn, samples, &cfg, reps)?, None)
     } else {
         let (s, (fwd, bwd)) = time_steps(nn, samples, &cfg, reps)?;
         (s, Some(fwd + bwd))

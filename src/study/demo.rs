@@ -7,9 +7,7 @@ use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::Path;
 
-use super::error::TrainError;
-use super::run_dir::{RunDir, write_atomic};
-use super::{Event, run};
+use super::error::{StudyError, write_atomic};
 use crate::eval::PlanScore;
 use crate::eval::batch::constant_velocity_plan;
 use crate::eval::slate::score_slates_with;
@@ -26,6 +24,7 @@ use crate::render::View;
 use crate::render::bulk::{RenderOptions, render_set};
 use crate::render::planned::{PlannedError, PlannedOptions, PlannedRenderer, render_planned};
 use crate::scene::{Sample, SceneReader, SceneWriter, synth};
+use crate::train::{Event, RunDir, run};
 use crate::util::AtomicFile;
 use crate::util::progress::progress;
 
@@ -39,7 +38,7 @@ pub fn exact_part(
     scenes: u64,
     seed: u64,
     say: &mut dyn FnMut(String),
-) -> Result<Vec<Sample>, TrainError> {
+) -> Result<Vec<Sample>, StudyError> {
     let set = dir.join("scenes.mcap");
     let meta = BTreeMap::from([
         ("generator".to_owned(), "feasibleflow demo".to_owned()),
@@ -59,7 +58,7 @@ pub fn exact_part(
     let labels = Labeler::gpu(ctx).expert_neighbourhoods(&samples)?;
     let mut hist = [0usize; NUM_CLASSES];
     let path = dir.join("labels.csv");
-    let mut f = AtomicFile::create(&path).map_err(TrainError::io(&path))?;
+    let mut f = AtomicFile::create(&path).map_err(StudyError::io(&path))?;
     let mut write = || -> std::io::Result<()> {
         writeln!(f, "scene,step,x,y,heading,clearance,class")?;
         for (q, d) in &labels {
@@ -68,15 +67,15 @@ pub fn exact_part(
         }
         Ok(())
     };
-    write().and_then(|()| f.commit()).map_err(TrainError::io(&path))?;
+    write().and_then(|()| f.commit()).map_err(StudyError::io(&path))?;
     say(format!("labelled {} expert-neighbourhood queries; classes 0..4: {hist:?}", labels.len()));
 
     let fields = dir.join("fields");
-    std::fs::create_dir(&fields).map_err(TrainError::io(&fields))?;
+    std::fs::create_dir(&fields).map_err(StudyError::io(&fields))?;
     let bar = progress(scenes, "rendered");
     let kernel = ClearanceKernel::new(ctx);
     let stats = render_set(ctx, &kernel, SceneReader::open(&set)?, &strips(&fields), |n| bar.inc(n as u64))
-        .map_err(TrainError::RenderSet)?;
+        .map_err(StudyError::RenderSet)?;
     bar.finish_and_clear();
     say(format!("rendered {} field strips", stats.images));
     Ok(samples)
@@ -117,7 +116,7 @@ pub fn planners(
     dir: &Path,
     say: &mut dyn FnMut(String),
     events: &mut dyn FnMut(Event),
-) -> Result<String, TrainError> {
+) -> Result<String, StudyError> {
     let started = std::time::Instant::now();
     let path = match p.given {
         Some(given) => given.to_path_buf(),
@@ -166,7 +165,7 @@ pub fn planners(
     write_atomic(&dir.join("table.md"), table.as_bytes())?;
     say(format!("planned and scored {} scenes", samples.len()));
     let pictures = dir.join("planned");
-    std::fs::create_dir(&pictures).map_err(TrainError::io(&pictures))?;
+    std::fs::create_dir(&pictures).map_err(StudyError::io(&pictures))?;
     let first = &samples[..samples.len().min(PLANNED_PICTURES)];
     let images = planned_strips(nn, &main, first, p.seed, &pictures)?;
     say(format!(
@@ -185,7 +184,7 @@ pub fn table(
     samples: &[Sample],
     seed: u64,
     title: &str,
-) -> Result<String, TrainError> {
+) -> Result<String, StudyError> {
     let refs: Vec<&Sample> = samples.iter().collect();
     let mut planned = Vec::with_capacity(planners.len());
     for (_, model) in planners {
@@ -226,7 +225,7 @@ pub fn table(
 
 /// Draws the predicted field under the exact one, with the candidates, as one strip per scene
 /// of `samples` into `dir` (sources of `seed`); the images written.
-pub fn planned_strips(nn: &Nn, model: &Model, samples: &[Sample], seed: u64, dir: &Path) -> Result<usize, TrainError> {
+pub fn planned_strips(nn: &Nn, model: &Model, samples: &[Sample], seed: u64, dir: &Path) -> Result<usize, StudyError> {
     let opts = PlannedOptions { render: strips(dir), plan: PlanOptions { steps: 1, source_mean: false, seed } };
     let mut renderer = PlannedRenderer::new(nn, model, &opts)?;
     let scenes = samples.iter().cloned().map(Ok::<Sample, PlannedError>);
