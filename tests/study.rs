@@ -162,6 +162,21 @@ fn tabulation_from_a_committed_fixture_by_hand() {
     ] {
         assert!(t.contains(&row), "{row}\nnot in\n{t}");
     }
+    // Runs that were not tested alike do not tabulate together; an empty folder has no runs.
+    let d = tmp("mixed");
+    copy_dir(&dir, &d);
+    std::fs::remove_file(d.join("m1-s1/identity.toml")).unwrap();
+    let e = refusal(&cli(&["ablate", "--tabulate-only", "--out", d.to_str().unwrap()]));
+    assert!(e.contains("runs m0-s0 and m1-s1 differ: one has an identity.toml, the other predates them"), "{e}");
+    let id = std::fs::read_to_string(dir.join("m1-s1/identity.toml")).unwrap();
+    std::fs::write(d.join("m1-s1/identity.toml"), id.replace("00000000000000aa", "00000000000000ab")).unwrap();
+    let e = refusal(&cli(&["ablate", "--tabulate-only", "--out", d.to_str().unwrap()]));
+    assert!(e.contains("runs m0-s0 and m1-s1 were tested on different test sets"), "{e}");
+    let empty = d.join("empty");
+    std::fs::create_dir(&empty).unwrap();
+    let e = refusal(&cli(&["ablate", "--tabulate-only", "--out", empty.to_str().unwrap()]));
+    assert!(e.contains("no tested run"), "{e}");
+    std::fs::remove_dir_all(&d).unwrap();
     // --seeds 2 and --variants m0 tabulate only those runs (one pair fewer: no interval).
     let t = stdout(&cli(&[
         "ablate",
