@@ -164,6 +164,13 @@ fn no_import_goes_up_the_crate_map_or_round_a_circle() {
 }
 
 #[test]
+fn the_study_sits_above_training_and_the_model_and_below_the_commands() {
+    let order = layers();
+    let at = |m: &str| order.iter().position(|x| x == m).unwrap_or_else(|| panic!("{m} not in the crate map"));
+    assert!(at("model") < at("study") && at("train") < at("study") && at("study") < at("cli"), "{order:?}");
+}
+
+#[test]
 fn commands_are_thin() {
     let files = rust_files(&root().join("src/cli"));
     assert!(files.len() >= 10, "{files:?}");
