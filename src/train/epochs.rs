@@ -122,7 +122,8 @@ pub fn run(
             for (k, v) in rows {
                 probes.push_str(&format!("{},{k},{v}\n", epoch + 1));
             }
-            super::run_dir::write_atomic(&run.probes(), probes.as_bytes())?;
+            let path = run.probes();
+            crate::util::atomic::write_whole(&path, probes.as_bytes()).map_err(TrainError::io(&path))?;
         }
         step.model().save(nn, Progress { step: step.position(), epoch: epoch + 1 }, &run.checkpoint())?;
         log.write(run)?;
