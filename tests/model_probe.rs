@@ -139,3 +139,34 @@ fn probing_every_epoch_changes_nothing_in_training_and_resumes() {
         std::fs::remove_dir_all(d).unwrap();
     }
 }
+
+/// `train.r_uniform`: of the rows with r != t, that share gets r uniform in [0, t]. By hand:
+/// with every row r != t and r_uniform = 1, r / t is uniform (mean 1/2, a fifth of the rows
+/// below 0.2); the default's intervals are short (t - r > 0.8 in well under 1 % of the rows),
+/// the uniform ones reach the one-step map's [0, 1] (t - r > 0.8 in several %).
+#[test]
+fn r_uniform_draws_long_intervals_and_only_when_set() {
+    use feasibleflow::train::supervised::draw_times;
+    use feasibleflow::util::Rng;
+    let mut tr = Config::preset("cpu").unwrap().train;
+    tr.r_neq_t = 1.0;
+    let n = 20_000;
+    let draws = |tr: &feasibleflow::model::config::TrainConfig| {
+        let mut rng = Rng::new(5);
+        (0..n).map(|_| draw_times(&mut rng, tr)).collect::<Vec<_>>()
+    };
+    let share =
+        |d: &[(f64, f64)], f: &dyn Fn(f64, f64) -> bool| d.iter().filter(|(t, r)| f(*t, *r)).count() as f64 / n as f64;
+    let short = draws(&tr);
+    assert!(short.iter().all(|(t, r)| r <= t));
+    assert!(share(&short, &|t, r| t - r > 0.8) < 0.01);
+    tr.r_uniform = 1.0;
+    let long = draws(&tr);
+    let mean = long.iter().map(|(t, r)| r / t).sum::<f64>() / n as f64;
+    assert!((mean - 0.5).abs() < 0.01, "mean r / t {mean}");
+    assert!((share(&long, &|t, r| r / t < 0.2) - 0.2).abs() < 0.01);
+    assert!(share(&long, &|t, r| t - r > 0.8) > 0.03);
+    // The t's are the default's draws: r_uniform adds its draws after them.
+    assert_eq!(long[0].0, short[0].0);
+    assert!(!Config::preset("cpu").unwrap().to_toml().contains("r_uniform"));
+}

@@ -255,6 +255,11 @@ pub struct TrainConfig {
     pub r_neq_t: f64,
     /// Share of rows placed at (r, t) = (0, 1), the point one-step inference evaluates.
     pub boundary_share: f64,
+    /// Of the rows with r != t, the share whose r is drawn uniformly from [0, t] instead of the
+    /// lesser of the two logit-normal draws: intervals as long as the one-step map's [0, 1]
+    /// (0: none; a study option, written to config.toml only when set).
+    #[serde(skip_serializing_if = "is_zero_f64")]
+    pub r_uniform: f64,
     /// Focal BCE of the imitation ranker.
     pub focal_alpha: f32,
     pub focal_gamma: f32,
@@ -278,6 +283,10 @@ pub struct TrainConfig {
 
 fn is_zero(n: &usize) -> bool {
     *n == 0
+}
+
+fn is_zero_f64(x: &f64) -> bool {
+    *x == 0.0
 }
 
 impl TrainConfig {
@@ -311,6 +320,7 @@ impl Default for TrainConfig {
             time_std: 1.0,
             r_neq_t: 0.25,
             boundary_share: 0.0,
+            r_uniform: 0.0,
             focal_alpha: 0.5,
             focal_gamma: 2.0,
             queries_per_step: 216,
@@ -577,9 +587,12 @@ impl Config {
         }
         if !(0.0..=1.0).contains(&t.r_neq_t)
             || !(0.0..=1.0).contains(&t.boundary_share)
+            || !(0.0..=1.0).contains(&t.r_uniform)
             || !(0.0..1.0).contains(&(t.ema_encoder as f64))
         {
-            return range("train.r_neq_t and train.boundary_share in [0, 1], train.ema_encoder in [0, 1)".into());
+            return range(
+                "train.r_neq_t, train.boundary_share and train.r_uniform in [0, 1], train.ema_encoder in [0, 1)".into(),
+            );
         }
         if !(0.0..1.0).contains(&(t.ema_ranker as f64))
             || !(0.0..1.0).contains(&(t.ema_generator as f64))
@@ -637,7 +650,7 @@ fn parse_value(text: &str) -> toml::Value {
 
 /// Settings a config.toml carries only when they are set (study options off by default, so
 /// every other run's config.toml stays as it was).
-const WRITTEN_WHEN_SET: [&str; 1] = ["train.probe_batches"];
+const WRITTEN_WHEN_SET: [&str; 2] = ["train.probe_batches", "train.r_uniform"];
 
 fn set_dotted(t: &mut toml::Table, key: &str, v: toml::Value) -> Result<(), ConfigError> {
     let mut parts = key.split('.').peekable();

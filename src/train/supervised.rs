@@ -48,6 +48,22 @@ fn logit_normal(rng: &mut Rng, mean: f64, std: f64) -> f64 {
     1.0 / (1.0 + (-(mean + std * rng.normal())).exp())
 }
 
+/// One row's (t, r) of the MeanFlow sampler: logit-normal t >= r, r = t for all but
+/// `r_neq_t` of the rows, a `boundary_share` at (1, 0), and of the rows with r != t an
+/// `r_uniform` share with r uniform in [0, t].
+pub fn draw_times(rng: &mut Rng, tr: &crate::model::config::TrainConfig) -> (f64, f64) {
+    let (x, y) = (logit_normal(rng, tr.time_mean, tr.time_std), logit_normal(rng, tr.time_mean, tr.time_std));
+    if rng.chance(tr.boundary_share) {
+        return (1.0, 0.0);
+    }
+    let t = x.max(y);
+    if !rng.chance(tr.r_neq_t) {
+        return (t, t);
+    }
+    // With r_uniform = 0 no draw is added: the default's streams stay as they were.
+    if tr.r_uniform > 0.0 && rng.chance(tr.r_uniform) { (t, t * rng.f64()) } else { (t, x.min(y)) }
+}
+
 /// A fresh model for `cfg` with the action normalisation and mixture fitted to `train`,
 /// rounded to the checkpoint's f32 now, so a resumed run sees the very same numbers.
 pub fn fresh_model(nn: &Nn, train: &[Sample], cfg: &Config) -> Result<Model, TrainError> {
@@ -232,13 +248,7 @@ impl<'a> Supervised<'a> {
         g.write(nn, v.sem_weights, &vec![1.0 / (b * p) as f32; b * p])?;
         let (mut ts, mut hs) = (Vec::with_capacity(b), Vec::with_capacity(b));
         for _ in 0..b {
-            let (x, y) = (logit_normal(rng, tr.time_mean, tr.time_std), logit_normal(rng, tr.time_mean, tr.time_std));
-            let (t, r) = if rng.chance(tr.boundary_share) {
-                (1.0, 0.0)
-            } else {
-                let t = x.max(y);
-                (t, if rng.chance(tr.r_neq_t) { x.min(y) } else { t })
-            };
+            let (t, r) = draw_times(rng, tr);
             ts.push(t as f32);
             hs.push((t - r) as f32);
         }
