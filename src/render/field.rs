@@ -20,6 +20,32 @@ const EGO: Rgb = [0, 230, 255];
 const CANDIDATE: Rgb = [0, 0, 0];
 const SELECTED: Rgb = [255, 255, 255];
 const INK: Rgb = [0, 0, 0];
+/// Pixels the predicted field is not drawn at: a grey hatch no class colour resembles.
+const NOT_PREDICTED: [Rgb; 2] = [[60, 60, 60], [100, 100, 100]];
+
+/// How far from the step's candidate poses (the ego at t = 0) the predicted field is drawn, in
+/// m. The decoder is trained on queries within 1 m of trajectories drawn like the candidates
+/// (the mixture's modes and draws from them) and of the expert; away from those it was never
+/// asked, and there it can say the opposite of the exact field. Twice the pattern's reach.
+pub const PREDICTED_REACH_M: f64 = 2.0;
+
+/// Per pixel of `view`, whether it lies within `PREDICTED_REACH_M` of a candidate's pose at
+/// `step` (of the ego's pose for step 0).
+pub fn predicted_support(view: &View, step: usize, plans: &[[Pose; PLAN_STEPS]]) -> Vec<bool> {
+    let res = view.window.resolution;
+    let poses: Vec<[f64; 2]> = if (1..=PLAN_STEPS).contains(&step) {
+        plans.iter().map(|p| [p[step - 1].x, p[step - 1].y]).collect()
+    } else {
+        vec![[0.0, 0.0]]
+    };
+    let r2 = PREDICTED_REACH_M * PREDICTED_REACH_M;
+    (0..res * res)
+        .map(|i| {
+            let c = view.pixel_center(i % res, i / res);
+            poses.iter().any(|q| (q[0] - c[0]).powi(2) + (q[1] - c[1]).powi(2) <= r2)
+        })
+        .collect()
+}
 
 /// How metres map to pixels.
 #[derive(Clone, Copy, Debug)]
@@ -87,7 +113,8 @@ pub enum Field<'a> {
     /// Exact clearances per pixel (row-major), drawn by class.
     Exact(&'a [f32]),
     /// Predicted class probabilities per pixel: each pixel the colour of its expected class
-    /// E[c] on the exact field's class scale (`class_ramp`).
+    /// E[c] on the exact field's class scale (`class_ramp`), within `PREDICTED_REACH_M` of
+    /// the step's candidates; elsewhere a grey hatch (not predicted).
     Predicted(&'a [[f32; 5]]),
 }
 
@@ -103,11 +130,25 @@ pub fn draw_planned(
 ) -> Canvas {
     let mut c = match field {
         Field::Exact(clearance) => paint(view, clearance.iter().map(|&d| CLASS_COLORS[class_of(d) as usize])),
-        Field::Predicted(probs) => paint(view, probs.iter().map(|p| class_ramp(expected_class(p)))),
+        Field::Predicted(probs) => paint(view, predicted_colors(view, step, cands.plans, probs).into_iter()),
     };
     draw_scene(&mut c, sample, step, view, Some(cands));
     label(&mut c, caption);
     c
+}
+
+/// The predicted panel's pixels: the expected class's colour within `PREDICTED_REACH_M` of the
+/// step's candidates, the grey hatch elsewhere.
+pub fn predicted_colors(view: &View, step: usize, plans: &[[Pose; PLAN_STEPS]], probs: &[[f32; 5]]) -> Vec<Rgb> {
+    let res = view.window.resolution as usize;
+    let near = predicted_support(view, step, plans);
+    let hatch = |i: usize| NOT_PREDICTED[(i % res + i / res) / 3 % 2];
+    probs
+        .iter()
+        .zip(near)
+        .enumerate()
+        .map(|(i, (p, n))| if n { class_ramp(expected_class(p)) } else { hatch(i) })
+        .collect()
 }
 
 /// E[c] = sum of k P(c = k).
@@ -290,8 +331,24 @@ mod tests {
             .collect();
         let c = draw_planned(&s, 4, Field::Predicted(&probs), &view, Candidates { plans: &[], chosen: 0 }, "");
         for i in [32 * 31 - 1, 32 * 32 - 1, 32 * 30 - 2] {
-            assert_eq!(c.pixels[3 * i..3 * i + 3], class_ramp(expected_class(&probs[i])), "pixel {i}");
+            // No candidate: nothing is predicted, the panel is the grey hatch.
+            assert_eq!(c.pixels[3 * i..3 * i + 3], predicted_colors(&view, 4, &[], &probs)[i], "pixel {i}");
+            assert!(NOT_PREDICTED.iter().any(|g| c.pixels[3 * i..3 * i + 3] == *g));
         }
+        // A candidate whose step-4 pose is the centre of pixel (col 20, row 10): that pixel and its
+        // four neighbours (centres 2 m away on a 2 m grid) are predicted, the diagonal ones (2.8 m)
+        // and everything farther are not; the predicted ones take the class scale.
+        let at = view.pixel_center(20, 10);
+        let plan = [Pose::new(at[0], at[1], 0.0); PLAN_STEPS];
+        let near = predicted_support(&view, 4, &[plan]);
+        let on: Vec<usize> = (0..32 * 32).filter(|&i| near[i]).collect();
+        assert_eq!(on, [9 * 32 + 20, 10 * 32 + 19, 10 * 32 + 20, 10 * 32 + 21, 11 * 32 + 20]);
+        let colors = predicted_colors(&view, 4, &[plan], &probs);
+        assert_eq!(colors[10 * 32 + 20], class_ramp(expected_class(&probs[10 * 32 + 20])));
+        assert!(NOT_PREDICTED.contains(&colors[11 * 32 + 21]));
+        // Step 0 (t = 0): the ego's pose is the support.
+        assert!(predicted_support(&view, 0, &[plan]).iter().filter(|&&n| n).count() >= 1);
+        assert!(!predicted_support(&view, 0, &[plan])[10 * 32 + 20]);
         // The poses of the pixels are the exact kernel's: centres, row 0 at the top.
         let poses = pixel_poses(&view, None);
         let w = view.window;

@@ -55,6 +55,8 @@ pub enum PlannedError {
 pub const EXACT_TOPIC: &str = "/feasibleflow/field/exact";
 /// The predicted field: per cell `class` (the expected class E[c]) and `p_feasible` (P(c >= 1)).
 pub const PREDICTED_TOPIC: &str = "/feasibleflow/field/predicted";
+/// The predicted panel's caption: grey is where the field was not asked (`PREDICTED_REACH_M`).
+pub const PREDICTED_CAPTION: &str = "predicted, grey: not predicted";
 /// The K candidates and the selected plan.
 pub const CANDIDATES_TOPIC: &str = "/feasibleflow/candidates";
 /// The grids lie just under the scene's lines (z = 0), the predicted one above the exact one.
@@ -211,7 +213,7 @@ fn draw_scene(sample: &Sample, clearance: &[f32], p: &Planned, opts: &PlannedOpt
             let mut v = vec![draw_planned(sample, step, exact, &opts.render.view, cands, "exact")];
             if rows == 2 {
                 let pred = Field::Predicted(&p.predicted[j * per..(j + 1) * per]);
-                v.push(draw_planned(sample, step, pred, &opts.render.view, cands, "predicted"));
+                v.push(draw_planned(sample, step, pred, &opts.render.view, cands, PREDICTED_CAPTION));
             }
             v
         })
