@@ -504,6 +504,52 @@ fn i11_model_sizes_are_bounded_naming_the_key() {
     }
 }
 
+// 11, the machine's memory. Sizes within their bounds still multiply: these ask for hundreds of
+// gigabytes of activations on the native executor, which ended in an allocation failure (or
+// the kernel's OOM killer) instead of a line naming the keys.
+#[test]
+fn i11_a_model_beyond_the_machines_memory_is_refused_naming_the_keys() {
+    use feasibleflow::model::{Config, Planner, memory};
+    let sets: Vec<String> = [
+        "model.codec_hidden=2048",
+        "model.modes=64",
+        "train.batch=256",
+        "train.queries_per_step=1728",
+        "train.decoder_queries=1728",
+    ]
+    .map(String::from)
+    .to_vec();
+    let Some(available) = feasibleflow::util::process::available_memory_bytes() else {
+        eprintln!("i11: skipped: /proc/meminfo has no MemAvailable here, and the program skips its check too");
+        return;
+    };
+    let cfg = Config::from_options(Some("cpu"), None, &sets, None, None).unwrap();
+    let mut layout = feasibleflow::nn::ParamLayout::new();
+    let planner = Planner::new(&cfg, &mut layout, &mut feasibleflow::util::Rng::new(0));
+    let need = memory::training_bytes(&planner, layout.len());
+    if need < 2 * available {
+        eprintln!("i11: skipped: this machine has {available} bytes available, the test's model needs {need}");
+        return;
+    }
+    let (d, set) = with_set("i11-memory", 340);
+    let out = d.join("run");
+    let mut a = args!["train", "--executor", "cpu", "--preset", "cpu", "--scenes", set, "--out", out];
+    for s in &sets {
+        a.extend(args!["--set", s]);
+    }
+    let t = std::time::Instant::now();
+    let o = run(&a);
+    assert_refused(
+        &o,
+        "config: model.codec_hidden=2048, model.modes=64, train.batch=256, train.queries_per_step=1728, train.decoder_queries=1728 need at least ",
+    );
+    let e = stderr(&o);
+    assert!(e.contains(&format!("need at least {}", feasibleflow::util::process::human_bytes(need))), "{e}");
+    assert!(e.contains(" GB available; choose smaller sizes"), "{e}");
+    assert!(t.elapsed().as_secs() < 30, "refused before allocating: {:?}", t.elapsed());
+    assert!(!out.exists(), "the run's directory is not left behind");
+}
+
 // 20. `gen --threads 1000000` took 63 s for 5 scenes.
 #[test]
 fn i20_gen_caps_its_threads() {

@@ -494,6 +494,31 @@ impl Config {
         toml::to_string_pretty(self).expect("a config serialises")
     }
 
+    /// The settings a training step's memory grows with (network widths and depth, the batch,
+    /// the queries and points per sample, the observation's sizes), by key.
+    pub fn sizes(&self) -> [(&'static str, usize); 17] {
+        let (m, t, o) = (&self.model, &self.train, &self.obs);
+        [
+            ("model.context", m.context),
+            ("model.field", m.field),
+            ("model.field_cond", m.field_cond),
+            ("model.hidden", m.hidden),
+            ("model.flow_hidden", m.flow_hidden),
+            ("model.flow_layers", m.flow_layers),
+            ("model.codec_hidden", m.codec_hidden),
+            ("model.time_embed", m.time_embed),
+            ("model.modes", m.modes),
+            ("train.batch", t.batch),
+            ("train.queries_per_step", t.queries_per_step),
+            ("train.decoder_queries", t.decoder_queries),
+            ("train.sem_points", t.sem_points),
+            ("obs.agents", o.agents),
+            ("obs.lanes", o.lanes),
+            ("obs.lane_points", o.lane_points),
+            ("obs.boundary_points", o.boundary_points),
+        ]
+    }
+
     /// Ranges every consumer relies on.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let range = |what: String| Err(ConfigError::OutOfRange(what));

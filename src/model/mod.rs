@@ -10,6 +10,7 @@ pub mod error;
 pub mod field_eval;
 pub mod field_grid;
 pub mod gmm;
+pub mod memory;
 pub mod net;
 pub mod obs;
 pub mod plan;

@@ -47,6 +47,7 @@ impl Model {
         let mut layout = ParamLayout::new();
         let planner = Planner::new(cfg, &mut layout, &mut Rng::stream(cfg.seed, 0x1a1d));
         fits_adapter(nn, &layout)?;
+        fits_memory(nn, &planner, &layout)?;
         let mut store = ParamStore::new(nn, &layout)?;
         store.enable_ema(&nn.ctx);
         Ok(Self { planner, store, gmm, norm })
@@ -202,6 +203,18 @@ fn fits_adapter(nn: &Nn, layout: &ParamLayout) -> Result<(), NnError> {
         });
     }
     Ok(())
+}
+
+/// Refuses, before the store and the training tape are allocated, a model this machine's
+/// memory cannot hold while it trains (`memory`): where they live in host memory (the native
+/// executor, a software adapter) and the available memory can be read.
+fn fits_memory(nn: &Nn, planner: &Planner, layout: &ParamLayout) -> Result<(), NnError> {
+    let host = nn.executor == crate::nn::Executor::Native || nn.ctx.adapter.device_type == wgpu::DeviceType::Cpu;
+    if !host {
+        return Ok(());
+    }
+    let need = super::memory::training_bytes(planner, layout.len());
+    super::memory::check(&planner.cfg, need, crate::util::process::available_memory_bytes()).map_err(NnError::TooLarge)
 }
 
 /// Copies the live weights over the EMA copy for the groups `which` selects.

@@ -9,6 +9,9 @@ pub enum NnError {
     NonFinite { what: String, step: u64 },
     #[error("checkpoint {path}: {msg}")]
     Checkpoint { path: String, msg: String },
+    /// A configuration whose model or batch this machine cannot hold (the sizes and the bytes).
+    #[error("config: {0}")]
+    TooLarge(String),
     #[error(transparent)]
     Gpu(#[from] crate::gpu::GpuError),
 }
