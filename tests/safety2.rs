@@ -681,6 +681,34 @@ fn i13_a_trailing_slash_on_a_file_output_is_refused_first() {
     assert!(!String::from_utf8_lossy(&o.stdout).contains("PDM score"), "refused before the work");
 }
 
+// 13, a mount point: `render --out /proc` said the folder was not empty and to pass --force
+// (with which it then failed on the mount point), and `--out /` was taken for a folder that
+// holds the input. Neither can be replaced by a rename; both are refused as mount points,
+// before the work, with or without --force.
+#[test]
+fn i13_a_mount_point_output_is_refused_first_as_such() {
+    use std::os::unix::fs::MetadataExt;
+    let (d, set) = with_set("i13-mount", 2);
+    let dev = |p: &str| std::fs::metadata(p).map(|m| m.dev()).ok();
+    for out in ["/proc", "/"] {
+        // `/` always is one; /proc is one wherever procfs is mounted (not in a bare chroot).
+        if out != "/" && (dev(out).is_none() || dev(out) == dev("/")) {
+            eprintln!("i13: skipped {out}: not a mount point on this machine");
+            continue;
+        }
+        for force in [false, true] {
+            let mut a = args!["render", "--scenes", set, "--out", out];
+            if force {
+                a.push("--force".into());
+            }
+            let o = run(&a);
+            assert_refused(&o, &format!("{out}: is a mount point; an output cannot replace it"));
+            assert!(!stderr(&o).contains("rendered"), "refused before the work: {}", stderr(&o));
+        }
+    }
+    assert_eq!(listing(&d), ["set.mcap"], "nothing written beside the set");
+}
+
 // 19. /dev/zero or /dev/urandom as a table, config or model was read until memory ran out;
 // a 50 MB CSV line peaked at 836 MB.
 #[test]

@@ -7,8 +7,9 @@
 //!    directory of outputs) run before any input is processed. They refuse an output that is a
 //!    directory where a file is wanted (or the reverse), whose parent folder is missing, that is
 //!    one of the inputs (the same file, also through symbolic or hard links; for a directory,
-//!    one that holds an input), or that exists and is not a regular file (a symbolic link, a
-//!    device, a FIFO, a socket), which the final rename would replace.
+//!    one that holds an input), that exists and is not a regular file (a symbolic link, a
+//!    device, a FIFO, a socket), which the final rename would replace, or that is a mount
+//!    point (`/`, /proc, a bind mount), which no rename can replace.
 //! 2. **Write under a temporary name of this process's own.** [`AtomicFile`](super::AtomicFile)
 //!    writes `NAME.XXXXXXXX.tmp` (eight random hex digits, created with create-new semantics
 //!    beside `NAME`, so no other file is ever opened or truncated) and renames it over `NAME`
@@ -238,20 +239,56 @@ fn check_parent(out: &Path) -> io::Result<()> {
     }
 }
 
-/// Whether `path` exists on another file system than its folder: a mount point, which the
-/// final rename cannot replace (EBUSY), so it is refused before the work.
+/// Whether `path` is a mount point, which the final rename cannot replace (EBUSY), so it is
+/// refused before the work: the root `/`, a file system's root (on another device than its
+/// folder: /proc, /dev/shm), or a bind mount of a folder or a file on the same device, found
+/// in /proc/self/mountinfo. A symbolic link is not one (it is refused as a link).
 fn mount_point(path: &Path) -> bool {
+    let Ok(own) = fs::symlink_metadata(path) else { return false };
+    if own.file_type().is_symlink() {
+        return false;
+    }
+    let Ok(canon) = fs::canonicalize(path) else { return false };
+    let Some(parent) = canon.parent() else { return true };
     #[cfg(unix)]
     {
         use std::os::unix::fs::MetadataExt;
-        let (Ok(own), Ok(parent)) = (fs::symlink_metadata(path), fs::metadata(parent_of(path))) else { return false };
-        own.dev() != parent.dev()
+        if fs::metadata(parent).is_ok_and(|p| p.dev() != own.dev()) {
+            return true;
+        }
     }
-    #[cfg(not(unix))]
+    #[cfg(target_os = "linux")]
     {
-        let _ = path;
-        false
+        use std::os::unix::ffi::OsStrExt;
+        if let Ok(info) = fs::read("/proc/self/mountinfo") {
+            return mount_points(&info).any(|m| m == canon.as_os_str().as_bytes());
+        }
     }
+    let _ = parent;
+    false
+}
+
+/// The mount points a /proc/self/mountinfo text lists (each line's fifth field), with the
+/// kernel's octal escapes (`\040` for a space, `\011`, `\012`, `\134`) undone.
+fn mount_points(info: &[u8]) -> impl Iterator<Item = Vec<u8>> + '_ {
+    info.split(|&b| b == b'\n').filter_map(|line| line.split(|&b| b == b' ').nth(4)).map(|field| {
+        let mut out = Vec::with_capacity(field.len());
+        let mut i = 0;
+        while i < field.len() {
+            let octal = field.get(i + 1..i + 4).filter(|d| field[i] == b'\\' && d.iter().all(|c| (b'0'..=b'7').contains(c)));
+            match octal {
+                Some(d) => {
+                    out.push(d.iter().fold(0u8, |v, c| v.wrapping_mul(8).wrapping_add(c - b'0')));
+                    i += 4;
+                }
+                None => {
+                    out.push(field[i]);
+                    i += 1;
+                }
+            }
+        }
+        out
+    })
 }
 
 /// Refuses what the final rename could not do: a mount point at `out`.
@@ -313,6 +350,8 @@ impl OutputDir {
                 dest.display()
             )));
         }
+        // Before the folder's contents are judged: `--force` cannot replace a mount point either.
+        check_replaceable(dest)?;
         match fs::metadata(dest) {
             Ok(m) if !m.is_dir() => {
                 return Err(refuse(format!("{}: exists and is not a directory", dest.display())));
@@ -358,7 +397,6 @@ impl OutputDir {
             }
         }
         check_parent(dest)?;
-        check_replaceable(dest)?;
         let (tmp, ()) = create_temporary(dest, |p| fs::create_dir(p)).map_err(|e| refuse(e.to_string()))?;
         Ok(Self { dest: dest.to_path_buf(), tmp, committed: false })
     }
@@ -495,6 +533,19 @@ mod tests {
             assert!(err(&d.join("dangling")).contains("is a symbolic link"));
             assert!(err(Path::new("/dev/null")).contains("is a character device"));
         }
+        fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn mountinfo_mount_points_are_read_with_their_escapes_undone() {
+        let info = b"22 28 0:21 / /proc rw,relatime - proc proc rw\n\
+            90 28 254:0 /data /mnt/my\\040disk\\134x rw - ext4 /dev/vda rw\n\
+            91 28 254:0 /etc/h /etc/hostname rw - ext4 /dev/vda rw\n";
+        let m: Vec<Vec<u8>> = mount_points(info).collect();
+        assert_eq!(m, [b"/proc".to_vec(), b"/mnt/my disk\\x".to_vec(), b"/etc/hostname".to_vec()]);
+        assert!(mount_point(Path::new("/")), "the root is a mount point");
+        let d = dir("mount");
+        assert!(!mount_point(&d) && !mount_point(&d.join("missing")));
         fs::remove_dir_all(&d).unwrap();
     }
 
