@@ -29,7 +29,12 @@ pub fn training_bytes(planner: &Planner, params: usize) -> u64 {
 /// The sizes of `cfg` larger than its preset's, as `key=value`: what made it large.
 fn grown(cfg: &Config) -> Vec<String> {
     let Ok(base) = Config::preset(&cfg.preset) else { return Vec::new() };
-    cfg.sizes().iter().zip(base.sizes()).filter(|((_, v), (_, b))| v > b).map(|((k, v), _)| format!("{k}={v}")).collect()
+    cfg.sizes()
+        .iter()
+        .zip(base.sizes())
+        .filter(|((_, v), (_, b))| v > b)
+        .map(|((k, v), _)| format!("{k}={v}"))
+        .collect()
 }
 
 /// Refuses `cfg` when the `need` bytes it needs exceed the `available` bytes, in one line that
