@@ -672,6 +672,109 @@ fn i15_every_terminating_signal_removes_the_temporaries() {
     }
 }
 
+/// An owner record as docs and `util::owner` give it, for the temporary `tmp` of `dest`.
+#[cfg(target_os = "linux")]
+fn owner_record(tmp: &str, dest: &str, role: &str, pid: u32, start: u64) -> String {
+    let read = |p: &str| std::fs::read_to_string(p).unwrap().trim().to_owned();
+    let pidns = std::fs::read_link("/proc/self/ns/pid").unwrap().to_str().unwrap().to_owned();
+    format!(
+        "feasibleflow temporary\ntemporary {tmp}\nfor {dest}\nrole {role}\npid {pid}\nstart {start}\nboot {}\nhost {}\npidns {pidns}\n",
+        read("/proc/sys/kernel/random/boot_id"),
+        read("/proc/sys/kernel/hostname")
+    )
+}
+
+// 15, later runs: a run killed outright (SIGKILL: no handler runs) left its `NAME.XXXXXXXX.tmp`
+// for good, and no later run could tell it from a user's file of that shape. Each temporary now
+// has an owner record; a later run writing into the folder removes those of dead owners (a
+// process gone, or a pid reused by a process started later), saying so, puts back an output a
+// dead run had moved aside, and leaves everything else alone.
+#[cfg(target_os = "linux")]
+#[test]
+fn i15_a_dead_runs_temporaries_are_removed_and_nothing_else() {
+    let (d, set) = with_set("i15-dead", 40);
+    let render = |extra: &[&str]| {
+        let mut a = args!["render", "--scenes", set, "--out", d.join("r")];
+        a.extend(extra.iter().map(|s| s.to_string()));
+        a
+    };
+    // A real dead run: `render` killed outright while it writes its staging directory.
+    let mut child = bin().args(render(&[])).stderr(std::process::Stdio::null()).spawn().unwrap();
+    wait_for(|| listing(&d).iter().any(|n| n.starts_with("r.") && n.ends_with(".tmp")));
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let killed: Vec<String> = listing(&d).into_iter().filter(|n| n.starts_with("r.") && n.ends_with(".tmp")).collect();
+    assert_eq!(killed.len(), 1, "{:?}", listing(&d));
+    assert!(d.join(format!(".{}.owner", killed[0])).is_file(), "with its owner record");
+
+    let own = std::process::id();
+    let stat = std::fs::read_to_string("/proc/self/stat").unwrap();
+    let start: u64 = stat[stat.rfind(')').unwrap() + 1..].split_whitespace().nth(19).unwrap().parse().unwrap();
+    // pid_max itself is never a process's id.
+    let gone: u32 = std::fs::read_to_string("/proc/sys/kernel/pid_max").unwrap().trim().parse().unwrap();
+    let temporary = |name: &str, dir: bool| {
+        if dir {
+            std::fs::create_dir(d.join(name)).unwrap();
+            std::fs::write(d.join(name).join("a.png"), b"png").unwrap();
+        } else {
+            std::fs::write(d.join(name), b"half").unwrap();
+        }
+    };
+    let record = |tmp: &str, text: String| std::fs::write(d.join(format!(".{tmp}.owner")), text).unwrap();
+    // Dead owners: a pid that does not exist; this process's pid with another start time.
+    temporary("g.mcap.0badf00d.tmp", false);
+    record("g.mcap.0badf00d.tmp", owner_record("g.mcap.0badf00d.tmp", "g.mcap", "staging", gone, 5));
+    temporary("h.1badf00d.tmp", true);
+    record("h.1badf00d.tmp", owner_record("h.1badf00d.tmp", "h", "staging", own, start + 1));
+    // A run that died between the two renames of its commit: its previous output put back.
+    temporary("prev.4badf00d.tmp", true);
+    record("prev.4badf00d.tmp", owner_record("prev.4badf00d.tmp", "prev", "aside", gone, 5));
+    // Left alone: a live owner's (this test's), look-alikes without a record, a bad record.
+    temporary("l.mcap.2badf00d.tmp", false);
+    record("l.mcap.2badf00d.tmp", owner_record("l.mcap.2badf00d.tmp", "l.mcap", "staging", own, start));
+    temporary("x.12345678.tmp", false);
+    temporary("y.abcdef01.tmp", true);
+    temporary("z.3badf00d.tmp", false);
+    record("z.3badf00d.tmp", "feasibleflow temporary\nsomeone's notes\n".into());
+    let o = run(&render(&["--limit", "1"]));
+    assert!(o.status.success(), "{}", stderr(&o));
+    let e = stderr(&o);
+    let removed = |name: &str, pid: u32| {
+        let line = format!("note: removed a dead run's temporary {} (pid {pid})", d.join(name).display());
+        assert!(e.lines().any(|l| l == line), "{line} in:\n{e}");
+    };
+    removed(&killed[0], child.id());
+    removed("g.mcap.0badf00d.tmp", gone);
+    removed("h.1badf00d.tmp", own);
+    let back = format!(
+        "note: put back {} from a dead run's temporary {}",
+        d.join("prev").display(),
+        d.join("prev.4badf00d.tmp").display()
+    );
+    assert!(e.contains(&back), "{back} in:\n{e}");
+    assert_eq!(e.lines().filter(|l| l.starts_with("note:")).count(), 4, "{e}");
+    let mut expect = vec![
+        ".l.mcap.2badf00d.tmp.owner",
+        ".z.3badf00d.tmp.owner",
+        "l.mcap.2badf00d.tmp",
+        "prev",
+        "prev/a.png",
+        "r",
+        "set.mcap",
+        "x.12345678.tmp",
+        "y.abcdef01.tmp",
+        "y.abcdef01.tmp/a.png",
+        "z.3badf00d.tmp",
+    ];
+    let top: Vec<String> = listing(&d).into_iter().filter(|n| !n.starts_with("r/")).collect();
+    expect.sort();
+    assert_eq!(top, expect);
+    assert_eq!(std::fs::read(d.join("x.12345678.tmp")).unwrap(), b"half");
+    // Once cleared, a later run has nothing to say.
+    let o = run(&render(&["--limit", "1"]));
+    assert!(o.status.success() && !stderr(&o).contains("note:"), "{}", stderr(&o));
+}
+
 // 13. An output path with a trailing slash failed only after all the work.
 #[test]
 fn i13_a_trailing_slash_on_a_file_output_is_refused_first() {

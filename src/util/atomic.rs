@@ -7,6 +7,7 @@ use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use super::output::{check_regular, create_temporary, untrack};
+use super::owner::Role;
 
 /// A buffered file under a temporary name; dropped without `commit`, it is removed.
 pub struct AtomicFile {
@@ -27,7 +28,8 @@ impl AtomicFile {
             ));
         }
         check_regular(&dest)?;
-        let (tmp, f) = create_temporary(&dest, |p| File::options().write(true).create_new(true).open(p))?;
+        let (tmp, f) =
+            create_temporary(&dest, Role::Staging, |p| File::options().write(true).create_new(true).open(p))?;
         Ok(Self { tmp, dest, out: Some(BufWriter::new(f)) })
     }
 
@@ -115,7 +117,11 @@ mod tests {
         {
             let mut f = AtomicFile::create(&dest).unwrap();
             f.write_all(b"half").unwrap();
-            assert_eq!(names(&dir).len(), 2, "one temporary of its own: {:?}", names(&dir));
+            // One temporary of its own, and (with /proc) its owner record.
+            let n = names(&dir);
+            let recorded = Path::new("/proc/self/stat").exists();
+            assert_eq!(n.len(), 2 + usize::from(recorded), "{n:?}");
+            assert!(!recorded || n[0].starts_with(".a.txt.") && n[0].ends_with(".tmp.owner"), "{n:?}");
         }
         assert_eq!(names(&dir), ["a.txt.tmp"]);
         let mut f = AtomicFile::create(&dest).unwrap();

@@ -5,6 +5,7 @@ pub mod atomic;
 pub mod csv;
 pub mod merge;
 pub mod output;
+pub mod owner;
 pub mod process;
 pub mod progress;
 pub mod rng;

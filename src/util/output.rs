@@ -17,11 +17,15 @@
 //!    `commit`. Dropped uncommitted (every error path), both remove their temporary and only
 //!    it. Two processes writing the same output at once each publish their own whole result
 //!    by a rename: the last one wins, whole, and neither reports success over the other's half.
-//!    A run killed outright (SIGKILL) may leave its `NAME.XXXXXXXX.tmp`, which no later run
-//!    touches.
+//!    A run killed outright (SIGKILL) may leave its `NAME.XXXXXXXX.tmp`: each temporary
+//!    has a hidden owner record beside it (`.NAME.XXXXXXXX.tmp.owner`, `util::owner`), and the
+//!    first temporary a later run makes in that folder first removes those whose owner is
+//!    dead, saying so; a file that only looks like a temporary (no valid record) is never
+//!    touched. What is made inside a staging directory goes with it and needs no record.
 //! 3. **Clean up on signals.** Temporaries are registered process-wide while they exist.
 //!    [`remove_temporaries_on_signal`], called once at the start of `main` (before any thread
-//!    is spawned), removes them on SIGINT, SIGTERM or SIGHUP and then lets the signal end the
+//!    is spawned), removes them (and their records) on the terminating signals (SIGINT,
+//!    SIGTERM, SIGHUP, SIGQUIT, SIGUSR1, SIGUSR2, SIGALRM) and then lets the signal end the
 //!    process as it would have, so a shell or scheduler sees the signal it sent.
 //!
 //! ```text
@@ -41,26 +45,66 @@ use std::io;
 use std::path::{Path, PathBuf};
 use std::sync::{Mutex, MutexGuard};
 
-/// The temporaries that exist now: removed on a signal.
-static TEMPORARIES: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+use super::owner::{self, Role};
 
-fn temporaries() -> MutexGuard<'static, Vec<PathBuf>> {
+/// A temporary that exists now, and its owner record (`util::owner`) where it has one.
+struct Temporary {
+    path: PathBuf,
+    record: Option<PathBuf>,
+}
+
+/// The temporaries that exist now: removed on a signal.
+static TEMPORARIES: Mutex<Vec<Temporary>> = Mutex::new(Vec::new());
+
+fn temporaries() -> MutexGuard<'static, Vec<Temporary>> {
     TEMPORARIES.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 /// Runs `f` on the registry of temporaries under its lock (a signal handled meanwhile waits).
-fn locked<T>(f: impl FnOnce(&mut Vec<PathBuf>) -> T) -> T {
+fn locked<T>(f: impl FnOnce(&mut Vec<Temporary>) -> T) -> T {
     f(&mut temporaries())
 }
 
-/// Runs `create` (which makes the temporary `path`) and registers `path`, under the registry's
-/// lock: a signal handled meanwhile waits, so it cannot miss the new temporary.
-pub(crate) fn track<T>(path: &Path, create: impl FnOnce() -> io::Result<T>) -> io::Result<T> {
+/// Whether `folder` is one of this process's own temporaries (a staging directory): what is
+/// made inside it goes with it, so it needs no owner record, nor a look for dead runs' ones.
+fn own_temporary(registry: &[Temporary], folder: &Path) -> bool {
+    registry.iter().any(|t| t.path == folder)
+}
+
+/// Runs `create` (which makes the temporary `path`, for the output `dest`, holding `role`) and
+/// registers `path`, under the registry's lock: a signal handled meanwhile waits, so it cannot
+/// miss the new temporary. Its owner record is written first, so no temporary of ours is ever
+/// without one (a record whose temporary was never made is only a record).
+fn track<T>(path: &Path, dest: &Path, role: Role, create: impl FnOnce() -> io::Result<T>) -> io::Result<T> {
     locked(|t| {
-        let made = create()?;
-        t.push(path.to_path_buf());
-        Ok(made)
+        let record = if own_temporary(t, &parent_of(path)) { None } else { owner::mark(path, dest, role)? };
+        match create() {
+            Ok(made) => {
+                t.push(Temporary { path: path.to_path_buf(), record });
+                Ok(made)
+            }
+            Err(e) => {
+                if let Some(r) = record {
+                    let _ = fs::remove_file(r);
+                }
+                Err(e)
+            }
+        }
     })
+}
+
+/// Unregisters `path`; its owner record goes once the temporary has (renamed into place or
+/// removed); one that could not be removed keeps its record, for a later run to clear.
+fn forget(registry: &mut Vec<Temporary>, path: &Path) {
+    registry.retain(|t| {
+        if t.path != path {
+            return true;
+        }
+        if let (Some(r), Err(_)) = (&t.record, fs::symlink_metadata(&t.path)) {
+            let _ = fs::remove_file(r);
+        }
+        false
+    });
 }
 
 /// Runs `finish` (the rename into place, or the removal) and unregisters `path`, under the lock:
@@ -68,7 +112,7 @@ pub(crate) fn track<T>(path: &Path, create: impl FnOnce() -> io::Result<T>) -> i
 pub(crate) fn untrack<T>(path: &Path, finish: impl FnOnce() -> T) -> T {
     locked(|t| {
         let r = finish();
-        t.retain(|p| p != path);
+        forget(t, path);
         r
     })
 }
@@ -103,7 +147,16 @@ pub fn remove_temporaries_on_signal() -> io::Result<()> {
         if let Some(sig) = signals.forever().next() {
             // Held until the process ends: no temporary is created or committed after this.
             let t = temporaries();
-            let removed = t.iter().filter(|p| remove_path(p).is_ok()).count();
+            let removed = t
+                .iter()
+                .filter(|t| {
+                    let gone = remove_path(&t.path).is_ok();
+                    if let (true, Some(r)) = (gone, &t.record) {
+                        let _ = fs::remove_file(r);
+                    }
+                    gone
+                })
+                .count();
             let name = NAMED.iter().find(|(s, _)| *s == sig).map_or("a signal", |(_, n)| n);
             eprintln!("error: interrupted by {name}; {removed} unfinished output(s) removed");
             let _ = signal_hook::low_level::emulate_default_handler(sig);
@@ -205,7 +258,8 @@ fn temporary_name(path: &Path, attempt: u32) -> PathBuf {
     let mut name = path.file_name().map(|n| n.to_os_string()).unwrap_or_default();
     // A legal name of up to 255 bytes leaves no room for the suffix: its temporary keeps as
     // much of it as fits (cut at a character), so any name the system takes can be written.
-    let room = MAX_NAME_BYTES - suffix.len();
+    // Its owner record's name is longer still (`.NAME.XXXXXXXX.tmp.owner`).
+    let room = MAX_NAME_BYTES - suffix.len() - owner::RECORD_EXTRA;
     if name.len() > room {
         let text = name.to_string_lossy().into_owned();
         let cut = (0..=room).rev().find(|&i| text.is_char_boundary(i)).unwrap_or(0);
@@ -216,12 +270,22 @@ fn temporary_name(path: &Path, attempt: u32) -> PathBuf {
 }
 
 /// Creates (with `make`, which must fail with `AlreadyExists` on a taken name and never open an
-/// existing file) and registers a fresh temporary beside `path`; returns its name.
-pub(crate) fn create_temporary<T>(path: &Path, make: impl Fn(&Path) -> io::Result<T>) -> io::Result<(PathBuf, T)> {
+/// existing file) and registers a fresh temporary beside `path`, holding `role`, with its owner
+/// record; returns its name. The first temporary in a folder first clears the temporaries of
+/// dead runs there (`owner::clear_dead`).
+pub(crate) fn create_temporary<T>(
+    path: &Path,
+    role: Role,
+    make: impl Fn(&Path) -> io::Result<T>,
+) -> io::Result<(PathBuf, T)> {
     const ATTEMPTS: u32 = 64;
+    let folder = parent_of(path);
+    if !locked(|t| own_temporary(t, &folder)) {
+        owner::clear_dead(&folder);
+    }
     for attempt in 0..ATTEMPTS {
         let tmp = temporary_name(path, attempt);
-        match track(&tmp, || make(&tmp)) {
+        match track(&tmp, path, role, || make(&tmp)) {
             Ok(made) => return Ok((tmp, made)),
             Err(e) if e.kind() == io::ErrorKind::AlreadyExists => continue,
             Err(e) => return Err(io::Error::new(e.kind(), format!("cannot create {}: {e}", tmp.display()))),
@@ -275,7 +339,8 @@ fn mount_points(info: &[u8]) -> impl Iterator<Item = Vec<u8>> + '_ {
         let mut out = Vec::with_capacity(field.len());
         let mut i = 0;
         while i < field.len() {
-            let octal = field.get(i + 1..i + 4).filter(|d| field[i] == b'\\' && d.iter().all(|c| (b'0'..=b'7').contains(c)));
+            let octal =
+                field.get(i + 1..i + 4).filter(|d| field[i] == b'\\' && d.iter().all(|c| (b'0'..=b'7').contains(c)));
             match octal {
                 Some(d) => {
                     out.push(d.iter().fold(0u8, |v, c| v.wrapping_mul(8).wrapping_add(c - b'0')));
@@ -397,7 +462,8 @@ impl OutputDir {
             }
         }
         check_parent(dest)?;
-        let (tmp, ()) = create_temporary(dest, |p| fs::create_dir(p)).map_err(|e| refuse(e.to_string()))?;
+        let (tmp, ()) =
+            create_temporary(dest, Role::Staging, |p| fs::create_dir(p)).map_err(|e| refuse(e.to_string()))?;
         Ok(Self { dest: dest.to_path_buf(), tmp, committed: false })
     }
 
@@ -423,7 +489,7 @@ impl OutputDir {
         for _ in 0..ATTEMPTS {
             // A fresh empty directory is what a directory may be renamed over.
             let old = match fs::symlink_metadata(&dest) {
-                Ok(_) => match create_temporary(&dest, |p| fs::create_dir(p)) {
+                Ok(_) => match create_temporary(&dest, Role::Aside, |p| fs::create_dir(p)) {
                     Ok((old, ())) => Some(old),
                     Err(e) => {
                         outcome = Err(e);
@@ -439,7 +505,7 @@ impl OutputDir {
                         Ok(()) => aside.push(old),
                         Err(e) => {
                             let _ = fs::remove_dir(&old);
-                            registry.retain(|p| *p != old);
+                            forget(registry, &old);
                             if e.kind() != io::ErrorKind::NotFound {
                                 return Err(e);
                             }
@@ -448,7 +514,7 @@ impl OutputDir {
                 }
                 match fs::rename(&tmp, &dest) {
                     Ok(()) => {
-                        registry.retain(|p| *p != tmp);
+                        forget(registry, &tmp);
                         Ok(true)
                     }
                     Err(e) if taken(&e) => Ok(false),
