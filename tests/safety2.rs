@@ -504,6 +504,52 @@ fn i11_model_sizes_are_bounded_naming_the_key() {
     }
 }
 
+// 11, the machine's memory. Sizes within their bounds still multiply: these ask for hundreds of
+// gigabytes of activations on the native executor, which ended in an allocation failure (or
+// the kernel's OOM killer) instead of a line naming the keys.
+#[test]
+fn i11_a_model_beyond_the_machines_memory_is_refused_naming_the_keys() {
+    use feasibleflow::model::{Config, Planner, memory};
+    let sets: Vec<String> = [
+        "model.codec_hidden=2048",
+        "model.modes=64",
+        "train.batch=256",
+        "train.queries_per_step=1728",
+        "train.decoder_queries=1728",
+    ]
+    .map(String::from)
+    .to_vec();
+    let Some(available) = feasibleflow::util::process::available_memory_bytes() else {
+        eprintln!("i11: skipped: /proc/meminfo has no MemAvailable here, and the program skips its check too");
+        return;
+    };
+    let cfg = Config::from_options(Some("cpu"), None, &sets, None, None).unwrap();
+    let mut layout = feasibleflow::nn::ParamLayout::new();
+    let planner = Planner::new(&cfg, &mut layout, &mut feasibleflow::util::Rng::new(0));
+    let need = memory::training_bytes(&planner, layout.len());
+    if need < 2 * available {
+        eprintln!("i11: skipped: this machine has {available} bytes available, the test's model needs {need}");
+        return;
+    }
+    let (d, set) = with_set("i11-memory", 340);
+    let out = d.join("run");
+    let mut a = args!["train", "--executor", "cpu", "--preset", "cpu", "--scenes", set, "--out", out];
+    for s in &sets {
+        a.extend(args!["--set", s]);
+    }
+    let t = std::time::Instant::now();
+    let o = run(&a);
+    assert_refused(
+        &o,
+        "config: model.codec_hidden=2048, model.modes=64, train.batch=256, train.queries_per_step=1728, train.decoder_queries=1728 need at least ",
+    );
+    let e = stderr(&o);
+    assert!(e.contains(&format!("need at least {}", feasibleflow::util::process::human_bytes(need))), "{e}");
+    assert!(e.contains(" GB available; choose smaller sizes"), "{e}");
+    assert!(t.elapsed().as_secs() < 30, "refused before allocating: {:?}", t.elapsed());
+    assert!(!out.exists(), "the run's directory is not left behind");
+}
+
 // 20. `gen --threads 1000000` took 63 s for 5 scenes.
 #[test]
 fn i20_gen_caps_its_threads() {
@@ -626,6 +672,109 @@ fn i15_every_terminating_signal_removes_the_temporaries() {
     }
 }
 
+/// An owner record as docs and `util::owner` give it, for the temporary `tmp` of `dest`.
+#[cfg(target_os = "linux")]
+fn owner_record(tmp: &str, dest: &str, role: &str, pid: u32, start: u64) -> String {
+    let read = |p: &str| std::fs::read_to_string(p).unwrap().trim().to_owned();
+    let pidns = std::fs::read_link("/proc/self/ns/pid").unwrap().to_str().unwrap().to_owned();
+    format!(
+        "feasibleflow temporary\ntemporary {tmp}\nfor {dest}\nrole {role}\npid {pid}\nstart {start}\nboot {}\nhost {}\npidns {pidns}\n",
+        read("/proc/sys/kernel/random/boot_id"),
+        read("/proc/sys/kernel/hostname")
+    )
+}
+
+// 15, later runs: a run killed outright (SIGKILL: no handler runs) left its `NAME.XXXXXXXX.tmp`
+// for good, and no later run could tell it from a user's file of that shape. Each temporary now
+// has an owner record; a later run writing into the folder removes those of dead owners (a
+// process gone, or a pid reused by a process started later), saying so, puts back an output a
+// dead run had moved aside, and leaves everything else alone.
+#[cfg(target_os = "linux")]
+#[test]
+fn i15_a_dead_runs_temporaries_are_removed_and_nothing_else() {
+    let (d, set) = with_set("i15-dead", 40);
+    let render = |extra: &[&str]| {
+        let mut a = args!["render", "--scenes", set, "--out", d.join("r")];
+        a.extend(extra.iter().map(|s| s.to_string()));
+        a
+    };
+    // A real dead run: `render` killed outright while it writes its staging directory.
+    let mut child = bin().args(render(&[])).stderr(std::process::Stdio::null()).spawn().unwrap();
+    wait_for(|| listing(&d).iter().any(|n| n.starts_with("r.") && n.ends_with(".tmp")));
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let killed: Vec<String> = listing(&d).into_iter().filter(|n| n.starts_with("r.") && n.ends_with(".tmp")).collect();
+    assert_eq!(killed.len(), 1, "{:?}", listing(&d));
+    assert!(d.join(format!(".{}.owner", killed[0])).is_file(), "with its owner record");
+
+    let own = std::process::id();
+    let stat = std::fs::read_to_string("/proc/self/stat").unwrap();
+    let start: u64 = stat[stat.rfind(')').unwrap() + 1..].split_whitespace().nth(19).unwrap().parse().unwrap();
+    // pid_max itself is never a process's id.
+    let gone: u32 = std::fs::read_to_string("/proc/sys/kernel/pid_max").unwrap().trim().parse().unwrap();
+    let temporary = |name: &str, dir: bool| {
+        if dir {
+            std::fs::create_dir(d.join(name)).unwrap();
+            std::fs::write(d.join(name).join("a.png"), b"png").unwrap();
+        } else {
+            std::fs::write(d.join(name), b"half").unwrap();
+        }
+    };
+    let record = |tmp: &str, text: String| std::fs::write(d.join(format!(".{tmp}.owner")), text).unwrap();
+    // Dead owners: a pid that does not exist; this process's pid with another start time.
+    temporary("g.mcap.0badf00d.tmp", false);
+    record("g.mcap.0badf00d.tmp", owner_record("g.mcap.0badf00d.tmp", "g.mcap", "staging", gone, 5));
+    temporary("h.1badf00d.tmp", true);
+    record("h.1badf00d.tmp", owner_record("h.1badf00d.tmp", "h", "staging", own, start + 1));
+    // A run that died between the two renames of its commit: its previous output put back.
+    temporary("prev.4badf00d.tmp", true);
+    record("prev.4badf00d.tmp", owner_record("prev.4badf00d.tmp", "prev", "aside", gone, 5));
+    // Left alone: a live owner's (this test's), look-alikes without a record, a bad record.
+    temporary("l.mcap.2badf00d.tmp", false);
+    record("l.mcap.2badf00d.tmp", owner_record("l.mcap.2badf00d.tmp", "l.mcap", "staging", own, start));
+    temporary("x.12345678.tmp", false);
+    temporary("y.abcdef01.tmp", true);
+    temporary("z.3badf00d.tmp", false);
+    record("z.3badf00d.tmp", "feasibleflow temporary\nsomeone's notes\n".into());
+    let o = run(&render(&["--limit", "1"]));
+    assert!(o.status.success(), "{}", stderr(&o));
+    let e = stderr(&o);
+    let removed = |name: &str, pid: u32| {
+        let line = format!("note: removed a dead run's temporary {} (pid {pid})", d.join(name).display());
+        assert!(e.lines().any(|l| l == line), "{line} in:\n{e}");
+    };
+    removed(&killed[0], child.id());
+    removed("g.mcap.0badf00d.tmp", gone);
+    removed("h.1badf00d.tmp", own);
+    let back = format!(
+        "note: put back {} from a dead run's temporary {}",
+        d.join("prev").display(),
+        d.join("prev.4badf00d.tmp").display()
+    );
+    assert!(e.contains(&back), "{back} in:\n{e}");
+    assert_eq!(e.lines().filter(|l| l.starts_with("note:")).count(), 4, "{e}");
+    let mut expect = vec![
+        ".l.mcap.2badf00d.tmp.owner",
+        ".z.3badf00d.tmp.owner",
+        "l.mcap.2badf00d.tmp",
+        "prev",
+        "prev/a.png",
+        "r",
+        "set.mcap",
+        "x.12345678.tmp",
+        "y.abcdef01.tmp",
+        "y.abcdef01.tmp/a.png",
+        "z.3badf00d.tmp",
+    ];
+    let top: Vec<String> = listing(&d).into_iter().filter(|n| !n.starts_with("r/")).collect();
+    expect.sort();
+    assert_eq!(top, expect);
+    assert_eq!(std::fs::read(d.join("x.12345678.tmp")).unwrap(), b"half");
+    // Once cleared, a later run has nothing to say.
+    let o = run(&render(&["--limit", "1"]));
+    assert!(o.status.success() && !stderr(&o).contains("note:"), "{}", stderr(&o));
+}
+
 // 13. An output path with a trailing slash failed only after all the work.
 #[test]
 fn i13_a_trailing_slash_on_a_file_output_is_refused_first() {
@@ -633,6 +782,34 @@ fn i13_a_trailing_slash_on_a_file_output_is_refused_first() {
     let o = run(&args!["score", "--scenes", set, "--planner", "log", "--out", format!("{}/s.csv/", d.display())]);
     assert_refused(&o, "ends in '/', which names a directory");
     assert!(!String::from_utf8_lossy(&o.stdout).contains("PDM score"), "refused before the work");
+}
+
+// 13, a mount point: `render --out /proc` said the folder was not empty and to pass --force
+// (with which it then failed on the mount point), and `--out /` was taken for a folder that
+// holds the input. Neither can be replaced by a rename; both are refused as mount points,
+// before the work, with or without --force.
+#[test]
+fn i13_a_mount_point_output_is_refused_first_as_such() {
+    use std::os::unix::fs::MetadataExt;
+    let (d, set) = with_set("i13-mount", 2);
+    let dev = |p: &str| std::fs::metadata(p).map(|m| m.dev()).ok();
+    for out in ["/proc", "/"] {
+        // `/` always is one; /proc is one wherever procfs is mounted (not in a bare chroot).
+        if out != "/" && (dev(out).is_none() || dev(out) == dev("/")) {
+            eprintln!("i13: skipped {out}: not a mount point on this machine");
+            continue;
+        }
+        for force in [false, true] {
+            let mut a = args!["render", "--scenes", set, "--out", out];
+            if force {
+                a.push("--force".into());
+            }
+            let o = run(&a);
+            assert_refused(&o, &format!("{out}: is a mount point; an output cannot replace it"));
+            assert!(!stderr(&o).contains("rendered"), "refused before the work: {}", stderr(&o));
+        }
+    }
+    assert_eq!(listing(&d), ["set.mcap"], "nothing written beside the set");
 }
 
 // 19. /dev/zero or /dev/urandom as a table, config or model was read until memory ran out;
