@@ -1,0 +1,14 @@
+#!/bin/sh
+# Copies an ablation folder's small outputs (no checkpoints) into results/NAME/:
+#   results/collect.sh ABLATION_DIR results/NAME
+set -eu
+src=$1; dst=$2
+mkdir -p "$dst"
+for f in results.md ablation.toml baselines.csv pdms.png; do [ -f "$src/$f" ] && cp "$src/$f" "$dst/"; done
+for run in "$src"/*/; do
+  name=$(basename "$run"); [ -f "$run/config.toml" ] || continue
+  mkdir -p "$dst/$name"
+  for f in config.toml identity.toml metrics.csv eval.csv selectors.csv ranker.csv field.csv timing.csv probe.csv; do
+    [ -f "$run/$f" ] && cp "$run/$f" "$dst/$name/"
+  done
+done
