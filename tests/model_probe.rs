@@ -140,7 +140,8 @@ fn probing_every_epoch_changes_nothing_in_training_and_resumes() {
     }
 }
 
-/// `train.r_uniform`: of the rows with r != t, that share gets r uniform in [0, t]. By hand:
+/// `train.r_uniform` (0.5 in every preset): of the rows with r != t, that share gets r uniform
+/// in [0, t]. By hand:
 /// with every row r != t and r_uniform = 1, r / t is uniform (mean 1/2, a fifth of the rows
 /// below 0.2); the default's intervals are short (t - r > 0.8 in well under 1 % of the rows),
 /// the uniform ones reach the one-step map's [0, 1] (t - r > 0.8 in several %).
@@ -149,6 +150,8 @@ fn r_uniform_draws_long_intervals_and_only_when_set() {
     use feasibleflow::train::supervised::draw_times;
     use feasibleflow::util::Rng;
     let mut tr = Config::preset("cpu").unwrap().train;
+    assert_eq!(tr.r_uniform, 0.5, "every preset draws half of the r != t rows' r uniformly");
+    tr.r_uniform = 0.0;
     tr.r_neq_t = 1.0;
     let n = 20_000;
     let draws = |tr: &feasibleflow::model::config::TrainConfig| {
@@ -168,5 +171,11 @@ fn r_uniform_draws_long_intervals_and_only_when_set() {
     assert!(share(&long, &|t, r| t - r > 0.8) > 0.03);
     // The t's are the default's draws: r_uniform adds its draws after them.
     assert_eq!(long[0].0, short[0].0);
-    assert!(!Config::preset("cpu").unwrap().to_toml().contains("r_uniform"));
+    // A config.toml from before the option (no r_uniform) means 0, what it was trained with.
+    let old = Config::preset("cpu").unwrap().to_toml().replace("r_uniform = 0.5\n", "");
+    assert!(!old.contains("r_uniform"));
+    assert_eq!(Config::written(&old).unwrap().train.r_uniform, 0.0);
+    // A user's --config over a preset is not a written run: what it does not set is the preset's.
+    assert_eq!(Config::resolve(None, Some("[train]\nbatch = 8\n"), &[]).unwrap().train.r_uniform, 0.5);
+    assert_eq!(Config::written(&Config::preset("cpu").unwrap().to_toml()).unwrap(), Config::preset("cpu").unwrap());
 }

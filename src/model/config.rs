@@ -257,8 +257,8 @@ pub struct TrainConfig {
     pub boundary_share: f64,
     /// Of the rows with r != t, the share whose r is drawn uniformly from [0, t] instead of the
     /// lesser of the two logit-normal draws: intervals as long as the one-step map's [0, 1]
-    /// (0: none; a study option, written to config.toml only when set).
-    #[serde(skip_serializing_if = "is_zero_f64")]
+    /// (docs/MODEL.md). Every preset: 0.5; a run's config.toml from before the option has none
+    /// and means 0, what it was trained with (`Config::written`).
     pub r_uniform: f64,
     /// Focal BCE of the imitation ranker.
     pub focal_alpha: f32,
@@ -283,10 +283,6 @@ pub struct TrainConfig {
 
 fn is_zero(n: &usize) -> bool {
     *n == 0
-}
-
-fn is_zero_f64(x: &f64) -> bool {
-    *x == 0.0
 }
 
 impl TrainConfig {
@@ -320,7 +316,7 @@ impl Default for TrainConfig {
             time_std: 1.0,
             r_neq_t: 0.25,
             boundary_share: 0.0,
-            r_uniform: 0.0,
+            r_uniform: 0.5,
             focal_alpha: 0.5,
             focal_gamma: 2.0,
             queries_per_step: 216,
@@ -483,6 +479,20 @@ impl Config {
         let cfg: Config = value.try_into().map_err(|e: toml::de::Error| ConfigError::Toml(one_line(&e.to_string())))?;
         cfg.validate()?;
         Ok(cfg)
+    }
+
+    /// A configuration the program wrote (a run's config.toml, a checkpoint's metadata): complete
+    /// when written, so a setting it lacks is one added since, and takes the value the run was
+    /// trained with before it existed (`BEFORE_ITS_TIME`), not the preset's.
+    pub fn written(text: &str) -> Result<Self, ConfigError> {
+        let mut v: toml::Table = toml::from_str(text).map_err(|e| ConfigError::Toml(one_line(&e.to_string())))?;
+        for (key, old) in BEFORE_ITS_TIME {
+            let (table, name) = key.split_once('.').expect("a dotted key");
+            if let Some(toml::Value::Table(t)) = v.get_mut(table) {
+                t.entry(name).or_insert(toml::Value::Float(old));
+            }
+        }
+        Self::resolve(None, Some(&toml::to_string(&v).expect("a table serialises")), &[])
     }
 
     /// A command's configuration: `preset`, then the TOML file `config`, then `sets`, then
@@ -673,9 +683,12 @@ fn parse_value(text: &str) -> toml::Value {
         .unwrap_or_else(|| toml::Value::String(text.to_owned()))
 }
 
+/// Settings added after runs were written without them, with the value those runs had.
+const BEFORE_ITS_TIME: [(&str, f64); 1] = [("train.r_uniform", 0.0)];
+
 /// Settings a config.toml carries only when they are set (study options off by default, so
 /// every other run's config.toml stays as it was).
-const WRITTEN_WHEN_SET: [&str; 2] = ["train.probe_batches", "train.r_uniform"];
+const WRITTEN_WHEN_SET: [&str; 1] = ["train.probe_batches"];
 
 fn set_dotted(t: &mut toml::Table, key: &str, v: toml::Value) -> Result<(), ConfigError> {
     let mut parts = key.split('.').peekable();

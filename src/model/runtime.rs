@@ -128,7 +128,7 @@ impl Model {
         Self::format_of(path)?;
         let meta = checkpoint::read_meta(path)?;
         let text = meta.get("config").ok_or_else(|| bad(path, "metadata has no config"))?;
-        Config::resolve(None, Some(text), &[]).map_err(|e| bad(path, e.to_string()))
+        Config::written(text).map_err(|e| bad(path, e.to_string()))
     }
 
     /// Loads a checkpoint: the networks of its config, every tensor checked by name and shape.

@@ -374,7 +374,7 @@ impl RunDir {
         let path = self.config();
         let text =
             std::fs::read_to_string(&path).map_err(|source| RunDirError::NoRunConfig { path: path.clone(), source })?;
-        Config::resolve(None, Some(&text), &[]).map_err(|source| RunDirError::RunConfig { path, source })
+        Config::written(&text).map_err(|source| RunDirError::RunConfig { path, source })
     }
 
     /// The configuration `--resume` continues with: the run's own, which `asked` (what the
