@@ -4,11 +4,13 @@
 set -eu
 src=$1; dst=$2
 mkdir -p "$dst"
-for f in results.md ablation.toml baselines.csv pdms.png; do [ -f "$src/$f" ] && cp "$src/$f" "$dst/"; done
+for f in results.md ablation.toml baselines.csv pdms.png; do
+  if [ -f "$src/$f" ]; then cp "$src/$f" "$dst/"; fi
+done
 for run in "$src"/*/; do
   name=$(basename "$run"); [ -f "$run/config.toml" ] || continue
   mkdir -p "$dst/$name"
   for f in config.toml identity.toml metrics.csv eval.csv selectors.csv ranker.csv field.csv timing.csv probe.csv; do
-    [ -f "$run/$f" ] && cp "$run/$f" "$dst/$name/"
+    if [ -f "$run/$f" ]; then cp "$run/$f" "$dst/$name/"; fi
   done
 done
