@@ -3,10 +3,12 @@
 //! a loss's gradient scales with its weight; losses reach only the groups they read), and
 //! logging it at every epoch end changes nothing in training, resumed or not.
 
-use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+mod model_common;
 
-use feasibleflow::gpu::{AdapterRequest, GpuContext};
+use model_common::{nn, tiny, tmp};
+use std::collections::BTreeMap;
+use std::path::Path;
+
 use feasibleflow::model::{Config, Model, Variant};
 use feasibleflow::nn::Nn;
 use feasibleflow::scene::Sample;
@@ -14,25 +16,6 @@ use feasibleflow::scene::synth::generate_set;
 use feasibleflow::train;
 use feasibleflow::train::probe::{PROBE_TIMES, probe};
 use feasibleflow::train::supervised::fresh_model;
-
-fn nn() -> Nn {
-    Nn::new(GpuContext::new(&AdapterRequest::default()).expect("a GPU or software adapter"))
-}
-
-fn tmp(what: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("ff-probe-{what}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn tiny(variant: Variant) -> Config {
-    let mut c = Config::preset("tiny").unwrap();
-    c.variant = variant;
-    c.train.epochs = 3;
-    c.train.log_every = 2;
-    c
-}
 
 fn probed(nn: &Nn, samples: &[Sample], cfg: &Config) -> BTreeMap<String, f64> {
     let model = fresh_model(nn, samples, cfg).unwrap();
@@ -103,7 +86,7 @@ fn probing_every_epoch_changes_nothing_in_training_and_resumes() {
     let plain = tiny(Variant::M1);
     let mut probing = plain.clone();
     probing.train.probe_batches = 2;
-    let (a, b, c) = (tmp("plain"), tmp("probing"), tmp("resumed"));
+    let (a, b, c) = (tmp("probe-plain"), tmp("probe-probing"), tmp("probe-resumed"));
     run(&plain, &a, false, None);
     run(&probing, &b, false, None);
     run(&probing, &c, false, Some(1));

@@ -3,12 +3,14 @@
 //! independent of batching; bad inputs (mismatched checkpoints, empty and truncated files,
 //! a diverging loss) are one-line errors that leave nothing half-written.
 
-use std::path::{Path, PathBuf};
+mod model_common;
+
+use model_common::{nn, tiny, tmp};
+use std::path::Path;
 use std::process::Command;
 
 use feasibleflow::eval::{Metric, SceneScorer};
 use feasibleflow::geometry::Region;
-use feasibleflow::gpu::{AdapterRequest, GpuContext};
 use feasibleflow::model::arr::Outcome;
 use feasibleflow::model::obs::{Observation, sem_points};
 use feasibleflow::model::plan::{FieldDecoder, OutcomePredictor, PlanOptions, Planning};
@@ -20,25 +22,6 @@ use feasibleflow::scene::synth::generate_set;
 use feasibleflow::scene::{Sample, SceneWriter};
 use feasibleflow::train;
 use feasibleflow::util::Rng;
-
-fn nn() -> Nn {
-    Nn::new(GpuContext::new(&AdapterRequest::default()).expect("a GPU or software adapter"))
-}
-
-fn tmp(what: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("ff-model-{what}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn tiny(variant: Variant) -> Config {
-    let mut c = Config::preset("tiny").unwrap();
-    c.variant = variant;
-    c.train.epochs = 3;
-    c.train.log_every = 2;
-    c
-}
 
 #[test]
 fn the_observation_never_reads_the_future() {
